@@ -1,0 +1,1 @@
+"""One training job: PPO learners, self-play champions, evaluation, curriculum, checkpoints."""

@@ -1,0 +1,1 @@
+"""Sweeps, the resumable job queue, workers (local processes or Dask), and the command line."""

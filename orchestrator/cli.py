@@ -1,0 +1,84 @@
+"""The ``slimebot`` command line.
+
+One entry point, many commands; each command lives in the package that owns it and is
+imported only when asked for, so ``slimebot figures`` never imports torch and
+``slimebot --help`` is instant.
+
+A command module exposes two functions:
+
+    add_arguments(parser: argparse.ArgumentParser) -> None
+    main(args: argparse.Namespace) -> int        # the process exit code
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+# command -> (module, one-line help)
+COMMANDS: dict[str, tuple[str, str]] = {
+    "train": ("agents.train_cli", "run one training job from a job TOML file"),
+    "sweep": ("orchestrator.sweep_cli", "run, inspect, retry or cancel a sweep of jobs"),
+    "figures": ("results.cli", "regenerate the thesis's figures and tables from a sweep's logs"),
+    "replay": ("agents.replay_cli", "watch trained agents play: video and 3D MCAP scene"),
+}
+
+# bench target -> (module, one-line help)
+BENCHES: dict[str, tuple[str, str]] = {
+    "env": ("envs.bench", "game steps per second of the batched environment"),
+    "train": ("agents.bench", "training steps per second of each PPO preset"),
+    "sweep": ("orchestrator.bench", "worker scaling and queue overhead"),
+    "figures": ("results.bench", "time and memory to regenerate every figure"),
+}
+
+
+class UsageError(Exception):
+    """Bad input from the user: printed as one clear line, exit code 2."""
+
+
+def _command_parser(prog: str, module_name: str, help_text: str) -> tuple[argparse.ArgumentParser, object]:
+    module = importlib.import_module(module_name)
+    parser = argparse.ArgumentParser(prog=prog, description=help_text)
+    module.add_arguments(parser)
+    return parser, module
+
+
+def _top_usage() -> str:
+    lines = ["usage: slimebot COMMAND [options]", "", "commands:"]
+    lines += [f"  {name:<10} {text}" for name, (_, text) in COMMANDS.items()]
+    lines += ["  bench      measure speed: " + ", ".join(BENCHES), "", "Run 'slimebot COMMAND --help' for a command's options."]
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if not argv or argv[0] in ("-h", "--help"):
+        print(_top_usage())
+        return 0 if argv else 2
+    command, rest = argv[0], argv[1:]
+    if command == "bench":
+        if not rest or rest[0] not in BENCHES:
+            targets = "\n".join(f"  {name:<10} {text}" for name, (_, text) in BENCHES.items())
+            print(f"usage: slimebot bench TARGET [--json]\n\ntargets:\n{targets}", file=sys.stderr)
+            return 2
+        module_name, help_text = BENCHES[rest[0]]
+        prog, rest = f"slimebot bench {rest[0]}", rest[1:]
+    elif command in COMMANDS:
+        module_name, help_text = COMMANDS[command]
+        prog = f"slimebot {command}"
+    else:
+        print(f"slimebot: unknown command {command!r}; choose one of: {', '.join([*COMMANDS, 'bench'])}", file=sys.stderr)
+        return 2
+    parser, module = _command_parser(prog, module_name, help_text)
+    args = parser.parse_args(rest)
+    try:
+        return int(module.main(args) or 0)
+    except (UsageError, ValueError, FileNotFoundError) as err:
+        # Bad input: one line naming the problem, not a traceback.
+        print(f"{prog}: error: {err}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,1 @@
+"""What a run records (topics, schemas, MCAP writer and reader), loaders, figures and tables."""
