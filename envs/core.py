@@ -169,7 +169,7 @@ class EpisodeStats:
 
 # The state arrays of a core, by name: what get_state/set_state carry.
 _STATE_ARRAYS = (
-    "bodies", "ball_prev_x", "delay", "lives", "t",
+    "pos", "vel", "ball_pos", "ball_vel", "ball_prev_x", "delay", "lives", "t",
     "ep_reward", "ep_score", "ep_contacts", "ep_region", "touching", "points", "serves", "keys",
 )
 
@@ -204,12 +204,13 @@ class SlimeVolleyCore:
         self.team = np.repeat([0, 1], p // 2)  # 0 = right, 1 = left
         start_x = np.array(_START_X[self.config.mode]) * self.dir
         self._start_pos = np.stack([start_x, np.full(p, _START_Y), np.zeros(p)], axis=1)
-        # Every moving body's position and velocity in one array, [N, players + ball, 6],
-        # so that an observation is one gather from it; pos, vel, ball_pos and ball_vel
-        # are views into it.
-        self.bodies = np.zeros((n, p + 1, 6))
-        self.pos, self.vel = self.bodies[:, :p, 0:3], self.bodies[:, :p, 3:6]
-        self.ball_pos, self.ball_vel = self.bodies[:, p, 0:3], self.bodies[:, p, 3:6]
+        # Contiguous arrays: numpy runs elementwise work on them several times faster than
+        # on strided views, which matters at a few microseconds per operation.
+        self.pos = np.zeros((n, p, 3))
+        self.vel = np.zeros((n, p, 3))
+        self.ball_pos = np.zeros((n, 3))
+        self.ball_vel = np.zeros((n, 3))
+        self._bodies = np.zeros((n, p + 1, 6))  # scratch: every body's (pos, vel), for observations
         self.ball_prev_x = np.zeros(n)
         self.delay = np.zeros(n, dtype=np.int64)
         self.lives = np.zeros((n, 2), dtype=np.int64)
@@ -226,6 +227,7 @@ class SlimeVolleyCore:
         self._cache_block = np.full(n, -1, dtype=np.int64)
         self._all = np.arange(n)
         self._build_views()
+        self._box_depth = None  # the depth _box was computed for
         self._reset_games(self._all)
 
     # --- public API -----------------------------------------------------------------
@@ -281,7 +283,10 @@ class SlimeVolleyCore:
         1v1: self, ball, opponent (6 each). 2v2: self, teammate, ball, two opponents.
         Opponents' x and vx are multiplied by -dir, as the reference does.
         """
-        view = np.multiply(self.bodies[games][:, self._view_index], self._view_scale, dtype=np.float32)
+        bodies, p = self._bodies, self.n_players
+        bodies[:, :p, :3], bodies[:, :p, 3:] = self.pos, self.vel
+        bodies[:, p, :3], bodies[:, p, 3:] = self.ball_pos, self.ball_vel
+        view = np.multiply(bodies[games][:, self._view_index], self._view_scale, dtype=np.float32)
         return view.reshape(view.shape[0], self.n_players, self.obs_dim)
 
     def _build_views(self) -> None:
@@ -314,7 +319,7 @@ class SlimeVolleyCore:
             current = getattr(self, name)
             if value.shape != current.shape:
                 raise ValueError(f"state {name!r} has shape {value.shape}, this core needs {current.shape}")
-            current[...] = value  # in place: pos, vel, ball_pos and ball_vel are views of bodies
+            current[...] = value
         self.curriculum.set_state(state["curriculum"])
         self._cache_block[:] = -1
 
@@ -329,37 +334,40 @@ class SlimeVolleyCore:
             raise ValueError("buttons must be 0 or 1 (forward, backward, jump, right, left)")
         return buttons.astype(np.float64)
 
-    def _player_bounds(self, depth: float) -> float:
-        """How far from z = 0 a player's centre may go at this depth."""
-        bound = depth / 2 - PLAYER_RADIUS if depth >= PLAYER_RADIUS else depth / 2
-        return max(bound, 0.0)
+    def _player_box(self, depth: float) -> tuple[np.ndarray, np.ndarray]:
+        """Per seat, the lowest and highest (x, y, z) its centre may take [P, 3]: on or above
+        the floor, in its own half (0.5 + r <= x * dir <= 24 - r), within the depth
+        (|z| <= D/2 - r, or D/2 when D < r; never negative)."""
+        if depth != self._box_depth:
+            z = max(depth / 2 - PLAYER_RADIUS if depth >= PLAYER_RADIUS else depth / 2, 0.0)
+            inner, outer = NET_HALF_WIDTH + PLAYER_RADIUS, COURT_HALF_LENGTH - PLAYER_RADIUS
+            right = ([inner, 0.0, -z], [outer, np.inf, z])
+            left = ([-outer, 0.0, -z], [-inner, np.inf, z])
+            per_seat = (np.array([right[k] if d > 0 else left[k] for d in self.dir]) for k in (0, 1))
+            # full [N, P, 3] arrays: elementwise work without broadcasting runs faster
+            self._box = tuple(np.broadcast_to(b, self.pos.shape).copy() for b in per_seat)
+            self._box_depth = depth
+        return self._box
 
     def _move_players(self, buttons: np.ndarray, depth: float) -> None:
         vel, pos = self.vel, self.pos
         # desired (vx, vy, vz) of every seat: forward (towards the net) is -x for the right
         # side, so vx = (backward - forward) * speed * dir; right is +z for both sides
-        desired = np.dot(buttons.reshape(-1, N_BUTTONS), _BUTTON_TO_VELOCITY).reshape(*buttons.shape[:2], 3)
+        desired = np.dot(buttons.reshape(-1, N_BUTTONS), _BUTTON_TO_VELOCITY).reshape(vel.shape)
         desired[..., 0] *= self.dir
         on_floor = pos[..., 1] <= NUDGE * DT
-        vel[..., 1] = np.where(on_floor, desired[..., 1], vel[..., 1] + GRAVITY * DT)
-        vel[..., 0] = desired[..., 0]
-        vel[..., 2] = desired[..., 2]
+        vel[..., 1] += GRAVITY * DT
+        np.copyto(vel[..., 1], desired[..., 1], where=on_floor)  # a jump only from the floor
+        vel[..., 0::2] = desired[..., 0::2]
         pos += vel * DT
         self._clamp_players(depth)
 
     def _clamp_players(self, depth: float) -> None:
-        """Floor, own half (0.5 + r <= x * dir <= 24 - r) and depth; speed on a clamped axis is 0."""
+        """Keep every player in its box; the speed along a clamped axis becomes 0."""
+        low, high = self._player_box(depth)
         pos, vel = self.pos, self.vel
-        below = pos[..., 1] <= 0.0
-        pos[..., 1] *= ~below
-        vel[..., 1] *= ~below
-        side_x = pos[..., 0] * self.dir
-        inner, outer = NET_HALF_WIDTH + PLAYER_RADIUS, COURT_HALF_LENGTH - PLAYER_RADIUS
-        vel[..., 0] *= (side_x > inner) & (side_x < outer)
-        pos[..., 0] = np.clip(side_x, inner, outer) * self.dir
-        bound = self._player_bounds(depth)
-        vel[..., 2] *= np.abs(pos[..., 2]) <= bound
-        pos[..., 2] = np.clip(pos[..., 2], -bound, bound)
+        vel *= (pos > low) & (pos < high)
+        np.minimum(np.maximum(pos, low, out=pos), high, out=pos)
 
     def _separate_teammates(self, depth: float) -> np.ndarray:
         """Push overlapping teammates apart (0.04 per NUDGE step each); returns bumped [N, P]."""
@@ -523,8 +531,10 @@ class SlimeVolleyCore:
         else:  # the 2v2 reference: |vz| in [0, 10), its sign alternating by point
             sign = np.where(self.points[games] % 2 == 0, 1.0, -1.0)
             vz = u[:, 2] * 10.0 * sign * depth / 24.0
+        velocity = np.empty((games.size, 3))
+        velocity[:, 0], velocity[:, 1], velocity[:, 2] = vx, vy, vz
         self.ball_pos[games] = SERVE_POSITION
-        self.ball_vel[games] = np.stack([vx, vy, vz], axis=1)
+        self.ball_vel[games] = velocity
         self.ball_prev_x[games] = SERVE_POSITION[0]
         self.delay[games] = SERVE_DELAY_FRAMES
 
