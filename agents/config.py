@@ -1,0 +1,405 @@
+"""The job config: one TOML file per training job, loaded into dataclasses and validated here.
+
+Everything a job does is a function of its :class:`JobConfig`. :meth:`JobConfig.from_dict`
+is the single place where input is checked: an unknown or misspelt key, a value of the
+wrong type or out of range is a ``ValueError`` naming the source file, the dotted key and
+what is allowed, before any work starts. Defaults that depend on the mode or on the PPO
+preset are resolved there too, so :meth:`JobConfig.to_dict` writes the full, resolved
+config (what ran, exactly) and ``from_dict(to_dict())`` gives the same config back.
+
+A job file::
+
+    name = "smoke-1v1"
+    mode = "1v1"              # "1v1" | "2v2"
+    seed = 0
+    total_steps = 20_000_000
+    checkpoint_every = 500_000
+    torch_threads = 1
+
+    [env]                     # the game and the depth curriculum it holds
+    init_depth = 0.0
+    incremental = true
+    stuck = false
+    eta = 1.0
+    training = true
+    action_space = "multibinary"
+    # n_games = 16            # games stepped together; default: the preset's
+
+    [curriculum]              # Algorithm 6.3 and the evaluation that drives it
+    delta = 1500.0
+    eval_every = 100_000
+    eval_episodes = 100       # default 100 (1v1), 30 (2v2)
+
+    [selfplay]
+    champion_threshold = 0.5  # default 0.5 (1v1), 0.0 (2v2)
+
+    [ppo]
+    preset = "thesis"         # "thesis" | "parallel" | "fast"
+    # any stable-baselines3 PPO keyword overrides the preset, e.g. batch_size = 128
+
+    [turn_based]              # 2v2 only: one teammate frozen while the other trains
+    enabled = false
+    swap_every = 10           # PPO updates before the roles swap
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+import tomllib
+from dataclasses import asdict, dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+from envs.core import ShapingConfig
+
+MODES = ("1v1", "2v2")
+ACTION_SPACES = ("multibinary", "discrete")
+REWARDS = ("common", "shaped")
+REGION_AXES = ("auto", "x", "z")
+MAX_DEPTH = 24.0
+MAX_EPISODE_STEPS = 3000
+
+# --- PPO presets ------------------------------------------------------------------------
+# Each preset fixes how samples are collected (games stepped together, steps per game per
+# rollout) and how each rollout is used (minibatch size, epochs). The rest of the recipe
+# (learning rate, gamma, GAE lambda, clip range) is the thesis's in all three.
+RECIPE: dict[str, Any] = {
+    "learning_rate": 3e-4,
+    "gamma": 0.99,
+    "gae_lambda": 0.95,
+    "clip_range": 0.2,
+    "ent_coef": 0.0,
+    "vf_coef": 0.5,
+    "max_grad_norm": 0.5,
+}
+# 2v2: each teammate's PPO adds exploration (experiments.md, "Training recipe").
+MODE_RECIPE: dict[str, dict[str, Any]] = {"1v1": {}, "2v2": {"ent_coef": 0.01, "vf_coef": 0.5, "max_grad_norm": 0.5}}
+
+PRESETS: dict[str, dict[str, Any]] = {
+    # The reference trainer exactly: one game, 4096-step rollouts, 64 minibatches of 64, 4 epochs.
+    "thesis": {"n_games": 1, "n_steps": 4096, "batch_size": 64, "n_epochs": 4},
+    # The same update (4096 samples, minibatches of 64, 4 epochs) from 16 games at once.
+    "parallel": {"n_games": 16, "n_steps": 256, "batch_size": 64, "n_epochs": 4},
+    # Wall-clock first: 64 games x 128 steps = 8192 samples per rollout, 16 minibatches of
+    # 512, 4 epochs: 64 gradient steps per rollout instead of 256 per 4096 samples, and
+    # a forward pass per step that serves 64 games. Still learns depth 0 (see the README).
+    "fast": {"n_games": 64, "n_steps": 128, "batch_size": 512, "n_epochs": 4},
+}
+
+# PPO keywords a job may set. The job itself owns the environment, seeding, device and
+# logging, so those keywords are not settable; schedules are not expressible in TOML.
+PPO_KEYWORDS: dict[str, tuple[type, ...]] = {
+    "learning_rate": (float,),
+    "n_steps": (int,),
+    "batch_size": (int,),
+    "n_epochs": (int,),
+    "gamma": (float,),
+    "gae_lambda": (float,),
+    "clip_range": (float,),
+    "clip_range_vf": (float,),
+    "normalize_advantage": (bool,),
+    "ent_coef": (float,),
+    "vf_coef": (float,),
+    "max_grad_norm": (float,),
+    "use_sde": (bool,),
+    "sde_sample_freq": (int,),
+    "target_kl": (float,),
+    "policy_kwargs": (dict,),
+}
+ACTIVATIONS = ("tanh", "relu", "elu", "leaky_relu", "gelu", "silu")
+
+
+@dataclass(frozen=True)
+class EnvSettings:
+    init_depth: float = 0.0
+    incremental: bool = True
+    stuck: bool = False
+    eta: float = 1.0
+    training: bool = True
+    action_space: str = "multibinary"
+    n_games: int = 1
+    reward: str = "common"  # 2v2 only: "common" | "shaped"
+    region_axis: str = "auto"  # 2v2 shaping: "x" (front/back), "z" (left/right), or auto
+    shaping: ShapingConfig = field(default_factory=ShapingConfig)  # 2v2 shaped reward's constants
+
+    @property
+    def resolved_region_axis(self) -> str:
+        """``auto``: along x when the court stays flat (depth fixed at 0), else along z."""
+        if self.region_axis != "auto":
+            return self.region_axis
+        flat = self.incremental and self.stuck and self.init_depth == 0.0
+        return "x" if flat else "z"
+
+
+@dataclass(frozen=True)
+class CurriculumSettings:
+    delta: float = 1500.0
+    eval_every: int = 100_000
+    eval_episodes: int = 100
+
+
+@dataclass(frozen=True)
+class SelfPlaySettings:
+    champion_threshold: float = 0.5
+
+
+@dataclass(frozen=True)
+class PPOSettings:
+    """A preset plus overrides; :attr:`kwargs` are the stable-baselines3 PPO keywords."""
+
+    preset: str = "thesis"
+    kwargs: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def rollout_steps(self) -> int:
+        """Steps per game per rollout (PPO's ``n_steps``)."""
+        return int(self.kwargs["n_steps"])
+
+
+@dataclass(frozen=True)
+class TurnBasedSettings:
+    enabled: bool = False
+    swap_every: int = 10
+
+
+@dataclass(frozen=True)
+class JobConfig:
+    name: str
+    mode: str = "1v1"
+    seed: int = 0
+    total_steps: int = 20_000_000
+    checkpoint_every: int = 500_000
+    torch_threads: int = 1
+    env: EnvSettings = field(default_factory=EnvSettings)
+    curriculum: CurriculumSettings = field(default_factory=CurriculumSettings)
+    selfplay: SelfPlaySettings = field(default_factory=SelfPlaySettings)
+    ppo: PPOSettings = field(default_factory=PPOSettings)
+    turn_based: TurnBasedSettings = field(default_factory=TurnBasedSettings)
+
+    @property
+    def n_agents(self) -> int:
+        """How many learning agents the job trains (1v1: one learner; 2v2: two teammates)."""
+        return 1 if self.mode == "1v1" else 2
+
+    @property
+    def steps_per_rollout(self) -> int:
+        """Game steps per rollout, summed over the games."""
+        return self.env.n_games * self.ppo.rollout_steps
+
+    # --- loading --------------------------------------------------------------------------
+    @classmethod
+    def load(cls, path: Path | str) -> "JobConfig":
+        path = Path(path)
+        if not path.is_file():
+            raise FileNotFoundError(f"job file {path} does not exist")
+        try:
+            data = tomllib.loads(path.read_text())
+        except tomllib.TOMLDecodeError as err:
+            raise ValueError(f"{path}: not valid TOML: {err}") from err
+        data.setdefault("name", path.stem)
+        return cls.from_dict(data, source=str(path))
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any], source: str = "<job config>") -> "JobConfig":
+        """Validate ``d`` (a parsed job TOML) into a config; ``source`` names it in errors."""
+        return _Validator(source).job(d)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The resolved config as plain TOML-able values (the inverse of :meth:`from_dict`)."""
+        d = asdict(self)
+        d["ppo"] = {"preset": self.ppo.preset, **self.ppo.kwargs}
+        return d
+
+    def with_overrides(self, overrides: dict[str, Any], source: str = "<overrides>") -> "JobConfig":
+        """A copy with dotted keys (``"curriculum.delta"``) replaced, validated again."""
+        d = self.to_dict()
+        for dotted, value in overrides.items():
+            *tables, key = dotted.split(".")
+            target = d
+            for table in tables:
+                target = target.setdefault(table, {})
+                if not isinstance(target, dict):
+                    raise ValueError(f"{source}: key {dotted!r}: {table!r} is not a table")
+            target[key] = value
+        return JobConfig.from_dict(d, source=source)
+
+
+# --- validation ------------------------------------------------------------------------------
+
+
+class _Validator:
+    """Checks one job dict; every error names the source, the dotted key and what is allowed."""
+
+    def __init__(self, source: str):
+        self.source = source
+
+    def fail(self, key: str, problem: str) -> ValueError:
+        return ValueError(f"{self.source}: key {key!r} {problem}")
+
+    def table(self, d: Any, name: str) -> dict[str, Any]:
+        if d is None:
+            return {}
+        if not isinstance(d, dict):
+            raise self.fail(name, f"must be a table, got {type(d).__name__}")
+        return d
+
+    def check_keys(self, d: dict[str, Any], allowed: list[str], prefix: str) -> None:
+        for key in d:
+            if key not in allowed:
+                hint = difflib.get_close_matches(key, allowed, n=1)
+                did_you_mean = f"; did you mean {hint[0]!r}?" if hint else ""
+                raise self.fail(prefix + key, f"is unknown{did_you_mean} (allowed: {', '.join(allowed)})")
+
+    def value(self, d: dict[str, Any], key: str, prefix: str, default: Any, kind: type, *, low=None, high=None,
+              low_open=False, high_open=False, choices: tuple | None = None) -> Any:
+        """``d[key]`` (or ``default``), checked for type, range and choices."""
+        full = prefix + key
+        v = d.get(key, default)
+        if kind is float:
+            if isinstance(v, bool) or not isinstance(v, (int, float)):
+                raise self.fail(full, f"must be a number, got {v!r}")
+            v = float(v)
+            if math.isnan(v):
+                raise self.fail(full, "must be a number, got nan")
+        elif kind is int:
+            if isinstance(v, bool) or not isinstance(v, int):
+                raise self.fail(full, f"must be an integer, got {v!r}")
+        elif not isinstance(v, kind):
+            raise self.fail(full, f"must be a {kind.__name__}, got {v!r}")
+        if choices is not None and v not in choices:
+            raise self.fail(full, f"= {v!r} is not allowed (allowed: {', '.join(map(repr, choices))})")
+        if low is not None and (v <= low if low_open else v < low) or high is not None and (v >= high if high_open else v > high):
+            lo = "(" if low_open else "["
+            hi = ")" if high_open or high is None else "]"
+            raise self.fail(full, f"= {v!r} is out of range {lo}{_fmt(low)}, {_fmt(high)}{hi}")
+        return v
+
+    def job(self, d: dict[str, Any]) -> JobConfig:
+        d = self.table(d, "<top level>")
+        tables = ["env", "curriculum", "selfplay", "ppo", "turn_based"]
+        self.check_keys(d, ["name", "mode", "seed", "total_steps", "checkpoint_every", "torch_threads", *tables], "")
+        mode = self.value(d, "mode", "", "1v1", str, choices=MODES)
+        name = self.value(d, "name", "", Path(self.source).stem, str)
+        if not name:
+            raise self.fail("name", "must not be empty")
+        ppo = self.ppo(self.table(d.get("ppo"), "ppo"), mode)
+        env = self.env(self.table(d.get("env"), "env"), ppo.preset)
+        config = JobConfig(
+            name=name,
+            mode=mode,
+            seed=self.value(d, "seed", "", 0, int, low=0, high=2**31 - 1),
+            total_steps=self.value(d, "total_steps", "", 20_000_000, int, low=0, low_open=True),
+            checkpoint_every=self.value(d, "checkpoint_every", "", 500_000, int, low=0, low_open=True),
+            torch_threads=self.value(d, "torch_threads", "", 1, int, low=1, high=256),
+            env=env,
+            curriculum=self.curriculum(self.table(d.get("curriculum"), "curriculum"), mode),
+            selfplay=self.selfplay(self.table(d.get("selfplay"), "selfplay"), mode),
+            ppo=ppo,
+            turn_based=self.turn_based(self.table(d.get("turn_based"), "turn_based"), mode),
+        )
+        if mode == "1v1" and env.reward != "common":
+            raise self.fail("env.reward", f"= {env.reward!r} is a 2v2 setting; a 1v1 job plays the common reward")
+        rollout = config.steps_per_rollout
+        if ppo.kwargs["batch_size"] > rollout:
+            raise self.fail("ppo.batch_size", f"= {ppo.kwargs['batch_size']} exceeds the rollout's "
+                            f"{rollout} samples (env.n_games x ppo.n_steps)")
+        return config
+
+    def env(self, d: dict[str, Any], preset: str) -> EnvSettings:
+        p = "env."
+        self.check_keys(d, [f.name for f in fields(EnvSettings)], p)
+        return EnvSettings(
+            init_depth=self.value(d, "init_depth", p, 0.0, float, low=0.0, high=MAX_DEPTH),
+            incremental=self.value(d, "incremental", p, True, bool),
+            stuck=self.value(d, "stuck", p, False, bool),
+            eta=self.value(d, "eta", p, 1.0, float, low=0.0, high=MAX_DEPTH, low_open=True),
+            training=self.value(d, "training", p, True, bool),
+            action_space=self.value(d, "action_space", p, "multibinary", str, choices=ACTION_SPACES),
+            n_games=self.value(d, "n_games", p, PRESETS[preset]["n_games"], int, low=1, high=4096),
+            reward=self.value(d, "reward", p, "common", str, choices=REWARDS),
+            region_axis=self.value(d, "region_axis", p, "auto", str, choices=REGION_AXES),
+            shaping=self.shaping(self.table(d.get("shaping"), "env.shaping")),
+        )
+
+    def shaping(self, d: dict[str, Any]) -> ShapingConfig:
+        p = "env.shaping."
+        names = [f.name for f in fields(ShapingConfig)]
+        self.check_keys(d, names, p)
+        defaults = ShapingConfig()
+        return ShapingConfig(**{n: self.value(d, n, p, getattr(defaults, n), float, low=-100.0, high=100.0) for n in names})
+
+    def curriculum(self, d: dict[str, Any], mode: str) -> CurriculumSettings:
+        p = "curriculum."
+        self.check_keys(d, [f.name for f in fields(CurriculumSettings)], p)
+        return CurriculumSettings(
+            delta=self.value(d, "delta", p, 1500.0, float, low=0.0, high=float(MAX_EPISODE_STEPS), low_open=True),
+            eval_every=self.value(d, "eval_every", p, 100_000, int, low=0, low_open=True),
+            eval_episodes=self.value(d, "eval_episodes", p, 100 if mode == "1v1" else 30, int, low=1, high=10_000),
+        )
+
+    def selfplay(self, d: dict[str, Any], mode: str) -> SelfPlaySettings:
+        p = "selfplay."
+        self.check_keys(d, ["champion_threshold"], p)
+        default = 0.5 if mode == "1v1" else 0.0
+        return SelfPlaySettings(champion_threshold=self.value(d, "champion_threshold", p, default, float, low=-10.0, high=10.0))
+
+    def turn_based(self, d: dict[str, Any], mode: str) -> TurnBasedSettings:
+        p = "turn_based."
+        self.check_keys(d, ["enabled", "swap_every"], p)
+        settings = TurnBasedSettings(
+            enabled=self.value(d, "enabled", p, False, bool),
+            swap_every=self.value(d, "swap_every", p, 10, int, low=1, high=10**9),
+        )
+        if settings.enabled and mode != "2v2":
+            raise self.fail("turn_based.enabled", "is a 2v2 setting (teammates take turns); this job's mode is 1v1")
+        return settings
+
+    def ppo(self, d: dict[str, Any], mode: str) -> PPOSettings:
+        p = "ppo."
+        self.check_keys(d, ["preset", *PPO_KEYWORDS], p)
+        preset = self.value(d, "preset", p, "thesis", str, choices=tuple(PRESETS))
+        base = {k: v for k, v in PRESETS[preset].items() if k != "n_games"}
+        kwargs: dict[str, Any] = {**RECIPE, **MODE_RECIPE[mode], **base}
+        for key, kinds in PPO_KEYWORDS.items():
+            if key not in d:
+                continue
+            kind = kinds[0]
+            if key == "policy_kwargs":
+                kwargs[key] = self.policy_kwargs(self.table(d[key], p + key))
+            elif key in ("n_steps", "batch_size", "n_epochs"):
+                kwargs[key] = self.value(d, key, p, None, int, low=1, high=10**7)
+            elif key == "sde_sample_freq":
+                kwargs[key] = self.value(d, key, p, None, int, low=-1)
+            elif kind is float:
+                kwargs[key] = self.value(d, key, p, None, float, low=0.0)
+            else:
+                kwargs[key] = self.value(d, key, p, None, kind)
+        if kwargs["batch_size"] < 2 and kwargs.get("normalize_advantage", True):
+            raise self.fail("ppo.batch_size", "must be at least 2 when advantages are normalized")
+        for key in ("gamma", "gae_lambda"):
+            if not 0.0 <= kwargs[key] <= 1.0:
+                raise self.fail(p + key, f"= {kwargs[key]!r} is out of range [0, 1]")
+        return PPOSettings(preset=preset, kwargs=kwargs)
+
+    def policy_kwargs(self, d: dict[str, Any]) -> dict[str, Any]:
+        p = "ppo.policy_kwargs."
+        self.check_keys(d, ["net_arch", "activation_fn", "ortho_init"], p)
+        out: dict[str, Any] = {}
+        if "net_arch" in d:
+            arch = d["net_arch"]
+            ok_list = lambda xs: isinstance(xs, list) and all(isinstance(x, int) and not isinstance(x, bool) and x > 0 for x in xs)
+            if not (ok_list(arch) or isinstance(arch, dict) and set(arch) <= {"pi", "vf"} and all(ok_list(v) for v in arch.values())):
+                raise self.fail(p + "net_arch", f"must be a list of layer sizes or a table {{pi = [...], vf = [...]}}, got {arch!r}")
+            out["net_arch"] = arch
+        if "activation_fn" in d:
+            out["activation_fn"] = self.value(d, "activation_fn", p, None, str, choices=ACTIVATIONS)
+        if "ortho_init" in d:
+            out["ortho_init"] = self.value(d, "ortho_init", p, None, bool)
+        return out
+
+
+def _fmt(x: Any) -> str:
+    if x is None:
+        return "inf"
+    return f"{x:g}" if isinstance(x, float) else str(x)

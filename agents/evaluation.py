@@ -1,0 +1,88 @@
+"""Evaluation against the current champion: all episodes at once, in games of their own.
+
+Each evaluation plays ``n_episodes`` games side by side in a fresh core at the current
+depth, with stochastic actions, and scores each game's *first* episode with the unshaped
+reward (lives taken minus lives lost, from the learners' side). Games whose episode is
+over keep being stepped with the others (the core steps all games together) but no
+longer count. The evaluation's games are seeded from the job's seed and the evaluation's
+number, so they differ from the training games and from one evaluation to the next,
+and the whole evaluation is a pure function of the job's state.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+import torch
+
+from agents.learners import Learner, Opponent, learner_buttons
+from envs.core import GameConfig, SlimeVolleyCore
+from envs.curriculum import DepthCurriculum
+
+# Evaluation games get seeds far from the training games' (seed + i, i < n_games).
+EVAL_SEED_OFFSET = 1_000_000_007
+
+
+@dataclass
+class EvalResult:
+    depth: float
+    lengths: np.ndarray  # [n_episodes]
+    scores: np.ndarray  # [n_episodes] the learners' (team's) unshaped score
+    contacts: np.ndarray  # [n_episodes, n_learners]
+
+    @property
+    def mean_length(self) -> float:
+        return float(self.lengths.mean())
+
+    @property
+    def mean_score(self) -> float:
+        return float(self.scores.mean())
+
+    def payload(self, step: int) -> dict:
+        return {
+            "step": step, "depth": self.depth, "n_episodes": len(self.lengths),
+            "mean_length": self.mean_length, "std_length": float(self.lengths.std()), "mean_score": self.mean_score,
+            "lengths": [int(x) for x in self.lengths],
+            # extra fields (allowed by the schema): per-episode scores, contacts per learner
+            "scores": [float(x) for x in self.scores],
+            "mean_contacts": [float(x) for x in self.contacts.mean(axis=0)],
+        }
+
+
+def evaluation_seed(job_seed: int, eval_index: int, n_episodes: int) -> int:
+    return EVAL_SEED_OFFSET + job_seed * 7_919_993 + eval_index * n_episodes
+
+
+def evaluate(learners: Sequence[Learner], opponent: Opponent, game_config: GameConfig, depth: float,
+             n_episodes: int, seed: int, action_space_name: str) -> EvalResult:
+    """Play one episode in each of ``n_episodes`` games; the learners against ``opponent``."""
+    unshaped = GameConfig(mode=game_config.mode, training=game_config.training, reward="common",
+                          regions=game_config.regions, max_steps=game_config.max_steps, lives=game_config.lives)
+    core = SlimeVolleyCore(n_episodes, unshaped, DepthCurriculum(init_depth=depth, stuck=True), seed=seed)
+    seats = [learner.seat for learner in learners]
+    opponent_seats = [s for s in range(core.n_players) if s not in seats]
+    lengths = np.zeros(n_episodes, dtype=np.int64)
+    scores = np.zeros(n_episodes)
+    contacts = np.zeros((n_episodes, len(learners)))
+    finished = np.zeros(n_episodes, dtype=bool)
+    buttons = np.empty((n_episodes, core.n_players, 5), dtype=np.int8)
+    for learner in learners:
+        learner.ppo.policy.set_training_mode(False)
+
+    obs = core.reset()
+    while not finished.all():
+        with torch.no_grad():
+            for learner in learners:
+                actions = learner.ppo.policy.get_distribution(torch.as_tensor(obs[:, learner.seat])).get_actions()
+                buttons[:, learner.seat] = learner_buttons(actions.numpy(), action_space_name)
+        buttons[:, opponent_seats] = opponent.buttons(obs[:, opponent_seats])
+        obs, _, _, ended = core.step(buttons)
+        first = ~finished[ended.index]
+        games = ended.index[first]
+        lengths[games] = ended.length[first]
+        scores[games] = ended.score[first, seats[0]]
+        contacts[games] = ended.contacts[first][:, seats]
+        finished[games] = True
+    return EvalResult(depth=float(depth), lengths=lengths, scores=scores, contacts=contacts)

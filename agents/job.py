@@ -1,0 +1,346 @@
+"""One training job: self-play PPO with the depth curriculum, from a config to a folder of logs.
+
+:func:`run_job` runs (or resumes) the job whose folder is ``out_dir``
+(``shared/spec/logging.md``)::
+
+    job.toml            the resolved config
+    log/                MCAP segments (results.records.RunLog), one closed per checkpoint
+    checkpoints/        ckpt-<step>.pt (agents.checkpoint)
+    champions/gen-NNNN/ the frozen opponents (agents.champions)
+    final/              learner.zip (1v1); teammate-1.zip, teammate-2.zip (2v2)
+
+The loop, one rollout at a time (Algorithm 6.3 with self-play)::
+
+    while steps < total_steps:
+        if an evaluation is due (every curriculum.eval_every steps):
+            evaluate against the champion; if the mean score beats it by more than
+            the threshold, the learners become the next champion generation;
+            if the mean length reaches delta, the depth grows by eta
+        collect one rollout of every game for every learner (lockstep); PPO-update
+        each learner (turn-based: only the one whose turn it is)
+        checkpoint every checkpoint_every steps, and on SIGTERM / SIGINT
+
+Everything that happens is a function of the config and of the state saved in a
+checkpoint, which is taken at a rollout boundary: policies, optimizers, the SB3 loggers,
+the games in mid-episode, every random generator and every counter. A job killed at any
+moment and run again from its last checkpoint therefore finishes with the same
+parameters and logs the same payloads (wall-clock fields aside) as an uninterrupted run.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import platform
+import signal
+import socket
+import threading
+import time
+from dataclasses import asdict, dataclass, field
+from importlib import metadata
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+import tomli_w
+import torch
+
+from agents.champions import ChampionStore, write_models
+from agents.checkpoint import load_latest, save_checkpoint, write_atomic
+from agents.config import JobConfig
+from agents.evaluation import EvalResult, evaluate, evaluation_seed
+from agents.learners import WALL_KEYS, Learner, Opponent, frozen_copy, make_learners
+from agents.rollout import GameStream, collect_rollout
+from envs.core import GameConfig, SlimeVolleyCore
+from envs.curriculum import DepthCurriculum
+from results.records import RunLog
+
+CHECKPOINT_FORMAT = 1
+# Game i of a job seeded s has seed s * stride + i: jobs with nearby seeds share no games.
+TRAIN_SEED_STRIDE = 1_000_003
+RECENT_EPISODES = 100  # SB3's stats window for rollout/ep_len_mean and rollout/ep_rew_mean
+# Keys that may change between a run and its resume: they change no step's outcome.
+RESUMABLE_CHANGES = ("total_steps", "checkpoint_every", "torch_threads")
+
+
+class JobInterrupted(Exception):
+    """The job stopped on SIGTERM or SIGINT after writing a checkpoint; run it again to resume."""
+
+    def __init__(self, signal_name: str, steps_done: int, checkpoint: Path):
+        super().__init__(f"job interrupted by {signal_name} at step {steps_done:,}; checkpoint {checkpoint}")
+        self.signal_name = signal_name
+        self.steps_done = steps_done
+        self.checkpoint = checkpoint
+
+
+@dataclass
+class JobResult:
+    out_dir: Path
+    job_id: str
+    steps_done: int
+    depth: float
+    champion_generation: int
+    last_eval_length: float | None
+    final_models: dict[str, Path]
+    resumed_from_step: int | None  # the checkpoint's step when the job resumed, else None
+
+
+@dataclass
+class Counters:
+    """The job's position; everything here goes into each checkpoint."""
+
+    steps_done: int = 0
+    rollouts: int = 0
+    episodes: int = 0
+    evaluations: int = 0
+    champion_generation: int = 0
+    last_eval_length: float | None = None
+    next_eval_step: int = 0
+    finished: bool = False
+    recent_lengths: list[int] = field(default_factory=list)  # the last RECENT_EPISODES episodes
+    recent_rewards: list[list[float]] = field(default_factory=list)
+
+
+def run_job(config: JobConfig, out_dir: Path | str, job_id: str | None = None,
+            on_progress: Callable[[dict[str, Any]], None] | None = None) -> JobResult:
+    """Run the job in ``out_dir``, resuming from its newest valid checkpoint if it has one."""
+    out_dir = Path(out_dir)
+    job = Job(config, out_dir, job_id or out_dir.name)
+    with _stop_on_signals(job):
+        return job.run(on_progress)
+
+
+@contextlib.contextmanager
+def _stop_on_signals(job: "Job"):
+    """SIGTERM / SIGINT ask the job to checkpoint and stop (a second SIGINT stops at once)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield  # signals are only delivered to the main thread; the caller handles them
+        return
+
+    def handler(signum, frame):
+        if job.stop_requested is not None and signum == signal.SIGINT:
+            raise KeyboardInterrupt
+        job.stop_requested = signal.Signals(signum).name
+
+    previous = {s: signal.signal(s, handler) for s in (signal.SIGTERM, signal.SIGINT)}
+    try:
+        yield
+    finally:
+        for s, h in previous.items():
+            signal.signal(s, h)
+
+
+def package_versions() -> dict[str, str]:
+    versions = {"python": platform.python_version()}
+    for name in ("slimebot", "torch", "stable-baselines3", "numpy", "gymnasium", "mcap"):
+        try:
+            versions[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            versions[name] = "unknown"
+    return versions
+
+
+class Job:
+    """The state of one job and the steps of its loop (see the module docstring)."""
+
+    def __init__(self, config: JobConfig, out_dir: Path, job_id: str):
+        self.config = config
+        self.out_dir = out_dir
+        self.job_id = job_id
+        self.stop_requested: str | None = None
+        self.checkpoint_dir = out_dir / "checkpoints"
+        self.champions = ChampionStore(out_dir / "champions")
+        self.counters = Counters(next_eval_step=config.curriculum.eval_every)
+
+        torch.set_num_threads(config.torch_threads)
+        torch.manual_seed(config.seed)
+        np.random.seed(config.seed)  # SB3's minibatch shuffling draws from numpy's global generator
+        self.rng = np.random.default_rng(config.seed)  # the random opponent's buttons
+        env = config.env
+        self.game_config = GameConfig(mode=config.mode, training=env.training, reward=env.reward,
+                                      regions=env.resolved_region_axis, shaping=env.shaping)
+        curriculum = DepthCurriculum(init_depth=env.init_depth, eta=env.eta, incremental=env.incremental, stuck=env.stuck)
+        core = SlimeVolleyCore(env.n_games, self.game_config, curriculum, seed=config.seed * TRAIN_SEED_STRIDE)
+        self.games = GameStream.start(core)
+        self.learners: list[Learner] = make_learners(config, core.obs_dim)
+        self.opponent = Opponent(env.action_space, self.rng)
+        self.log: RunLog | None = None
+        self._started = time.monotonic()
+        self._start_step = 0
+
+    @property
+    def curriculum(self) -> DepthCurriculum:
+        return self.games.core.curriculum
+
+    # --- the loop -------------------------------------------------------------------
+    def run(self, on_progress=None) -> JobResult:
+        resumed_from = self._resume_or_start()
+        c, config = self.counters, self.config
+        if not c.finished:
+            self._start_step, self._started = c.steps_done, time.monotonic()
+            next_checkpoint = (c.steps_done // config.checkpoint_every + 1) * config.checkpoint_every
+            while True:
+                if c.steps_done >= c.next_eval_step:
+                    self._evaluate()
+                if c.steps_done >= config.total_steps:
+                    break
+                self._rollout_and_update()
+                if self.stop_requested or c.steps_done >= next_checkpoint:
+                    path = self._checkpoint()
+                    next_checkpoint = (c.steps_done // config.checkpoint_every + 1) * config.checkpoint_every
+                    if self.stop_requested:
+                        raise JobInterrupted(self.stop_requested, c.steps_done, path)
+                if on_progress is not None:
+                    on_progress(self.progress(next_checkpoint))
+            self._finish()
+            if on_progress is not None:
+                on_progress(self.progress(c.steps_done))
+        return JobResult(
+            out_dir=self.out_dir, job_id=self.job_id, steps_done=c.steps_done, depth=self.curriculum.depth,
+            champion_generation=c.champion_generation, last_eval_length=c.last_eval_length,
+            final_models={l.name: self.out_dir / "final" / f"{l.name}.zip" for l in self.learners},
+            resumed_from_step=resumed_from,
+        )
+
+    def progress(self, checkpoint_step: int) -> dict[str, Any]:
+        c = self.counters
+        elapsed = time.monotonic() - self._started
+        return {
+            "steps_done": c.steps_done, "steps_total": self.config.total_steps, "depth": self.curriculum.depth,
+            "last_eval_length": c.last_eval_length, "champion_generation": c.champion_generation,
+            "steps_per_s": (c.steps_done - self._start_step) / elapsed if elapsed > 0 else 0.0,
+            "checkpoint_step": checkpoint_step,
+        }
+
+    def _trainable(self) -> list[Learner]:
+        """Who is updated after this rollout: everyone, or (turn-based) the one whose turn it is."""
+        tb = self.config.turn_based
+        if not tb.enabled:
+            return self.learners
+        return [self.learners[(self.counters.rollouts // tb.swap_every) % len(self.learners)]]
+
+    def _rollout_and_update(self) -> None:
+        c, config = self.counters, self.config
+        t0 = time.perf_counter()
+        rollout = collect_rollout(self.games, self.learners, self.opponent, config.ppo.rollout_steps,
+                                  config.env.action_space, c.steps_done)
+        c.steps_done += rollout.steps
+        depth = self.curriculum.depth
+        for episode in rollout.episodes:
+            c.episodes += 1
+            self.log.write("/train/episode", {
+                "step": episode.step, "episode": c.episodes, "length": episode.length, "depth": depth,
+                "reward": episode.reward, "contacts": episode.contacts, "region_steps": episode.region_steps,
+            })
+            c.recent_lengths.append(episode.length)
+            c.recent_rewards.append(episode.reward)
+        del c.recent_lengths[:-RECENT_EPISODES], c.recent_rewards[:-RECENT_EPISODES]
+        collect_s = time.perf_counter() - t0
+        for learner in self._trainable():
+            t1 = time.perf_counter()
+            if c.recent_lengths:
+                learner.ppo.logger.record("rollout/ep_len_mean", float(np.mean(c.recent_lengths)))
+                k = self.learners.index(learner)
+                learner.ppo.logger.record("rollout/ep_rew_mean", float(np.mean([r[k] for r in c.recent_rewards])))
+            learner.ppo.logger.record("time/iterations", c.rollouts + 1)
+            values = learner.train(c.steps_done, config.total_steps)
+            train_s = time.perf_counter() - t1
+            wall = {k: values.pop(k) for k in WALL_KEYS if k in values}
+            wall.update(fps=rollout.steps / (collect_s + train_s), collect_s=collect_s, train_s=train_s)
+            self.log.write("/ppo/update", {"step": c.steps_done, "agent": learner.name, "values": values, "wall": wall})
+        c.rollouts += 1
+
+    def _evaluate(self) -> EvalResult:
+        """Evaluate against the champion; then the champion rule, then Algorithm 6.3's increment."""
+        c, config = self.counters, self.config
+        c.evaluations += 1
+        n = config.curriculum.eval_episodes
+        t0 = time.perf_counter()
+        opponent = Opponent(config.env.action_space, np.random.default_rng([config.seed, c.evaluations]),
+                            self.opponent.policies)
+        result = evaluate(self.learners, opponent, self.game_config, self.curriculum.depth, n,
+                          evaluation_seed(config.seed, c.evaluations, n), config.env.action_space)
+        c.last_eval_length = result.mean_length
+        c.next_eval_step = (c.steps_done // config.curriculum.eval_every + 1) * config.curriculum.eval_every
+        self.log.write("/eval", {**result.payload(c.steps_done), "champion_generation": c.champion_generation,
+                                 "wall": {"seconds": time.perf_counter() - t0}})
+        if result.mean_score > config.selfplay.champion_threshold:
+            c.champion_generation += 1
+            self.opponent.policies = [frozen_copy(l.policy) for l in self.learners]
+            self.champions.save(c.champion_generation, [(l.name, l.ppo) for l in self.learners])
+            self.log.write("/selfplay/champion", {"step": c.steps_done, "generation": c.champion_generation,
+                                                  "score": result.mean_score})
+        if result.mean_length >= config.curriculum.delta and self.curriculum.can_grow:
+            old = self.curriculum.depth
+            self.curriculum.increment()
+            self.log.write("/curriculum/increment", {"step": c.steps_done, "old_depth": old,
+                                                     "new_depth": self.curriculum.depth,
+                                                     "eval_mean_length": result.mean_length})
+        return result
+
+    def _finish(self) -> None:
+        for learner in self.learners:
+            learner.ppo.num_timesteps = self.counters.steps_done
+        write_models(self.out_dir / "final", [(l.name, l.ppo) for l in self.learners])
+        self.counters.finished = True
+        self._checkpoint()
+
+    # --- checkpoints ----------------------------------------------------------------
+    def _checkpoint(self) -> Path:
+        """Close the log segment, then save everything; the checkpoint covers the closed segments."""
+        closed = self.log.close_segment()
+        state = {
+            "format": CHECKPOINT_FORMAT,
+            "config": self.config.to_dict(),
+            "counters": asdict(self.counters),
+            "learners": [l.get_state() for l in self.learners],
+            "champions": None if self.opponent.policies is None else [p.state_dict() for p in self.opponent.policies],
+            "games": self.games.get_state(),
+            "rng": {"numpy_global": np.random.get_state(), "torch": torch.get_rng_state(),
+                    "opponent": self.rng.bit_generator.state},
+            "log_segments": closed,
+        }
+        return save_checkpoint(self.checkpoint_dir, self.counters.steps_done, state)
+
+    def _resume_or_start(self) -> int | None:
+        """Restore the newest valid checkpoint if any; open the log accordingly. Returns its step."""
+        loaded = load_latest(self.checkpoint_dir) if self.checkpoint_dir.is_dir() else None
+        if loaded is not None:
+            state, path = loaded
+            self._check_same_job(state["config"], path)
+        self.out_dir.mkdir(parents=True, exist_ok=True)
+        write_atomic(self.out_dir / "job.toml", tomli_w.dumps(self.config.to_dict()).encode())
+        payload = {"config": self.config.to_dict(), "versions": package_versions(), "wall": {"host": socket.gethostname()}}
+        if loaded is None:
+            self.log = RunLog.resume(self.out_dir / "log", self.job_id, payload, closed=0)
+            self.champions.discard_after(0)
+            return None
+        self._set_state(state)
+        self.log = RunLog.resume(self.out_dir / "log", self.job_id, payload, closed=state["log_segments"])
+        self.champions.discard_after(self.counters.champion_generation)
+        return self.counters.steps_done
+
+    def _check_same_job(self, saved: dict[str, Any], path: Path) -> None:
+        now = self.config.to_dict()
+        differ = sorted(k for k in set(saved) | set(now) if k not in RESUMABLE_CHANGES and saved.get(k) != now.get(k))
+        if differ:
+            raise ValueError(f"{self.out_dir} holds a checkpoint ({path.name}) of another job config "
+                             f"(differs in {', '.join(differ)}); use the same config or another --out folder")
+
+    def _set_state(self, state: dict[str, Any]) -> None:
+        if state.get("format") != CHECKPOINT_FORMAT:
+            raise ValueError(f"checkpoint format {state.get('format')!r} is not {CHECKPOINT_FORMAT}")
+        self.counters = Counters(**state["counters"])
+        for learner, saved in zip(self.learners, state["learners"]):
+            learner.set_state(saved)
+        if state["champions"] is not None:
+            policies = []
+            for learner, saved in zip(self.learners, state["champions"]):
+                policy = frozen_copy(learner.policy)
+                policy.load_state_dict(saved)
+                policies.append(policy)
+            self.opponent.policies = policies
+        self.games.set_state(state["games"])
+        np.random.set_state(state["rng"]["numpy_global"])
+        torch.set_rng_state(state["rng"]["torch"])
+        self.rng.bit_generator.state = state["rng"]["opponent"]
+

@@ -1,0 +1,192 @@
+"""The learning agents and their opponents: stable-baselines3 PPOs driven from the game core.
+
+A job has one learning agent (1v1: ``learner``) or two (2v2: ``teammate-1``,
+``teammate-2``). Each is a full stable-baselines3 PPO (policy, optimizer, rollout
+buffer, logger) whose buffer the job fills itself from the batched games
+(:mod:`agents.rollout`), then updates with ``PPO.train()``. The PPO never owns an env:
+several learners share the same games in lockstep, which SB3's ``collect_rollouts``
+cannot do, and resuming bit for bit needs the games' state in the job's hands.
+
+The opposing seats are played by an :class:`Opponent`: random buttons before the first
+champion, then the champion's frozen policies, each one forward pass over all games.
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass, field
+from typing import Any, Sequence
+
+import numpy as np
+import torch
+from gymnasium import spaces
+from stable_baselines3 import PPO
+from stable_baselines3.common.logger import KVWriter, Logger
+from stable_baselines3.common.policies import ActorCriticPolicy
+
+from agents.config import JobConfig
+from envs.actions import N_BUTTONS, N_DISCRETE, random_buttons, to_buttons
+from results.records import AGENT_NAMES
+
+# SB3 logger keys that depend on the wall clock: logged under the payload's "wall" key.
+WALL_KEYS = ("time/fps", "time/time_elapsed")
+
+
+class _CaptureFormat(KVWriter):
+    """An SB3 logger output that keeps the last dumped values (for ``/ppo/update``)."""
+
+    def __init__(self) -> None:
+        self.values: dict[str, Any] = {}
+
+    def write(self, key_values: dict[str, Any], key_excluded: dict[str, Any], step: int = 0) -> None:
+        self.values = {k: _plain(v) for k, v in key_values.items()}
+
+
+def _plain(v: Any) -> Any:
+    """A JSON-able Python value from the numpy/torch scalars SB3 records."""
+    if isinstance(v, (np.generic, np.ndarray)):
+        return v.item() if np.ndim(v) == 0 else np.asarray(v).tolist()
+    if isinstance(v, torch.Tensor):
+        return v.item() if v.ndim == 0 else v.tolist()
+    return v
+
+
+def observation_space(obs_dim: int) -> spaces.Box:
+    return spaces.Box(-np.inf, np.inf, shape=(obs_dim,), dtype=np.float32)
+
+
+def action_space(name: str) -> spaces.Space:
+    return spaces.Discrete(N_DISCRETE) if name == "discrete" else spaces.MultiBinary(N_BUTTONS)
+
+
+def _policy_kwargs(raw: dict[str, Any]) -> dict[str, Any]:
+    """The TOML policy_kwargs as SB3 wants them (activation names to torch classes)."""
+    kwargs = dict(raw)
+    names = {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU, "elu": torch.nn.ELU, "leaky_relu": torch.nn.LeakyReLU,
+             "gelu": torch.nn.GELU, "silu": torch.nn.SiLU}
+    if "activation_fn" in kwargs:
+        kwargs["activation_fn"] = names[kwargs["activation_fn"]]
+    return kwargs
+
+
+@dataclass
+class Learner:
+    """One learning agent: its name, the seat it plays, its PPO and that PPO's logger capture."""
+
+    name: str
+    seat: int
+    ppo: PPO
+    capture: _CaptureFormat = field(repr=False)
+
+    @property
+    def policy(self) -> ActorCriticPolicy:
+        return self.ppo.policy
+
+    def act(self, obs: np.ndarray) -> tuple[np.ndarray, torch.Tensor, torch.Tensor]:
+        """Sample actions for all games: (actions as stored in the buffer, values, log-probs)."""
+        with torch.no_grad():
+            actions, values, log_probs = self.ppo.policy(torch.as_tensor(obs))
+        return actions.numpy(), values, log_probs
+
+    def value(self, obs: np.ndarray) -> torch.Tensor:
+        with torch.no_grad():
+            return self.ppo.policy.predict_values(torch.as_tensor(obs)).flatten()
+
+    def train(self, steps_done: int, total_steps: int) -> dict[str, Any]:
+        """One PPO update on the filled buffer; returns the SB3 logger's values."""
+        self.ppo.num_timesteps = steps_done
+        self.ppo._current_progress_remaining = max(0.0, 1.0 - steps_done / total_steps)
+        self.ppo.train()
+        self.ppo.logger.record("time/total_timesteps", steps_done)
+        self.ppo.logger.dump(step=steps_done)
+        return dict(self.capture.values)
+
+    def get_state(self) -> dict[str, Any]:
+        """What a checkpoint needs of this learner (the rollout buffer is refilled each rollout)."""
+        logger = self.ppo.logger
+        return {
+            "policy": self.ppo.policy.state_dict(),
+            "optimizer": self.ppo.policy.optimizer.state_dict(),
+            "n_updates": self.ppo._n_updates,
+            "num_timesteps": self.ppo.num_timesteps,
+            "logger": {"name_to_value": dict(logger.name_to_value), "name_to_count": dict(logger.name_to_count),
+                       "name_to_excluded": dict(logger.name_to_excluded)},
+        }
+
+    def set_state(self, state: dict[str, Any]) -> None:
+        self.ppo.policy.load_state_dict(state["policy"])
+        self.ppo.policy.optimizer.load_state_dict(state["optimizer"])
+        self.ppo._n_updates = int(state["n_updates"])
+        self.ppo.num_timesteps = int(state["num_timesteps"])
+        logger = self.ppo.logger
+        for name in ("name_to_value", "name_to_count", "name_to_excluded"):
+            getattr(logger, name).clear()
+            getattr(logger, name).update(state["logger"][name])
+
+
+def make_learners(config: JobConfig, obs_dim: int) -> list[Learner]:
+    """The job's learning agents, seated 0 (and 1 in 2v2) on the right side.
+
+    Call with the global torch and numpy generators seeded: each PPO's initial weights
+    come from them, so the two teammates start different.
+    """
+    learners = []
+    for seat, name in enumerate(AGENT_NAMES[config.mode]):
+        ppo = PPO(
+            "MlpPolicy", None, policy_kwargs=_policy_kwargs(config.ppo.kwargs.get("policy_kwargs", {})),
+            device="cpu", seed=None, _init_setup_model=False,
+            **{k: v for k, v in config.ppo.kwargs.items() if k != "policy_kwargs"},
+        )
+        # What PPO would take from an env; then the model is built as PPO.load builds it.
+        ppo.observation_space = observation_space(obs_dim)
+        ppo.action_space = action_space(config.env.action_space)
+        ppo.n_envs = config.env.n_games
+        ppo._setup_model()
+        capture = _CaptureFormat()
+        ppo.set_logger(Logger(folder=None, output_formats=[capture]))
+        learners.append(Learner(name=name, seat=seat, ppo=ppo, capture=capture))
+    return learners
+
+
+def frozen_copy(policy: ActorCriticPolicy) -> ActorCriticPolicy:
+    """An inference-only copy of a policy (a champion): no gradients, no optimizer."""
+    frozen = copy.deepcopy(policy)
+    frozen.optimizer = None
+    frozen.set_training_mode(False)
+    for p in frozen.parameters():
+        p.requires_grad_(False)
+    return frozen
+
+
+class Opponent:
+    """Plays the opposing seats of every game: random buttons, or the champion's policies.
+
+    ``policies`` is None before the first champion; otherwise one frozen policy per
+    opposing seat, in seat order (the copy of teammate-k plays the opposing team's k-th
+    seat). Each policy costs one forward pass over all games per step.
+    """
+
+    def __init__(self, action_space_name: str, rng: np.random.Generator, policies: Sequence[ActorCriticPolicy] | None = None):
+        self.action_space_name = action_space_name
+        self.rng = rng
+        self.policies = list(policies) if policies is not None else None
+
+    @property
+    def is_random(self) -> bool:
+        return self.policies is None
+
+    def buttons(self, obs: np.ndarray) -> np.ndarray:
+        """Buttons [N, seats, 5] from the opposing seats' observations [N, seats, obs_dim]."""
+        if self.policies is None:
+            return random_buttons(self.rng, obs.shape[:2])
+        out = np.empty((*obs.shape[:2], N_BUTTONS), dtype=np.int8)
+        with torch.no_grad():
+            for k, policy in enumerate(self.policies):
+                actions = policy.get_distribution(torch.as_tensor(obs[:, k])).get_actions()
+                out[:, k] = to_buttons(actions.numpy().astype(np.int64), self.action_space_name)
+        return out
+
+
+def learner_buttons(actions: np.ndarray, action_space_name: str) -> np.ndarray:
+    """Buttons [N, 5] from one learner's sampled actions (as the policy returns them)."""
+    return to_buttons(np.asarray(actions).astype(np.int64), action_space_name)

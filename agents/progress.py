@@ -1,0 +1,58 @@
+"""The one-line progress display of a running job (``slimebot train``).
+
+:class:`ProgressLine` takes the dicts that :func:`agents.job.run_job` passes to its
+``on_progress`` callback. On a terminal it rewrites one line in place; into a file or a
+pipe it writes a line at most every ``every_s`` seconds, so logs stay short.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from typing import Any, TextIO
+
+
+def format_progress(info: dict[str, Any]) -> str:
+    done, total = int(info["steps_done"]), int(info["steps_total"])
+    rate = float(info.get("steps_per_s") or 0.0)
+    eta = _duration((total - done) / rate) if rate > 0 and done < total else "-"
+    length = info.get("last_eval_length")
+    return (
+        f"steps {done:,}/{total:,} ({100.0 * done / total:.1f}%) | depth {float(info['depth']):g}"
+        f" | champion gen {int(info['champion_generation'])}"
+        f" | eval length {'-' if length is None else f'{float(length):.0f}'}"
+        f" | {rate:,.0f} steps/s | ETA {eta}"
+    )
+
+
+def _duration(seconds: float) -> str:
+    seconds = int(round(seconds))
+    hours, rest = divmod(seconds, 3600)
+    return f"{hours}:{rest // 60:02d}:{rest % 60:02d}"
+
+
+class ProgressLine:
+    def __init__(self, stream: TextIO | None = None, every_s: float = 30.0):
+        self.stream = stream or sys.stderr
+        self.tty = self.stream.isatty()
+        self.every_s = every_s
+        self._last = float("-inf")
+        self._width = 0
+        self._last_line = ""
+
+    def __call__(self, info: dict[str, Any]) -> None:
+        line = format_progress(info)
+        if self.tty:
+            self.stream.write("\r" + line.ljust(self._width))
+            self._width = len(line)
+            self.stream.flush()
+        elif line != self._last_line and (time.monotonic() - self._last >= self.every_s
+                                           or info["steps_done"] >= info["steps_total"]):
+            self._last, self._last_line = time.monotonic(), line
+            self.stream.write(line + "\n")
+            self.stream.flush()
+
+    def close(self) -> None:
+        if self.tty and self._width:
+            self.stream.write("\n")
+            self.stream.flush()

@@ -1,0 +1,121 @@
+"""Rollout collection: every learner's PPO buffer filled from the same batched games, in lockstep.
+
+One step of the games serves every seat at once: each learner samples actions for its
+own seat in all N games (one forward pass), the opponent plays the other seats, the
+core steps, and each learner's buffer receives its own seat's observation, action,
+reward and episode start. After ``n_steps`` steps each buffer holds ``n_steps x N``
+samples and its returns are computed; the job then calls ``PPO.train()`` on each.
+
+The loop does what stable-baselines3's ``OnPolicyAlgorithm.collect_rollouts`` does for
+one agent, including the bootstrap of episodes cut by the time limit (their final
+reward gains gamma times the value of the final observation).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Sequence
+
+import numpy as np
+
+from agents.learners import Learner, Opponent, learner_buttons
+from envs.core import EpisodeStats, SlimeVolleyCore
+
+
+@dataclass
+class GameStream:
+    """The training games and what the next step needs: the current observation and starts."""
+
+    core: SlimeVolleyCore
+    obs: np.ndarray  # [N, P, obs_dim], float32
+    episode_starts: np.ndarray  # [N] float32: 1 where the current observation begins an episode
+
+    @classmethod
+    def start(cls, core: SlimeVolleyCore) -> "GameStream":
+        obs = core.reset().astype(np.float32)
+        return cls(core, obs, np.ones(core.n_games, dtype=np.float32))
+
+    def get_state(self) -> dict:
+        return {"core": self.core.get_state(), "obs": self.obs.copy(), "episode_starts": self.episode_starts.copy()}
+
+    def set_state(self, state: dict) -> None:
+        self.core.set_state(state["core"])
+        self.obs = np.asarray(state["obs"], dtype=np.float32).copy()
+        self.episode_starts = np.asarray(state["episode_starts"], dtype=np.float32).copy()
+
+
+@dataclass
+class FinishedEpisode:
+    """One training episode that ended during the rollout, at global step ``step``."""
+
+    step: int
+    length: int
+    reward: list[float]  # per learner
+    contacts: list[float]
+    region_steps: list[float]
+
+
+@dataclass
+class RolloutResult:
+    episodes: list[FinishedEpisode] = field(default_factory=list)
+    steps: int = 0  # game steps summed over the games
+
+
+def collect_rollout(games: GameStream, learners: Sequence[Learner], opponent: Opponent, n_steps: int,
+                    action_space_name: str, steps_before: int) -> RolloutResult:
+    """Fill each learner's rollout buffer with ``n_steps`` steps of all games."""
+    core = games.core
+    n = core.n_games
+    learner_seats = [learner.seat for learner in learners]
+    opponent_seats = [s for s in range(core.n_players) if s not in learner_seats]
+    max_steps = core.config.max_steps
+    buttons = np.empty((n, core.n_players, 5), dtype=np.int8)
+    result = RolloutResult()
+    for learner in learners:
+        learner.ppo.policy.set_training_mode(False)
+        learner.ppo.rollout_buffer.reset()
+
+    for t in range(n_steps):
+        obs = games.obs
+        sampled = []
+        for learner in learners:
+            actions, values, log_probs = learner.act(obs[:, learner.seat])
+            buttons[:, learner.seat] = learner_buttons(actions, action_space_name)
+            sampled.append((actions, values, log_probs))
+        buttons[:, opponent_seats] = opponent.buttons(obs[:, opponent_seats])
+
+        next_obs, reward, done, ended = core.step(buttons)
+        reward = reward.astype(np.float32)
+        if len(ended):
+            truncated = ended.index[ended.length >= max_steps]
+            if len(truncated):
+                cut = ended.length >= max_steps
+                for learner in learners:
+                    bootstrap = learner.value(ended.final_obs[cut, learner.seat]).numpy()
+                    reward[truncated, learner.seat] += learner.ppo.gamma * bootstrap
+            result.episodes += _finished(ended, learner_seats, steps_before + (t + 1) * n)
+
+        for learner, (actions, values, log_probs) in zip(learners, sampled):
+            learner.ppo.rollout_buffer.add(obs[:, learner.seat], actions, reward[:, learner.seat],
+                                           games.episode_starts, values, log_probs)
+        games.obs = next_obs
+        games.episode_starts = done.astype(np.float32)
+
+    for learner in learners:
+        last_values = learner.value(games.obs[:, learner.seat])
+        learner.ppo.rollout_buffer.compute_returns_and_advantage(last_values=last_values, dones=games.episode_starts)
+    result.steps = n_steps * n
+    return result
+
+
+def _finished(ended: EpisodeStats, seats: list[int], step: int) -> list[FinishedEpisode]:
+    return [
+        FinishedEpisode(
+            step=step,
+            length=int(ended.length[k]),
+            reward=[float(ended.reward[k, s]) for s in seats],
+            contacts=[float(ended.contacts[k, s]) for s in seats],
+            region_steps=[float(ended.region_steps[k, s]) for s in seats],
+        )
+        for k in range(len(ended))
+    ]
