@@ -1,0 +1,116 @@
+"""The local backend: worker processes on this machine (multiprocessing, spawn).
+
+The launcher keeps up to ``workers`` worker processes alive while there are jobs to
+claim; each worker claims jobs from the queue until none is left (see
+:mod:`orchestrator.worker`). The launcher only supervises: a worker that dies (SIGKILL,
+out of memory) is seen at once, its lease is ended and its job, if attempts remain, goes
+back to ``pending`` and continues from its checkpoint in a new worker.
+
+Ctrl-C (or SIGTERM) once: every worker is told to stop (SIGTERM); each checkpoints its job
+and releases it, and the launcher returns when they are gone. Twice: the workers are
+killed; their jobs continue from the previous checkpoint on the next run.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import signal
+import time
+import uuid
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+from orchestrator.queue import JobQueue, new_owner_id
+from orchestrator.worker import DEFAULT_JOB_FUNCTION, worker_loop
+
+TICK_S = 0.5
+
+
+def describe_exit(exitcode: int | None) -> str:
+    if exitcode is None:
+        return "still running"
+    if exitcode < 0:
+        try:
+            return f"killed by {signal.Signals(-exitcode).name}"
+        except ValueError:
+            return f"killed by signal {-exitcode}"
+    return f"exit code {exitcode}"
+
+
+@dataclass
+class LocalBackend:
+    """Runs a sweep's queue on ``workers`` local processes."""
+
+    workers: int
+    lease_s: float = 60.0
+    max_attempts: int = 3
+    job_function: str = DEFAULT_JOB_FUNCTION
+    _processes: dict[str, multiprocessing.Process] = field(default_factory=dict, init=False)
+    _killed_by_us: bool = field(default=False, init=False)  # after a second Ctrl-C
+
+    def run(self, db_path: Path, sweep_dir: Path, on_tick: Callable[[JobQueue], None] | None = None) -> bool:
+        """Run until every job is finished (or other launchers hold the rest and finish
+        them). Returns ``True`` if it was interrupted (Ctrl-C / SIGTERM)."""
+        context = multiprocessing.get_context("spawn")
+        queue = JobQueue(db_path)
+        stop_requests = 0
+        previous_sigterm = signal.signal(signal.SIGTERM, signal.default_int_handler)
+        try:
+            while True:
+                try:
+                    self._reap(queue)
+                    if stop_requests:
+                        if not self._processes:
+                            return True
+                    else:
+                        if not self._processes and queue.unfinished() == 0:
+                            return False
+                        self._start_workers(queue, context, db_path, sweep_dir)
+                    if on_tick is not None:
+                        on_tick(queue)
+                    time.sleep(TICK_S)
+                except KeyboardInterrupt:
+                    stop_requests += 1
+                    self._signal_workers(signal.SIGTERM if stop_requests == 1 else signal.SIGKILL)
+        finally:
+            signal.signal(signal.SIGTERM, previous_sigterm)
+            for process in self._processes.values():  # only on an unexpected error
+                process.kill()
+                process.join()
+            self._reap(queue)
+            queue.close()
+
+    def _start_workers(self, queue: JobQueue, context, db_path: Path, sweep_dir: Path) -> None:
+        busy = len(queue.running_owners() & set(self._processes))
+        idle = len(self._processes) - busy  # started, not yet holding a job
+        wanted = min(self.workers - len(self._processes), queue.claimable() - idle)
+        for _ in range(max(wanted, 0)):
+            token = uuid.uuid4().hex[:6]
+            process = context.Process(
+                target=worker_loop,
+                args=(str(db_path), str(sweep_dir), token, self.lease_s, self.max_attempts, self.job_function),
+            )
+            process.start()
+            # The same id the worker makes for itself: it names the worker's pid.
+            self._processes[new_owner_id("worker", pid=process.pid, token=token)] = process
+
+    def _reap(self, queue: JobQueue) -> None:
+        """Forget finished workers; end the leases of those that died."""
+        for owner, process in list(self._processes.items()):
+            if process.is_alive():
+                continue
+            process.join()
+            del self._processes[owner]
+            if process.exitcode != 0:
+                error = f"worker process {process.pid} died ({describe_exit(process.exitcode)}) while running this job"
+                if process.exitcode == -signal.SIGKILL and self._killed_by_us:
+                    queue.release_owner(owner, error, self.max_attempts, count_attempt=False)
+                else:
+                    queue.release_owner(owner, error, self.max_attempts)
+
+    def _signal_workers(self, signum: int) -> None:
+        self._killed_by_us = signum == signal.SIGKILL
+        for process in self._processes.values():
+            if process.is_alive():
+                process.kill() if signum == signal.SIGKILL else process.terminate()

@@ -1,0 +1,276 @@
+"""Sweep files: a base job config, grid axes and explicit jobs, expanded to jobs with ids.
+
+A sweep file (TOML)::
+
+    [sweep]
+    name = "thesis-incremental"          # the folder under --results (default: the file's stem)
+    description = "Section 8.1.2"
+
+    [base]                               # a job config (agents.config.JobConfig keys)
+    mode = "1v1"
+    total_steps = 20_000_000
+
+    [grid]                               # axes: a job key (dotted) -> its values
+    "curriculum.delta" = [500, 800, 1500, 2500]
+    "env.eta" = [1, 4, 12]
+    seed = [0, 1, 2]
+
+    [[jobs]]                             # optional explicit jobs: overrides of [base]
+    name = "long-run"
+    total_steps = 40_000_000
+
+The jobs are every point of the grid (the product of the axes, applied over the base) and
+then each explicit job (applied over the base, not crossed with the grid). With neither,
+the base is the one job. Every job is validated by the job config's own validation
+(``JobConfig.from_dict``); this module adds only the sweep-level checks.
+
+Job ids (``shared/spec/logging.md``) are readable and stable: the grid values, then a hash
+of the job's config, e.g. ``delta1500-eta4-seed3-1f0c9a2e``. The same grid point always
+maps to the same id (and folder); any change of its config gives a new id.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import hashlib
+import itertools
+import json
+import re
+import sys
+import typing
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+SWEEP_TABLES = {"sweep", "base", "grid", "jobs"}
+SWEEP_KEYS = {"name", "description"}
+_NAME_PATTERN = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]*$")
+
+
+@dataclass(frozen=True)
+class Job:
+    """One expanded job: its id and its resolved config (a ``JobConfig.to_dict()``)."""
+
+    id: str
+    config: dict[str, Any]
+
+
+@dataclass(frozen=True)
+class Sweep:
+    """A validated sweep file."""
+
+    name: str
+    description: str
+    source: Path
+    jobs: tuple[Job, ...]
+
+    @property
+    def job_ids(self) -> list[str]:
+        return [job.id for job in self.jobs]
+
+
+def load_sweep(path: Path | str) -> Sweep:
+    """Read, expand and validate a sweep file. Raises ``ValueError`` naming the file and
+    the key, ``FileNotFoundError`` if there is no such file."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"sweep file {path} does not exist")
+    try:
+        data = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as err:
+        raise ValueError(f"{path}: not valid TOML: {err}") from err
+    return parse_sweep(data, source=path)
+
+
+def parse_sweep(data: dict[str, Any], source: Path | str) -> Sweep:
+    """Expand and validate a sweep already read from TOML (``source`` names it in errors)."""
+    source = Path(source)
+    unknown = sorted(set(data) - SWEEP_TABLES)
+    if unknown:
+        raise ValueError(f"{source}: unknown key(s) {unknown}; a sweep file has {sorted(SWEEP_TABLES)}")
+    header = _table(data, "sweep", source)
+    unknown = sorted(set(header) - SWEEP_KEYS)
+    if unknown:
+        raise ValueError(f"{source}: unknown key(s) {unknown} in [sweep]; allowed: {sorted(SWEEP_KEYS)}")
+    name = header.get("name", source.stem)
+    if not isinstance(name, str) or not _NAME_PATTERN.match(name):
+        raise ValueError(
+            f"{source}: [sweep] name = {name!r} must be a folder name (letters, digits, '.', '_', '-')"
+        )
+    description = header.get("description", "")
+    if not isinstance(description, str):
+        raise ValueError(f"{source}: [sweep] description must be a string, not {type(description).__name__}")
+
+    base = _table(data, "base", source)
+    axes = _grid_axes(_table(data, "grid", source), source)
+    explicit = data.get("jobs", [])
+    if not isinstance(explicit, list) or not all(isinstance(j, dict) for j in explicit):
+        raise ValueError(f"{source}: 'jobs' must be an array of tables ([[jobs]])")
+
+    raw_jobs: list[tuple[str, dict[str, Any]]] = []  # (readable id prefix, job dict)
+    if axes:
+        keys = list(axes)
+        for values in itertools.product(*(axes[k] for k in keys)):
+            job = copy.deepcopy(base)
+            for key, value in zip(keys, values):
+                set_dotted(job, key, value)
+            raw_jobs.append(("-".join(_id_part(k, v) for k, v in zip(keys, values)), job))
+    for index, overrides in enumerate(explicit):
+        job = deep_merge(base, overrides)
+        label = overrides.get("name", f"job{index}")
+        raw_jobs.append((_slug(str(label)), job))
+    if not raw_jobs:
+        raw_jobs.append((_slug(str(base.get("name", name))), copy.deepcopy(base)))
+
+    jobs = []
+    seen: dict[str, int] = {}
+    for number, (prefix, raw) in enumerate(raw_jobs):
+        job_id = f"{prefix}-{config_hash(raw)}"
+        if job_id in seen:
+            raise ValueError(f"{source}: jobs {seen[job_id]} and {number} have the same config (id {job_id})")
+        seen[job_id] = number
+        raw["name"] = job_id
+        jobs.append(Job(job_id, validate_job(raw, source=f"{source}, job {job_id}")))
+    return Sweep(name=name, description=description, source=source, jobs=tuple(jobs))
+
+
+def validate_job(raw: dict[str, Any], source: str) -> dict[str, Any]:
+    """The job config's own validation (the one place): returns the resolved config."""
+    from agents.config import JobConfig
+
+    return JobConfig.from_dict(raw, source=source).to_dict()
+
+
+def config_hash(raw: dict[str, Any]) -> str:
+    """8 hex digits of the job's config as written in the sweep (its name left out)."""
+    content = {k: v for k, v in raw.items() if k != "name"}
+    return hashlib.sha1(json.dumps(content, sort_keys=True, separators=(",", ":")).encode()).hexdigest()[:8]
+
+
+def _table(data: dict[str, Any], key: str, source: Path) -> dict[str, Any]:
+    value = data.get(key, {})
+    if not isinstance(value, dict):
+        raise ValueError(f"{source}: '{key}' must be a table ([{key}]), not {type(value).__name__}")
+    return value
+
+
+def _grid_axes(grid: dict[str, Any], source: Path) -> dict[str, list]:
+    """The grid's axes as dotted key -> values; ``delta = [..]`` under ``[grid.curriculum]``
+    and ``"curriculum.delta" = [..]`` are the same axis."""
+    axes: dict[str, list] = {}
+    for key, value in _flatten(grid):
+        if not isinstance(value, list):
+            raise ValueError(f"{source}: [grid] {key} must be a list of values, not {value!r}")
+        if not value:
+            raise ValueError(f"{source}: [grid] {key} is empty; give it at least one value")
+        if len({json.dumps(v, sort_keys=True) for v in value}) != len(value):
+            raise ValueError(f"{source}: [grid] {key} repeats a value: {value}")
+        if not is_job_key(key):
+            raise ValueError(
+                f"{source}: [grid] {key} is not a job config key; allowed: {', '.join(known_job_keys())} "
+                "(and any key under a free-form table such as ppo)"
+            )
+        axes[key] = value
+    return axes
+
+
+def _flatten(table: dict[str, Any], prefix: str = ""):
+    for key, value in table.items():
+        dotted = f"{prefix}{key}"
+        if isinstance(value, dict):
+            yield from _flatten(value, dotted + ".")
+        else:
+            yield dotted, value
+
+
+def set_dotted(target: dict[str, Any], dotted: str, value: Any) -> None:
+    """``set_dotted(d, "curriculum.delta", 500)``: ``d["curriculum"]["delta"] = 500``."""
+    *parents, last = dotted.split(".")
+    for part in parents:
+        target = target.setdefault(part, {})
+        if not isinstance(target, dict):
+            raise ValueError(f"cannot set {dotted}: {part} is not a table")
+    target[last] = copy.deepcopy(value)
+
+
+def deep_merge(base: dict[str, Any], overrides: dict[str, Any]) -> dict[str, Any]:
+    """A copy of ``base`` with ``overrides`` applied, tables merged key by key."""
+    merged = copy.deepcopy(base)
+    for key, value in overrides.items():
+        if isinstance(value, dict) and isinstance(merged.get(key), dict):
+            merged[key] = deep_merge(merged[key], value)
+        else:
+            merged[key] = copy.deepcopy(value)
+    return merged
+
+
+# ---- which keys a job config has (read from the JobConfig dataclass) ----------------------
+
+
+def _job_config_class():
+    from agents.config import JobConfig
+
+    return JobConfig
+
+
+def _key_tree(cls) -> dict[str, Any]:
+    """``{field: subtree}`` of a config dataclass; a nested dataclass gives its own tree,
+    a free-form dict field gives ``"*"``, anything else ``None``."""
+    hints = typing.get_type_hints(cls)
+    tree: dict[str, Any] = {}
+    for field in dataclasses.fields(cls):
+        kind = hints.get(field.name)
+        origin = typing.get_origin(kind)
+        if dataclasses.is_dataclass(kind):
+            tree[field.name] = _key_tree(kind)
+        elif kind is dict or origin is dict:
+            tree[field.name] = "*"
+        else:
+            tree[field.name] = None
+    return tree
+
+
+def is_job_key(dotted: str) -> bool:
+    """Whether ``dotted`` names a key of the job config (``"curriculum.delta"``, ``"seed"``)."""
+    node: Any = _key_tree(_job_config_class())
+    for part in dotted.split("."):
+        if node == "*":
+            return True
+        if not isinstance(node, dict) or part not in node:
+            return False
+        node = node[part]
+    return node is None or node == "*"
+
+
+def known_job_keys() -> list[str]:
+    """Every settable job key, dotted."""
+
+    def walk(node: dict[str, Any], prefix: str):
+        for key, sub in node.items():
+            if isinstance(sub, dict):
+                yield from walk(sub, f"{prefix}{key}.")
+            else:
+                yield f"{prefix}{key}" + (".*" if sub == "*" else "")
+
+    return list(walk(_key_tree(_job_config_class()), ""))
+
+
+def _id_part(key: str, value: Any) -> str:
+    """``("curriculum.delta", 1500)`` -> ``"delta1500"``."""
+    if isinstance(value, bool):
+        text = "true" if value else "false"
+    elif isinstance(value, float) and value.is_integer():
+        text = str(int(value))
+    else:
+        text = str(value)
+    return _slug(key.rsplit(".", 1)[-1] + text)
+
+
+def _slug(text: str) -> str:
+    return re.sub(r"[^A-Za-z0-9.]+", "_", text).strip("_.") or "job"
