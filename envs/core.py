@@ -156,6 +156,9 @@ class EpisodeStats:
     region_steps: np.ndarray  # [k, P] steps in the teammate's region (2v2; 0 in 1v1)
     depth: float
     final_obs: np.ndarray  # [k, P, obs_dim]
+    #: [k, 2] lives left at the end (right side, left side): a side at 0 ended the episode
+    #: (terminated); both above 0 means the time limit did (truncated)
+    lives: np.ndarray
 
     def __len__(self) -> int:
         return len(self.index)
@@ -164,7 +167,8 @@ class EpisodeStats:
     def empty(cls, n_players: int, obs_dim: int, depth: float) -> "EpisodeStats":
         p = n_players
         return cls(np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, p)), np.zeros((0, p)),
-                   np.zeros((0, p), np.int64), np.zeros((0, p), np.int64), depth, np.zeros((0, p, obs_dim), np.float32))
+                   np.zeros((0, p), np.int64), np.zeros((0, p), np.int64), depth, np.zeros((0, p, obs_dim), np.float32),
+                   np.zeros((0, 2), np.int64))
 
 
 # The state arrays of a core, by name: what get_state/set_state carry.
@@ -576,6 +580,7 @@ class SlimeVolleyCore:
             region_steps=self.ep_region[games].copy(),
             depth=self.depth,
             final_obs=obs[games],
+            lives=self.lives[games].copy(),
         )
         self._reset_games(games)
         obs[games] = self.observations(games)
