@@ -290,7 +290,8 @@ class SlimeVolleyCore:
         bodies, p = self._bodies, self.n_players
         bodies[:, :p, :3], bodies[:, :p, 3:] = self.pos, self.vel
         bodies[:, p, :3], bodies[:, p, 3:] = self.ball_pos, self.ball_vel
-        view = np.multiply(bodies[games][:, self._view_index], self._view_scale, dtype=np.float32)
+        seen = np.take(bodies if isinstance(games, slice) else bodies[games], self._view_index, axis=1)
+        view = np.multiply(seen, self._view_scale, dtype=np.float32)  # [n, P, bodies seen, 6]
         return view.reshape(view.shape[0], self.n_players, self.obs_dim)
 
     def _build_views(self) -> None:
@@ -440,7 +441,8 @@ class SlimeVolleyCore:
         dy = self.ball_pos[:, 1] - NET_HEIGHT
         games = np.flatnonzero(dx * dx + dy * dy < reach * reach)
         if games.size:
-            stub = np.stack([np.zeros(games.size), np.full(games.size, NET_HEIGHT), self.ball_pos[games, 2]], axis=1)
+            stub = np.zeros((games.size, 3))
+            stub[:, 1], stub[:, 2] = NET_HEIGHT, self.ball_pos[games, 2]
             self._bounce(games, stub, None, reach)
 
     def _bounce_off_walls(self, depth: float) -> np.ndarray:
@@ -478,14 +480,14 @@ class SlimeVolleyCore:
                 vz[hit] *= -FRICTION * depth / 24.0
                 z[hit] = sign * (z_wall - NUDGE * DT)
         landed = y <= BALL_RADIUS
-        return np.where(landed, np.where(x <= 0, -1, 1), 0)
+        return landed * np.where(x <= 0, -1, 1)
 
     def _rewards(self, landed: np.ndarray, bumped: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
         """Score the points, take lives; returns (training reward, unshaped reward) [N, P]."""
         right_point = (landed == -1).astype(np.float64) - (landed == 1)  # +1: right side won it
         self.lives[:, 1] -= landed == -1
         self.lives[:, 0] -= landed == 1
-        score = right_point[:, None] * self.dir[None, :]  # each seat from its side
+        score = np.multiply.outer(right_point, self.dir)  # each seat from its side
         self.points += landed != 0
         if self.n_players == 2:
             return score, score
