@@ -1,0 +1,134 @@
+"""``slimebot figures --results DIR [--sweep NAME] --out DIR``: every thesis figure and the
+table of eq. 6.4 that a sweep's logs support, as PNG and PDF, indexed by ``report.md``.
+
+With several sweeps under ``--results`` (and no ``--sweep``), each gets its own folder
+under ``--out`` and ``--out/report.md`` links their reports.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Protocol
+
+import pandas as pd
+
+from results.experiments import INCREMENTAL, TEAM_3D
+from results.figure_data import FigureData, Skipped
+from results.figures import LENGTH_SOURCES, FigureOptions, build_figures, experiment_runs
+from results.loaders import Sweep, find_sweeps, load_sweep
+from results.plotting import FORMATS, save
+from results.report import REPORT_NAME, MadeFigure, ReportSection, SweepReport, TableResult, write_report
+from results.table import DEFAULT_THRESHOLD, heatmap_figure, job_times, summarize, table_markdown
+
+
+class SectionProvider(Protocol):
+    """An optional part of the report with its own flags (issue 7's replays plug in here)."""
+
+    def add_arguments(self, parser: argparse.ArgumentParser) -> None: ...
+
+    def sections(self, args: argparse.Namespace, sweep: Sweep, out_dir: Path) -> list[ReportSection]: ...
+
+
+# Providers of extra report sections: append a module or object with the two methods above.
+# Each adds its own (optional) flags and returns sections for a sweep; none runs unless
+# its flag is given, so the plain command stays free of torch and agents/.
+SECTION_PROVIDERS: list[SectionProvider] = []
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--results", required=True, type=Path, help="results folder (holding sweep folders, or one sweep folder)")
+    parser.add_argument("--sweep", help="the sweep's folder name under --results (default: every sweep found)")
+    parser.add_argument("--out", required=True, type=Path, help="folder for the figures, tables and report.md")
+    parser.add_argument("--length", choices=LENGTH_SOURCES, default="train",
+                        help="episode length drawn: rolling mean of training episodes (the thesis's curves), "
+                             "evaluation mean against the champion, or both (default: train)")
+    parser.add_argument("--window", type=int, default=100, help="training episodes in the rolling mean (default: 100)")
+    parser.add_argument("--threshold", type=float, default=DEFAULT_THRESHOLD,
+                        help="eq. 6.4 table: the mean evaluation length at full depth that counts as playing well "
+                             f"(default: {DEFAULT_THRESHOLD:g})")
+    parser.add_argument("--format", dest="formats", default=",".join(FORMATS),
+                        help=f"comma-separated image formats (default: {','.join(FORMATS)})")
+    parser.add_argument("--workers", type=int, default=None, help="processes decoding logs (default: the number of cores)")
+    for provider in SECTION_PROVIDERS:
+        provider.add_arguments(parser)
+
+
+def eq64_tables(sweep: Sweep, options: FigureOptions, threshold: float) -> list[tuple[TableResult | None, FigureData | Skipped, pd.DataFrame]]:
+    """For every incremental experiment (and facet): the table, its heatmap and the per-job times."""
+    out = []
+    for experiment in (INCREMENTAL, TEAM_3D):
+        for runs in experiment_runs(sweep, experiment, options):
+            tag = "" if experiment == INCREMENTAL else f"-{experiment}"
+            stem = f"table-eq6.4{tag}{runs.suffix}"
+            times = job_times(runs, threshold)
+            title = (f"Eq. 6.4: f(delta, eta), the training steps of the {experiment} jobs to reach full depth "
+                     f"(and then evaluation episodes of at least {threshold:g} steps){runs.facet}")
+            table = TableResult(stem, title, table_markdown(times, threshold), [], times["job_id"].tolist())
+            cells = times.groupby(["delta", "eta"]).ngroups
+            heat_stem = f"fig-eq6.4{tag}{runs.suffix}"
+            heat = (heatmap_figure(times, threshold, heat_stem, f"Eq. 6.4 as a heatmap: steps to full depth over (delta, eta){runs.facet}")
+                    if cells > 1 else Skipped(heat_stem, "", f"one (delta, eta) cell only; the table has it"))
+            out.append((table, heat, times))
+    return out
+
+
+def make_figures(sweep_dir: Path, out_dir: Path, options: FigureOptions = FigureOptions(),
+                 threshold: float = DEFAULT_THRESHOLD, formats: tuple[str, ...] = FORMATS,
+                 workers: int | None = None, args: argparse.Namespace | None = None, log=print) -> SweepReport:
+    """Load one sweep, write every figure and table it supports and its report.md."""
+    sweep = load_sweep(sweep_dir, workers=workers)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    for problem in sweep.problems:
+        log(f"warning: {problem}")
+    report = SweepReport(sweep, settings={"length": options.length, "rolling window": f"{options.window} episodes",
+                                          "eq. 6.4 threshold": f"{threshold:g}"})
+    items = build_figures(sweep, options)
+    for table, heat, times in eq64_tables(sweep, options, threshold):
+        csv = out_dir / f"{table.stem}.csv"
+        pd.concat([summarize(times, m).assign(measure=m) for m in ("full_depth", "long_play")]).to_csv(csv, index=False)
+        jobs_csv = out_dir / f"{table.stem}-jobs.csv"
+        times.to_csv(jobs_csv, index=False)
+        (out_dir / f"{table.stem}.md").write_text(f"# {table.title}\n\n{table.markdown}\n")
+        table.files = [out_dir / f"{table.stem}.md", csv, jobs_csv]
+        report.tables.append(table)
+        items.append(heat)
+        log(f"table  {table.stem}.md, .csv")
+    for item in sorted(items, key=lambda item: item.stem):   # the thesis's order: 8.x, B.x, then the rest
+        if isinstance(item, Skipped):
+            report.skipped.append(item)
+            continue
+        files = save(item, out_dir, formats)
+        report.figures.append(MadeFigure(item, files))
+        log(f"figure {item.stem}: " + ", ".join(p.name for p in files))
+    for provider in SECTION_PROVIDERS:
+        if args is not None:
+            report.extra_sections += provider.sections(args, sweep, out_dir)
+    path = write_report(report, out_dir)
+    log(f"report {path}: {len(report.figures)} figure(s), {len(report.tables)} table(s), "
+        f"{len(report.skipped)} skipped, {len(sweep.problems)} problem(s) in the logs")
+    return report
+
+
+def main(args: argparse.Namespace) -> int:
+    formats = tuple(f.strip().lower() for f in args.formats.split(",") if f.strip())
+    unknown = [f for f in formats if f not in ("png", "pdf", "svg")]
+    if unknown or not formats:
+        raise ValueError(f"--format {args.formats!r}: choose from png, pdf, svg")
+    if args.workers is not None and args.workers < 1:
+        raise ValueError(f"--workers must be at least 1, not {args.workers}")
+    options = FigureOptions(length=args.length, window=args.window)
+    sweeps = find_sweeps(args.results, args.sweep)
+    if len(sweeps) == 1:
+        make_figures(sweeps[0], args.out, options, args.threshold, formats, args.workers, args)
+        return 0
+    index = ["# Figures", "", f"Sweeps under `{args.results}`:", ""]
+    for sweep_dir in sweeps:
+        print(f"sweep {sweep_dir.name}", file=sys.stderr)
+        report = make_figures(sweep_dir, args.out / sweep_dir.name, options, args.threshold, formats, args.workers, args)
+        index.append(f"- [{sweep_dir.name}]({sweep_dir.name}/{REPORT_NAME}): {len(report.figures)} figure(s), "
+                     f"{len(report.tables)} table(s), {len(report.skipped)} skipped")
+    (args.out / REPORT_NAME).write_text("\n".join(index) + "\n")
+    print(f"index {args.out / REPORT_NAME}")
+    return 0

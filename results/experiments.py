@@ -1,0 +1,95 @@
+"""Which thesis experiment a job belongs to, and which config keys make a sweep's grid.
+
+Nothing here reads the orchestrator's queue: everything comes from the jobs' own configs
+(``job.toml``, the TOML layout of ``docs/design.md``), so figures can be made from any
+results folder, even one copied away from the machine that ran it.
+
+Experiments (``shared/spec/experiments.md``):
+
+- ``stationary``: 1v1, the depth never changes (``env.stuck = true``).
+- ``incremental``: 1v1, the depth grows by ``env.eta`` when the evaluation reaches
+  ``curriculum.delta`` (Algorithm 6.3).
+- ``team-2d``: 2v2 with a fixed depth.
+- ``team-3d``: 2v2 with the depth curriculum.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Iterable
+
+STATIONARY, INCREMENTAL, TEAM_2D, TEAM_3D = "stationary", "incremental", "team-2d", "team-3d"
+EXPERIMENTS = (STATIONARY, INCREMENTAL, TEAM_2D, TEAM_3D)
+
+DELTA, ETA, SEED, INIT_DEPTH, REWARD, MODE, STUCK = (
+    "curriculum.delta", "env.eta", "seed", "env.init_depth", "env.reward", "mode", "env.stuck")
+# always shown as grid columns, even where a sweep keeps them constant
+WELL_KNOWN_KEYS = (DELTA, ETA, SEED, INIT_DEPTH, REWARD, MODE, STUCK)
+# keys that name a job rather than describe it
+IDENTITY_KEYS = ("name",)
+
+MAX_DEPTH = 24.0   # the full game's depth (environment.md)
+
+
+def flatten_config(config: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+    """``{"env": {"eta": 4}}`` -> ``{"env.eta": 4}``; lists become tuples (comparable, hashable)."""
+    flat: dict[str, Any] = {}
+    for key, value in config.items():
+        name = prefix + str(key)
+        if isinstance(value, dict):
+            flat.update(flatten_config(value, name + "."))
+        elif isinstance(value, list):
+            flat[name] = tuple(value)
+        else:
+            flat[name] = value
+    return flat
+
+
+def is_stationary(config: dict[str, Any]) -> bool:
+    """Whether the depth stays fixed: ``env.stuck`` true, or ``env.incremental`` false."""
+    env = config.get("env", {})
+    return bool(env.get("stuck", False)) or env.get("incremental", True) is False
+
+
+def experiment_of(config: dict[str, Any]) -> str:
+    """The thesis experiment a job's config belongs to (one of ``EXPERIMENTS``)."""
+    team = str(config.get("mode", "1v1")) == "2v2"
+    if is_stationary(config):
+        return TEAM_2D if team else STATIONARY
+    return TEAM_3D if team else INCREMENTAL
+
+
+def full_depth(config: dict[str, Any]) -> float:
+    return float(config.get("env", {}).get("max_depth", MAX_DEPTH))
+
+
+def grid_keys(flat_configs: list[dict[str, Any]]) -> list[str]:
+    """The keys that vary across a sweep's jobs, plus the well-known ones present, in a stable order."""
+    present = set().union(*flat_configs) if flat_configs else set()
+    varying = {k for k in present
+               if k not in IDENTITY_KEYS and len({_hashable(c.get(k)) for c in flat_configs}) > 1}
+    known = [k for k in WELL_KNOWN_KEYS if k in present or k in varying]
+    return known + sorted(varying - set(known))
+
+
+def facet_keys(flat_configs: list[dict[str, Any]], series_keys: Iterable[str]) -> list[str]:
+    """Varying keys that a figure must split on: not its series keys, not the seed, and not
+    merely a function of those (a per-seed ``ppo.seed``, a ``name`` per job).
+
+    Jobs that differ in such a key are not repeats of each other, so they are drawn in
+    separate figures rather than averaged together.
+    """
+    series = [k for k in series_keys] + [SEED]
+    facets = []
+    for key in grid_keys(flat_configs):
+        if key in series or key in IDENTITY_KEYS:
+            continue
+        by_series: dict[tuple, set] = {}
+        for c in flat_configs:
+            by_series.setdefault(tuple(_hashable(c.get(k)) for k in series), set()).add(_hashable(c.get(key)))
+        if any(len(values) > 1 for values in by_series.values()):
+            facets.append(key)
+    return facets
+
+
+def _hashable(value: Any) -> Any:
+    return tuple(value) if isinstance(value, list) else value

@@ -1,0 +1,398 @@
+"""The thesis's figures (chapter 8, appendix B), each computed as data from a sweep's logs.
+
+:func:`build_figures` returns, for every figure of ``shared/spec/experiments.md``, either
+its :class:`~results.figure_data.FigureData` or a :class:`~results.figure_data.Skipped`
+with the reason the logs cannot support it. Jobs are grouped by thesis experiment (from
+their configs, :mod:`results.experiments`); grid values outside the thesis's (a demo
+sweep's delta of 300, say) get figures of the same form named ``fig-extra-...``.
+
+Curves are drawn as the thesis does: x = environment steps; y = the mean episode length,
+either the rolling mean of the last ``window`` training episodes (the thesis's curves) or
+the mean of each evaluation against the champion (``length = "eval"``, or ``"both"``);
+over several seeds, their mean with a band of one standard deviation.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from results.curves import DEFAULT_WINDOW, GRID_POINTS, Curve, episode_curve, eval_curve, seed_band, step_grid, thin, values_at
+from results.experiments import (DELTA, ETA, EXPERIMENTS, INCREMENTAL, INIT_DEPTH, REWARD, SEED, STATIONARY, TEAM_2D,
+                                 TEAM_3D, facet_keys, flatten_config, full_depth)
+from results.figure_data import FigureData, Markers, Panel, Series, Skipped, thesis_stem
+from results.loaders import EPISODE, EVAL, INCREMENT, Sweep
+from results.records import AGENT_NAMES
+
+LENGTH_SOURCES = ("train", "eval", "both")
+THESIS_DELTAS = (500, 800, 1500, 2500)           # Figs. 8.8/8.9, 8.10/8.11, 8.12/8.13, 8.14/8.15
+THESIS_ETAS = (1, 4, 12)                         # panels (a), (b), (c); B.1 to B.12
+THESIS_STATIONARY_DEPTHS = (0, 4, 6, 8)          # Fig. 8.6
+TEAM_FIGURES = {  # (experiment, reward) -> (first figure, second figure)
+    (TEAM_2D, "common"): ("8.16", "8.17"), (TEAM_2D, "shaped"): ("8.19", "8.20"),
+    (TEAM_3D, "common"): ("8.21", "8.22"), (TEAM_3D, "shaped"): ("8.24", "8.25"),
+}
+WHAT_EXPERIMENT = {
+    STATIONARY: "stationary 1v1 jobs (env.stuck = true)",
+    INCREMENTAL: "incremental 1v1 jobs (depth grows by env.eta)",
+    TEAM_2D: "2v2 jobs at a fixed depth",
+    TEAM_3D: "2v2 jobs with the depth curriculum",
+}
+TEAMMATE_COLORS = ("tab:blue", "tab:orange")     # the thesis's blue and orange agents
+
+
+@dataclass(frozen=True)
+class FigureOptions:
+    length: str = "train"               # train | eval | both
+    window: int = DEFAULT_WINDOW        # episodes in the rolling mean
+    grid_points: int = GRID_POINTS      # steps at which seeds are averaged
+
+    def __post_init__(self):
+        if self.length not in LENGTH_SOURCES:
+            raise ValueError(f"length source {self.length!r} unknown; choose one of {', '.join(LENGTH_SOURCES)}")
+        if self.window < 1:
+            raise ValueError(f"rolling window must be at least 1 episode, not {self.window}")
+
+
+class Runs:
+    """The jobs of one experiment (one facet of it), and the curves the figures draw of them."""
+
+    def __init__(self, sweep: Sweep, job_ids: list[str], options: FigureOptions, suffix: str = "", facet: str = ""):
+        self.sweep, self.job_ids, self.options = sweep, list(job_ids), options
+        self.suffix, self.facet = suffix, facet        # file-name suffix and caption text of the facet
+        self.flat = {j: flatten_config(sweep.configs[j]) for j in self.job_ids}
+        budgets = [int(sweep.configs[j].get("total_steps", 0)) for j in self.job_ids]
+        done = sweep.jobs.set_index("job_id")["steps_done"]
+        self.last_step = max([*budgets, *(int(done[j]) for j in self.job_ids)], default=1) or 1
+        self.grid = step_grid(self.last_step, options.grid_points)
+
+    def value(self, job_id: str, key: str):
+        return self.flat[job_id].get(key)
+
+    def values(self, key: str) -> list:
+        return sorted({self.value(j, key) for j in self.job_ids if self.value(j, key) is not None})
+
+    def where(self, **equal) -> list[str]:
+        """Jobs whose config has these values (keys given with ``__`` for dots: ``env__eta=4``)."""
+        wanted = {k.replace("__", "."): v for k, v in equal.items()}
+        return sorted((j for j in self.job_ids if all(_same(self.value(j, k), v) for k, v in wanted.items())),
+                      key=lambda j: (self.value(j, SEED) if self.value(j, SEED) is not None else 0, j))
+
+    # curves of one job
+    def length_curves(self, job_id: str) -> list[tuple[str, Curve]]:
+        """(source, curve) for each length source asked for: training rolling mean and/or evaluation mean."""
+        sources = ["train", "eval"] if self.options.length == "both" else [self.options.length]
+        curves = []
+        for source in sources:
+            if source == "train":
+                curves.append((source, episode_curve(self.sweep.job_topic(EPISODE, job_id), "length", self.options.window)))
+            else:
+                curves.append((source, eval_curve(self.sweep.job_topic(EVAL, job_id))))
+        return curves
+
+    def episode_field_curve(self, job_id: str, column: str) -> Curve:
+        return episode_curve(self.sweep.job_topic(EPISODE, job_id), column, self.options.window)
+
+    def increments(self, job_id: str) -> np.ndarray:
+        rows = self.sweep.job_topic(INCREMENT, job_id)
+        return rows["step"].to_numpy() if len(rows) else np.array([], dtype=np.int64)
+
+    def depth_summary(self, job_id: str) -> str:
+        """``"depth 24 at 7.3M steps (24 increments)"`` or ``"final depth 10 (10 increments)"``."""
+        rows = self.sweep.job_topic(INCREMENT, job_id)
+        full = full_depth(self.sweep.configs[job_id])
+        start = float(self.value(job_id, INIT_DEPTH) or 0.0)
+        if start >= full:
+            return f"depth {full:g} from the start"
+        if len(rows) and rows["new_depth"].max() >= full:
+            at = int(rows.loc[rows["new_depth"] >= full, "step"].iloc[0])
+            return f"depth {full:g} at {millions(at)} steps ({len(rows)} increments)"
+        depth = rows["new_depth"].max() if len(rows) else start
+        return f"final depth {depth:g} ({len(rows)} increments)"
+
+    def reached_full_at(self, job_id: str) -> float:
+        rows = self.sweep.job_topic(INCREMENT, job_id)
+        full = full_depth(self.sweep.configs[job_id])
+        if len(rows) and rows["new_depth"].max() >= full:
+            return float(rows.loc[rows["new_depth"] >= full, "step"].iloc[0])
+        return np.inf
+
+    def final_depth(self, job_id: str) -> float:
+        rows = self.sweep.job_topic(INCREMENT, job_id)
+        return float(rows["new_depth"].max()) if len(rows) else float(self.value(job_id, INIT_DEPTH) or 0.0)
+
+
+def _same(a, b) -> bool:
+    if isinstance(a, (int, float)) and isinstance(b, (int, float)) and not isinstance(a, bool):
+        return float(a) == float(b)
+    return a == b
+
+
+def millions(step: float) -> str:
+    return f"{step / 1e6:.3g}M" if step >= 1e5 else f"{step:,.0f}"
+
+
+def fmt(value) -> str:
+    return f"{value:g}" if isinstance(value, (int, float)) and not isinstance(value, bool) else str(value)
+
+
+# ----------------------------------------------------------------------------- series makers
+
+def length_label(options: FigureOptions) -> str:
+    if options.length == "train":
+        return f"episode length\n(rolling mean of {options.window} training episodes)"
+    if options.length == "eval":
+        return "mean evaluation episode length\n(episodes against the champion)"
+    return "mean episode length"
+
+
+SOURCE_NAMES = {"train": "training, rolling mean", "eval": "evaluation mean"}
+
+
+def length_series(runs: Runs, jobs: list[str], label: str, color: str | None = None, band: bool = True) -> list[Series]:
+    """The episode length of ``jobs``: one job's curve, or the mean (+- 1 std if ``band``) over seeds."""
+    per_source: dict[str, list[Curve]] = {}
+    for job in jobs:
+        for source, curve in runs.length_curves(job):
+            per_source.setdefault(source, []).append(curve)
+    out = []
+    for source, curves in per_source.items():
+        name = label if runs.options.length != "both" else f"{label} ({SOURCE_NAMES[source]})".strip()
+        out.append(_combine(curves, runs.grid, name, color, band, dashed=source == "eval" and runs.options.length == "both"))
+    return out
+
+
+def field_series(runs: Runs, jobs: list[str], column: str, label: str, color: str | None = None) -> Series:
+    """Rolling mean of an episode column (a teammate's reward, contacts, ...) over ``jobs``."""
+    curves = [runs.episode_field_curve(job, column) for job in jobs]
+    return _combine(curves, runs.grid, label, color, band=True)
+
+
+def _combine(curves: list[Curve], grid: np.ndarray, label: str, color, band: bool, dashed: bool = False) -> Series:
+    if len(curves) == 1:
+        curve = thin(curves[0])
+        return Series(label, curve.x, curve.y, None, color, dashed)
+    stats = seed_band(curves, grid)
+    keep = stats.n > 0
+    suffix = f" (mean of {len(curves)} seeds" + (", +-1 std)" if band else ")")
+    return Series(label + suffix, stats.x[keep], stats.mean[keep], stats.std[keep] if band else None, color, dashed)
+
+
+def increment_markers(runs: Runs, job: str) -> list[Markers]:
+    """A red diamond at each increment of ``job``, on its (first) length curve."""
+    steps = runs.increments(job)
+    if not len(steps):
+        return []
+    _, curve = runs.length_curves(job)[0]
+    return [Markers("depth increment", steps.astype(float), values_at(curve, steps))]
+
+
+def delta_line(delta) -> list[tuple[float, str]]:
+    return [(float(delta), f"delta = {fmt(delta)} (evaluation length that triggers an increment)")]
+
+
+# ----------------------------------------------------------------------------- experiments
+
+def stationary_figures(runs: Runs) -> list[FigureData | Skipped]:
+    out: list[FigureData | Skipped] = []
+    depths = runs.values(INIT_DEPTH)
+    have = ", ".join(fmt(d) for d in depths) or "none"
+    for number, depth, what in (("8.2", 24, "full depth 24 from scratch"), ("8.4", 0, "depth 0 (the 2D game in 3D coordinates)")):
+        jobs = runs.where(env__init_depth=depth)
+        stem = thesis_stem(number) + runs.suffix
+        if not jobs:
+            out.append(Skipped(stem, number, f"no stationary job with env.init_depth = {depth} (depths here: {have})"))
+            continue
+        panel = Panel(f"Stationary training at {what}", length_label(runs.options),
+                      series=length_series(runs, jobs, f"depth {depth}", "tab:blue"))
+        out.append(FigureData(stem, number, f"Fig. {number}: 1v1 self-play PPO, depth fixed at {depth}{runs.facet}",
+                              f"Episode length of {len(jobs)} stationary run(s) at depth {depth} over environment steps.",
+                              [panel], jobs))
+    shallow = [d for d in depths if d < 24]
+    stem = thesis_stem("8.6") + runs.suffix
+    if len(shallow) < 2:
+        out.append(Skipped(stem, "8.6", f"needs stationary jobs at two or more depths below 24 (thesis: 0, 4, 6, 8); here: {have}"))
+    else:
+        jobs = [j for d in shallow for j in runs.where(env__init_depth=d)]
+        series = [s for i, d in enumerate(shallow)
+                  for s in length_series(runs, runs.where(env__init_depth=d), f"depth {fmt(d)}", f"C{i}", band=False)]
+        missing = [d for d in THESIS_STATIONARY_DEPTHS if d not in shallow]
+        note = f" The thesis also shows depth(s) {', '.join(map(str, missing))}, not in this sweep." if missing else ""
+        out.append(FigureData(stem, "8.6", f"Fig. 8.6: stationary training at different fixed depths{runs.facet}",
+                              "Episode length per fixed depth: the wider the court, the slower the learning." + note,
+                              [Panel("One curve per fixed depth", length_label(runs.options), series=series)], jobs))
+    return out
+
+
+def incremental_figures(runs: Runs) -> list[FigureData | Skipped]:
+    out: list[FigureData | Skipped] = []
+    deltas, etas = runs.values(DELTA), runs.values(ETA)
+    out += _single_runs_figure(runs)
+    for delta in sorted(set(deltas) | set(THESIS_DELTAS)):
+        out += _delta_figures(runs, delta, etas)
+    return out
+
+
+def _single_runs_figure(runs: Runs) -> list[FigureData | Skipped]:
+    stem = thesis_stem("8.7") + runs.suffix
+    jobs = runs.where(curriculum__delta=500, env__eta=1)
+    if not jobs:
+        return [Skipped(stem, "8.7", "no incremental job with curriculum.delta = 500 and env.eta = 1")]
+    ranked = sorted(jobs, key=lambda j: (runs.reached_full_at(j), -runs.final_depth(j)))
+    chosen = [("(a) fastest seed", ranked[0])] + ([("(b) slowest seed", ranked[-1])] if len(ranked) > 1 else [])
+    panels = [Panel(f"{tag}: seed {fmt(runs.value(job, SEED))}, {runs.depth_summary(job)}", length_label(runs.options),
+                    series=length_series(runs, [job], "episode length", "tab:blue"),
+                    markers=increment_markers(runs, job), hlines=delta_line(500))
+              for tag, job in chosen]
+    return [FigureData(stem, "8.7", f"Fig. 8.7: incremental training of single runs, delta = 500, eta = 1{runs.facet}",
+                       f"The fastest and the slowest of {len(jobs)} seed(s) to reach full depth; a red diamond marks "
+                       "each depth increment.", panels, [job for _, job in chosen], columns=1)]
+
+
+def _delta_figures(runs: Runs, delta, etas: list) -> list[FigureData | Skipped]:
+    out: list[FigureData | Skipped] = []
+    thesis = delta in THESIS_DELTAS
+    if thesis:
+        panels_number = f"8.{8 + 2 * THESIS_DELTAS.index(delta)}"
+        compare_number = f"8.{9 + 2 * THESIS_DELTAS.index(delta)}"
+        panels_stem, compare_stem = thesis_stem(panels_number) + runs.suffix, thesis_stem(compare_number) + runs.suffix
+    else:
+        panels_number = compare_number = ""
+        panels_stem = f"fig-extra-delta{fmt(delta)}-etas{runs.suffix}"
+        compare_stem = f"fig-extra-delta{fmt(delta)}-compare{runs.suffix}"
+    by_eta = {eta: runs.where(curriculum__delta=delta, env__eta=eta) for eta in etas}
+    by_eta = {eta: jobs for eta, jobs in by_eta.items() if jobs}
+    if not by_eta:
+        reason = f"no incremental job with curriculum.delta = {fmt(delta)} (deltas here: {', '.join(map(fmt, runs.values(DELTA)))})"
+        out += [Skipped(panels_stem, panels_number, reason), Skipped(compare_stem, compare_number, reason)]
+        out += [Skipped(thesis_stem(f"B.{3 * THESIS_DELTAS.index(delta) + i + 1}") + runs.suffix,
+                         f"B.{3 * THESIS_DELTAS.index(delta) + i + 1}", reason) for i in range(len(THESIS_ETAS))]
+        return out
+    label = f"Fig. {panels_number}: " if thesis else f"In the form of Fig. 8.8: "
+    panels = [Panel(f"({chr(97 + i)}) eta = {fmt(eta)} ({len(jobs)} seed{'s' if len(jobs) > 1 else ''})",
+                    length_label(runs.options), series=length_series(runs, jobs, "episode length", "tab:blue"),
+                    hlines=delta_line(delta))
+              for i, (eta, jobs) in enumerate(by_eta.items())]
+    all_jobs = [j for jobs in by_eta.values() for j in jobs]
+    out.append(FigureData(panels_stem, panels_number,
+                          f"{label}incremental training, delta = {fmt(delta)}, one panel per eta{runs.facet}",
+                          f"Mean episode length over the seeds of each eta, with a band of one standard deviation.",
+                          panels, all_jobs, columns=min(3, len(panels))))
+    series = [s for i, (eta, jobs) in enumerate(by_eta.items())
+              for s in length_series(runs, jobs, f"eta = {fmt(eta)}", f"C{i}", band=False)]
+    label = f"Fig. {compare_number}: " if thesis else "In the form of Fig. 8.9: "
+    out.append(FigureData(compare_stem, compare_number, f"{label}the means of each eta compared, delta = {fmt(delta)}{runs.facet}",
+                          "The mean curves of the previous figure on one plot.",
+                          [Panel("Mean over seeds, one curve per incremental step eta", length_label(runs.options),
+                                 series=series, hlines=delta_line(delta))], all_jobs))
+    for eta in sorted(set(by_eta) | (set(THESIS_ETAS) if thesis else set())):
+        if thesis and eta in THESIS_ETAS:
+            number = f"B.{3 * THESIS_DELTAS.index(delta) + THESIS_ETAS.index(eta) + 1}"
+            stem = thesis_stem(number) + runs.suffix
+        else:
+            number, stem = "", f"fig-extra-delta{fmt(delta)}-eta{fmt(eta)}-seeds{runs.suffix}"
+        jobs = by_eta.get(eta, [])
+        if not jobs:
+            out.append(Skipped(stem, number, f"no incremental job with curriculum.delta = {fmt(delta)} and env.eta = {fmt(eta)}"))
+            continue
+        panels = [Panel(f"seed {fmt(runs.value(j, SEED))}: {runs.depth_summary(j)}", length_label(runs.options),
+                        series=length_series(runs, [j], "episode length", "tab:blue"),
+                        markers=increment_markers(runs, j), hlines=delta_line(delta)) for j in jobs]
+        label = f"Fig. {number}: " if number else "In the form of Figs. B.1-B.12: "
+        out.append(FigureData(stem, number, f"{label}every seed, delta = {fmt(delta)}, eta = {fmt(eta)}{runs.facet}",
+                              "One panel per seed; a red diamond marks each depth increment.",
+                              panels, jobs, columns=min(5, len(panels))))
+    return out
+
+
+def team_figures(runs: Runs, experiment: str) -> list[FigureData | Skipped]:
+    out: list[FigureData | Skipped] = []
+    rewards = runs.values(REWARD)
+    teammates = AGENT_NAMES["2v2"]
+    where = "in 2D (depth fixed)" if experiment == TEAM_2D else "in 3D with the depth curriculum"
+    for reward in sorted(set(rewards) | {"common", "shaped"}):
+        numbers = TEAM_FIGURES.get((experiment, reward))
+        jobs = runs.where(env__reward=reward)
+        stems = ([thesis_stem(n) + runs.suffix for n in numbers] if numbers else
+                 [f"fig-extra-{experiment}-{reward}-{part}{runs.suffix}" for part in ("length", "behaviour")])
+        numbers = numbers or ("", "")
+        if not jobs:
+            reason = f"no {experiment} job with env.reward = {reward!r} (rewards here: {', '.join(map(str, rewards)) or 'none'})"
+            out += [Skipped(stem, number, reason) for stem, number in zip(stems, numbers)]
+            continue
+        seeds = f"{len(jobs)} seed{'s' if len(jobs) > 1 else ''}"
+
+        def per_teammate(field: str) -> list[Series]:
+            return [field_series(runs, jobs, f"{field}.{t}", t, TEAMMATE_COLORS[i]) for i, t in enumerate(teammates)]
+
+        window = runs.options.window
+        reward_label = f"{'shaped ' if reward == 'shaped' else ''}training reward per episode\n(rolling mean of {window})"
+        contacts_label = f"ball contacts per episode\n(rolling mean of {window})"
+        region_label = f"steps in the teammate's region\nper episode (rolling mean of {window})"
+        length_panel = Panel("(a) episode length" + (" (red diamonds: depth increments)" if experiment == TEAM_3D and len(jobs) == 1 else ""),
+                             length_label(runs.options), series=length_series(runs, jobs, "team", "tab:green"),
+                             markers=increment_markers(runs, jobs[0]) if experiment == TEAM_3D and len(jobs) == 1 else [])
+        first = FigureData(stems[0], numbers[0],
+                           f"{_fig(numbers[0])}2v2 team {where}, {reward} reward ({seeds}){runs.facet}",
+                           "(a) The team's episode length; (b) each teammate's training reward.",
+                           [length_panel, Panel("(b) reward per teammate", reward_label, series=per_teammate("reward"))],
+                           jobs, columns=2, sharey=False)
+        contacts = Panel("(a) ball contacts per teammate", contacts_label, series=per_teammate("contacts"))
+        region = Panel("(b) time in the teammate's region", region_label, series=per_teammate("region_steps"))
+        panels = [contacts] if (experiment, reward) == (TEAM_3D, "common") else [contacts, region]
+        if len(panels) == 1:
+            contacts.title = "ball contacts per teammate"
+        second = FigureData(stems[1], numbers[1],
+                            f"{_fig(numbers[1])}2v2 team {where}, {reward} reward: who plays the ball ({seeds}){runs.facet}",
+                            "Ball contacts per episode of each teammate" + ("; time spent in the teammate's region." if len(panels) > 1 else "."),
+                            panels, jobs, columns=len(panels), sharey=False)
+        out += [first, second]
+    return out
+
+
+def _fig(number: str) -> str:
+    return f"Fig. {number}: " if number else ""
+
+
+EXPERIMENT_FIGURES: dict[str, tuple[list[str], Callable[[Runs], list]]] = {
+    STATIONARY: (["8.2", "8.4", "8.6"], stationary_figures),
+    INCREMENTAL: (["8.7", *[f"8.{n}" for n in range(8, 16)], *[f"B.{n}" for n in range(1, 13)]], incremental_figures),
+    TEAM_2D: (["8.16", "8.17", "8.19", "8.20"], lambda runs: team_figures(runs, TEAM_2D)),
+    TEAM_3D: (["8.21", "8.22", "8.24", "8.25"], lambda runs: team_figures(runs, TEAM_3D)),
+}
+SERIES_KEYS = {STATIONARY: [INIT_DEPTH], INCREMENTAL: [DELTA, ETA], TEAM_2D: [REWARD], TEAM_3D: [REWARD]}
+
+
+def experiment_runs(sweep: Sweep, experiment: str, options: FigureOptions) -> list[Runs]:
+    """The jobs of one experiment, split into facets by any other key that varies among them."""
+    jobs = sweep.jobs.loc[sweep.jobs["experiment"] == experiment, "job_id"].tolist()
+    if not jobs:
+        return []
+    flat = {j: flatten_config(sweep.configs[j]) for j in jobs}
+    keys = facet_keys(list(flat.values()), SERIES_KEYS[experiment])
+    if not keys:
+        return [Runs(sweep, jobs, options)]
+    groups: dict[tuple, list[str]] = {}
+    for j in jobs:
+        groups.setdefault(tuple(flat[j].get(k) for k in keys), []).append(j)
+    out = []
+    for values, members in sorted(groups.items(), key=lambda kv: str(kv[0])):
+        suffix = "_" + "_".join(f"{k}-{fmt(v)}" for k, v in zip(keys, values))
+        facet = " [" + ", ".join(f"{k} = {fmt(v)}" for k, v in zip(keys, values)) + "]"
+        out.append(Runs(sweep, members, options, suffix.replace("/", "-").replace(" ", ""), facet))
+    return out
+
+
+def build_figures(sweep: Sweep, options: FigureOptions = FigureOptions()) -> list[FigureData | Skipped]:
+    """Every figure of the thesis these logs support, and a reason for each one they do not."""
+    out: list[FigureData | Skipped] = []
+    for experiment in EXPERIMENTS:
+        numbers, make = EXPERIMENT_FIGURES[experiment]
+        groups = experiment_runs(sweep, experiment, options)
+        if not groups:
+            out += [Skipped(thesis_stem(n), n, f"needs {WHAT_EXPERIMENT[experiment]}; this sweep has none") for n in numbers]
+        for runs in groups:
+            out += make(runs)
+    return out

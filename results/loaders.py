@@ -1,0 +1,347 @@
+"""Reading a sweep's logs into pandas DataFrames: one row per job, one tidy table per topic.
+
+A sweep is a folder of job folders (``shared/spec/logging.md``)::
+
+    <results>/<sweep>/<job-id>/{job.toml, log/segment-00001.mcap, ...}
+
+:func:`load_sweep` reads every closed segment of every job (a running job is read up to
+its last closed segment: the open ``.part`` file is never touched) and returns a
+:class:`Sweep`:
+
+- ``sweep.jobs``: one row per job: ``job_id``, ``experiment`` (see
+  :mod:`results.experiments`), the grid columns, ``total_steps``, ``steps_done``,
+  ``finished``, ``segments`` and ``problems``.
+- ``sweep.topic("/train/episode")`` (also ``sweep.episodes``, ``sweep.evals``,
+  ``sweep.increments``, ``sweep.champions``, ``sweep.updates``): one row per message, with
+  ``job_id``, ``segment``, ``log_time_ns``, the job's grid columns, then the payload's
+  fields. Nested objects are flattened with dots (``values.train/loss``, ``wall.fps``);
+  lists that run over the learning agents become one column per agent
+  (``reward.learner``; ``contacts.teammate-1``, ``contacts.teammate-2``); any other list
+  (an evaluation's ``lengths``) stays a list in an object column.
+
+A damaged job never stops the others: an unreadable or missing segment, or an unreadable
+``job.toml``, is reported in ``sweep.problems`` (one line naming the file) and in the job's
+``problems`` column, and everything readable is still loaded.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tomllib
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
+from multiprocessing import get_context
+from pathlib import Path
+from typing import Any, Iterable
+
+import numpy as np
+import pandas as pd
+from mcap.reader import make_reader
+
+from results.experiments import experiment_of, flatten_config, grid_keys
+from results.records import AGENT_NAMES, TOPIC_FIELDS, CorruptSegmentError, closed_segments
+
+JOB_TOML = "job.toml"
+LOG_DIR = "log"
+FINAL_DIR = "final"
+
+EPISODE, EVAL, INCREMENT, CHAMPION, UPDATE = (
+    "/train/episode", "/eval", "/curriculum/increment", "/selfplay/champion", "/ppo/update")
+# what the figures and the table read; /ppo/update is the bulk of a log and plots nothing
+FIGURE_TOPICS = (EPISODE, EVAL, INCREMENT, CHAMPION)
+
+
+@dataclass
+class JobLog:
+    """What one job folder holds, decoded."""
+
+    job_id: str
+    path: Path
+    config: dict[str, Any]                      # nested, as in job.toml
+    segments: list[int]                         # numbers of the segments read
+    tables: dict[str, pd.DataFrame]             # topic -> one row per message
+    finished: bool
+    problems: list[str] = field(default_factory=list)
+
+
+@dataclass
+class Sweep:
+    """All jobs of one sweep: a job table and one tidy DataFrame per topic."""
+
+    name: str
+    path: Path
+    jobs: pd.DataFrame
+    tables: dict[str, pd.DataFrame]
+    grid_keys: list[str]
+    configs: dict[str, dict[str, Any]]          # job_id -> nested config
+    problems: list[str]
+    _by_job: dict[str, dict[str, pd.DataFrame]] = field(default_factory=dict, repr=False)
+
+    def topic(self, topic: str) -> pd.DataFrame:
+        """The messages of ``topic`` from every job (an empty frame if none were logged)."""
+        if topic not in TOPIC_FIELDS:
+            raise ValueError(f"unknown topic {topic!r}; topics: {', '.join(TOPIC_FIELDS)}")
+        if topic in self.tables:
+            return self.tables[topic]
+        return pd.DataFrame(columns=["job_id", "segment", "log_time_ns", *self.grid_keys, *TOPIC_FIELDS[topic]])
+
+    def by_job(self, topic: str) -> dict[str, pd.DataFrame]:
+        """One job's rows of ``topic`` per job id, in step order (computed once per topic)."""
+        if topic not in self._by_job:
+            table = self.topic(topic)
+            groups = {str(job): rows for job, rows in table.groupby("job_id", observed=True, sort=False)} if len(table) else {}
+            for job, rows in groups.items():
+                if not rows["step"].is_monotonic_increasing:
+                    groups[job] = rows.sort_values("step", kind="stable")
+            self._by_job[topic] = groups
+        return self._by_job[topic]
+
+    def job_topic(self, topic: str, job_id: str) -> pd.DataFrame:
+        """One job's rows of ``topic`` (an empty frame if it logged none)."""
+        rows = self.by_job(topic).get(job_id)
+        return rows if rows is not None else self.topic(topic).iloc[0:0]
+
+    @property
+    def episodes(self) -> pd.DataFrame:
+        return self.topic(EPISODE)
+
+    @property
+    def evals(self) -> pd.DataFrame:
+        return self.topic(EVAL)
+
+    @property
+    def increments(self) -> pd.DataFrame:
+        return self.topic(INCREMENT)
+
+    @property
+    def champions(self) -> pd.DataFrame:
+        return self.topic(CHAMPION)
+
+    @property
+    def updates(self) -> pd.DataFrame:
+        return self.topic(UPDATE)
+
+
+# ----------------------------------------------------------------------------- discovery
+
+def is_job_dir(path: Path) -> bool:
+    return path.is_dir() and ((path / JOB_TOML).is_file() or (path / LOG_DIR).is_dir())
+
+
+def job_dirs(sweep_dir: Path) -> list[Path]:
+    return sorted(p for p in Path(sweep_dir).iterdir() if is_job_dir(p))
+
+
+def find_sweeps(results_dir: Path | str, name: str | None = None) -> list[Path]:
+    """The sweep folders under ``results_dir`` (or ``results_dir`` itself if it is one).
+
+    Raises ``FileNotFoundError`` naming what is missing.
+    """
+    results_dir = Path(results_dir)
+    if not results_dir.is_dir():
+        raise FileNotFoundError(f"results folder {results_dir} does not exist")
+    if name is not None:
+        sweep_dir = results_dir / name
+        if not sweep_dir.is_dir() and results_dir.name == name and job_dirs(results_dir):
+            sweep_dir = results_dir
+        if not sweep_dir.is_dir():
+            known = ", ".join(p.name for p in _sweep_dirs(results_dir)) or "none"
+            raise FileNotFoundError(f"no sweep {name!r} in {results_dir} (sweeps there: {known})")
+        if not job_dirs(sweep_dir):
+            raise FileNotFoundError(f"sweep folder {sweep_dir} holds no job folders (<job-id>/job.toml or <job-id>/log/)")
+        return [sweep_dir]
+    if job_dirs(results_dir):
+        return [results_dir]
+    sweeps = _sweep_dirs(results_dir)
+    if not sweeps:
+        raise FileNotFoundError(
+            f"{results_dir} holds no sweep: expected <sweep>/<job-id>/job.toml or <sweep>/<job-id>/log/segment-*.mcap")
+    return sweeps
+
+
+def _sweep_dirs(results_dir: Path) -> list[Path]:
+    return sorted(p for p in results_dir.iterdir() if p.is_dir() and not p.name.startswith(".") and job_dirs(p))
+
+
+# ----------------------------------------------------------------------------- one job
+
+def segment_payloads(path: Path, topics: Iterable[str]) -> dict[str, tuple[list[int], list[dict]]]:
+    """The decoded messages of one closed segment: topic -> (log times, payloads).
+
+    The same data as :func:`results.records.read_segment`, decoded in one ``json.loads``
+    per topic instead of one per message, which makes reading a full sweep about twice as
+    fast. Raises :class:`~results.records.CorruptSegmentError` naming the file.
+    """
+    raw: dict[str, tuple[list[int], list[bytes]]] = {}
+    try:
+        with open(path, "rb") as f:
+            reader = make_reader(f, validate_crcs=True)
+            for _, channel, message in reader.iter_messages(topics=list(topics), log_time_order=False):
+                times, datas = raw.setdefault(channel.topic, ([], []))
+                times.append(message.log_time)
+                datas.append(message.data)
+        return {topic: (times, json.loads(b"[" + b",".join(datas) + b"]")) for topic, (times, datas) in raw.items()}
+    except Exception as err:  # mcap and json raise many types on damaged files
+        raise CorruptSegmentError(f"log segment {path} is unreadable: {type(err).__name__}: {err}") from err
+
+
+def payload_columns(payloads: list[dict], agents: list[str], prefix: str = "") -> dict[str, np.ndarray]:
+    """Columns of a list of JSON objects: nested objects flattened with dots, per-agent lists split."""
+    keys = set().union(*payloads) if payloads else set()
+    ordered = [k for k in payloads[0] if k in keys] + sorted(keys - set(payloads[0])) if payloads else []
+    columns: dict[str, np.ndarray] = {}
+    for key in ordered:
+        values = [p.get(key) for p in payloads]
+        sample = next((v for v in values if v is not None), None)
+        name = prefix + key
+        if isinstance(sample, dict):
+            columns.update(payload_columns([v if isinstance(v, dict) else {} for v in values], agents, name + "."))
+        elif isinstance(sample, list) and agents and all(isinstance(v, list) and len(v) == len(agents) for v in values):
+            matrix = np.asarray(values, dtype=float).reshape(len(values), len(agents))
+            for i, agent in enumerate(agents):
+                columns[f"{name}.{agent}"] = matrix[:, i]
+        elif isinstance(sample, bool) or not isinstance(sample, (int, float)):
+            column = np.empty(len(values), dtype=object)
+            column[:] = values
+            columns[name] = column
+        elif any(v is None for v in values):
+            columns[name] = np.array([np.nan if v is None else v for v in values], dtype=float)
+        else:
+            columns[name] = np.asarray(values)
+    return columns
+
+
+def read_config(job_dir: Path) -> tuple[dict[str, Any] | None, str | None]:
+    """The job's config from its job.toml, or (None, why not)."""
+    path = job_dir / JOB_TOML
+    if not path.is_file():
+        return None, f"{path} is missing"
+    try:
+        with open(path, "rb") as f:
+            return tomllib.load(f), None
+    except (OSError, tomllib.TOMLDecodeError) as err:
+        return None, f"{path} is unreadable: {err}"
+
+
+def load_job(job_dir: Path | str, topics: Iterable[str] = FIGURE_TOPICS) -> JobLog:
+    """Decode one job folder: its config and every closed segment; damage goes to ``problems``."""
+    job_dir = Path(job_dir)
+    topics = list(topics)
+    wanted = sorted(set(topics) | {"/job"})
+    config, why = read_config(job_dir)
+    problems = [] if why is None else [why]
+
+    per_topic: dict[str, list[pd.DataFrame]] = {t: [] for t in topics}
+    numbers: list[int] = []
+    pending: list[tuple[int, dict]] = []   # decoded before the config was known
+    for path in closed_segments(job_dir / LOG_DIR):
+        number = int(path.name.split("-")[1].split(".")[0])
+        try:
+            decoded = segment_payloads(path, wanted)
+        except CorruptSegmentError as err:
+            problems.append(f"{err}; its steps are missing from the figures")
+            continue
+        numbers.append(number)
+        if config is None and "/job" in decoded and "config" in decoded["/job"][1][0]:
+            config = decoded["/job"][1][0]["config"]
+            problems.append(f"{job_dir}: config taken from the /job message of {path.name}")
+        pending.append((number, decoded))
+
+    expected = list(range(1, max(numbers) + 1)) if numbers else []
+    missing = sorted(set(expected) - set(numbers))
+    unreadable = {p for p in problems if "unreadable" in p}
+    missing_not_reported = [n for n in missing if not any(f"segment-{n:05d}" in p for p in unreadable)]
+    if missing_not_reported:
+        names = ", ".join(f"segment-{n:05d}.mcap" for n in missing_not_reported)
+        problems.append(f"{job_dir / LOG_DIR}: {names} missing (between closed segments); those steps are absent")
+    if config is None:
+        config = {}
+        problems.append(f"{job_dir}: no config (no readable job.toml and no /job message); plotted without grid values")
+
+    agents = AGENT_NAMES.get(str(config.get("mode", "1v1")), [])
+    for number, decoded in pending:
+        for topic in topics:
+            if topic not in decoded:
+                continue
+            times, payloads = decoded[topic]
+            columns = {"segment": np.full(len(times), number, dtype=np.int32),
+                       "log_time_ns": np.asarray(times, dtype=np.int64)}
+            columns.update(payload_columns(payloads, agents))
+            per_topic[topic].append(pd.DataFrame(columns))
+    tables = {t: pd.concat(frames, ignore_index=True) for t, frames in per_topic.items() if frames}
+    finished = _has_final_model(job_dir) or _steps_done(tables) >= int(config.get("total_steps", np.iinfo(np.int64).max))
+    return JobLog(job_dir.name, job_dir, config, numbers, tables, finished, problems)
+
+
+def _has_final_model(job_dir: Path) -> bool:
+    final = job_dir / FINAL_DIR
+    return final.is_dir() and any(final.glob("*.zip"))
+
+
+def _steps_done(tables: dict[str, pd.DataFrame]) -> int:
+    steps = [int(t["step"].max()) for t in tables.values() if "step" in t and len(t)]
+    return max(steps, default=0)
+
+
+# ----------------------------------------------------------------------------- one sweep
+
+def load_sweep(sweep_dir: Path | str, topics: Iterable[str] = FIGURE_TOPICS, workers: int | None = None) -> Sweep:
+    """Every job of a sweep folder; ``workers`` processes decode jobs in parallel (default: cores)."""
+    sweep_dir = Path(sweep_dir)
+    if not sweep_dir.is_dir():
+        raise FileNotFoundError(f"sweep folder {sweep_dir} does not exist")
+    dirs = job_dirs(sweep_dir)
+    if not dirs:
+        raise FileNotFoundError(f"sweep folder {sweep_dir} holds no job folders (<job-id>/job.toml or <job-id>/log/)")
+    topics = list(topics)
+    for topic in topics:
+        if topic not in TOPIC_FIELDS:
+            raise ValueError(f"unknown topic {topic!r}; topics: {', '.join(TOPIC_FIELDS)}")
+    workers = min(len(dirs), workers or os.cpu_count() or 1)
+    if workers > 1 and len(dirs) > 2:
+        with ProcessPoolExecutor(workers, mp_context=get_context("spawn")) as pool:
+            logs = list(pool.map(load_job, dirs, [topics] * len(dirs), chunksize=max(1, len(dirs) // (4 * workers))))
+    else:
+        logs = [load_job(d, topics) for d in dirs]
+    return assemble_sweep(sweep_dir, logs, topics)
+
+
+def assemble_sweep(sweep_dir: Path, logs: list[JobLog], topics: list[str]) -> Sweep:
+    """Join decoded jobs into one sweep: the job table, and grid columns on every topic row."""
+    configs = {log.job_id: log.config for log in logs}
+    flat = {job_id: flatten_config(config) for job_id, config in configs.items()}
+    keys = grid_keys(list(flat.values()))
+    rows = []
+    for log in logs:
+        row = {"job_id": log.job_id, "experiment": experiment_of(log.config)}
+        row.update({k: flat[log.job_id].get(k) for k in keys})
+        row.update(total_steps=log.config.get("total_steps"), steps_done=_steps_done(log.tables),
+                   finished=log.finished, segments=len(log.segments), problems="; ".join(log.problems))
+        rows.append(row)
+    jobs = pd.DataFrame(rows)
+
+    tables: dict[str, pd.DataFrame] = {}
+    for topic in topics:
+        frames = []
+        for log, row in zip(logs, rows):
+            table = log.tables.get(topic)
+            if table is None or not len(table):
+                continue
+            grid = pd.DataFrame({"job_id": _constant(log.job_id, len(table)), **{k: _constant(row[k], len(table)) for k in keys}})
+            frames.append(pd.concat([grid, table], axis=1))
+        if frames:
+            frame = pd.concat(frames, ignore_index=True)
+            frame["job_id"] = frame["job_id"].astype("category")
+            tables[topic] = frame
+    problems = [p for log in logs for p in log.problems]
+    return Sweep(Path(sweep_dir).name, Path(sweep_dir), jobs, tables, keys, configs, problems)
+
+
+def _constant(value: Any, n: int) -> np.ndarray:
+    """A column holding one value ``n`` times (numbers stay numbers, anything else is an object)."""
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        return np.full(n, value)
+    column = np.empty(n, dtype=object)
+    column.fill(value)
+    return column

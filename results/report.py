@@ -1,0 +1,120 @@
+"""The index of a figures run: ``report.md``, listing every figure and table made (and every
+figure skipped, with the reason), and which sweep and jobs each came from.
+
+Other features add their own sections through :class:`ReportSection` (see
+``results.cli.SECTION_PROVIDERS``); they are appended after the figures.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import pandas as pd
+
+from results.figure_data import FigureData, Skipped
+from results.loaders import Sweep
+
+REPORT_NAME = "report.md"
+JOBS_SHOWN_INLINE = 6
+
+
+@dataclass
+class ReportSection:
+    """A block of markdown with a heading; paths in it are relative to the report's folder."""
+
+    title: str
+    markdown: str
+
+
+@dataclass
+class TableResult:
+    stem: str
+    title: str
+    markdown: str
+    files: list[Path]
+    jobs: list[str]
+
+
+@dataclass
+class MadeFigure:
+    data: FigureData
+    files: list[Path]
+
+
+@dataclass
+class SweepReport:
+    sweep: Sweep
+    figures: list[MadeFigure] = field(default_factory=list)
+    skipped: list[Skipped] = field(default_factory=list)
+    tables: list[TableResult] = field(default_factory=list)
+    extra_sections: list[ReportSection] = field(default_factory=list)
+    settings: dict[str, str] = field(default_factory=dict)
+
+
+def _jobs_text(jobs: list[str]) -> str:
+    if len(jobs) <= JOBS_SHOWN_INLINE:
+        return "Jobs: " + ", ".join(f"`{j}`" for j in jobs)
+    listing = ", ".join(f"`{j}`" for j in jobs)
+    return f"<details><summary>{len(jobs)} jobs</summary>\n\n{listing}\n\n</details>"
+
+
+def _job_table(jobs: pd.DataFrame, grid_keys: list[str]) -> str:
+    columns = ["job_id", "experiment", *grid_keys, "steps_done", "total_steps", "finished", "segments"]
+    lines = ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
+    for _, row in jobs.iterrows():
+        cells = [row.get(c) for c in columns]
+        lines.append("| " + " | ".join("" if v is None or (isinstance(v, float) and pd.isna(v)) else str(v) for v in cells) + " |")
+    return "\n".join(lines)
+
+
+def render(report: SweepReport) -> str:
+    sweep = report.sweep
+    out = [f"# Figures of sweep `{sweep.name}`", "",
+           f"From `{sweep.path}`: {len(sweep.jobs)} job(s); generated {dt.datetime.now(dt.timezone.utc):%Y-%m-%d %H:%M UTC}.", ""]
+    if report.settings:
+        out += ["Settings: " + "; ".join(f"{k} = {v}" for k, v in report.settings.items()), ""]
+    counts = sweep.jobs.groupby("experiment").size()
+    out += ["Experiments found: " + ", ".join(f"{name} ({n} jobs)" for name, n in counts.items()), ""]
+    running = sweep.jobs[~sweep.jobs["finished"]]
+    if len(running):
+        out += [f"{len(running)} job(s) not finished: read up to their last closed segment.", ""]
+    if sweep.problems:
+        out += ["## Problems in the logs", "", *[f"- {p}" for p in sweep.problems], "",
+                "Every other job, and whatever of these jobs could be read, is still plotted.", ""]
+
+    out += ["## Contents", ""]
+    for made in report.figures:
+        label = f"Fig. {made.data.number}" if made.data.number else "Extra figure"
+        out.append(f"- [{made.data.stem}](#{made.data.stem.lower().replace('.', '')}): {label}, {len(made.data.jobs)} job(s)")
+    for table in report.tables:
+        out.append(f"- [{table.stem}](#{table.stem.lower().replace('.', '')}): table, {len(table.jobs)} job(s)")
+    if report.skipped:
+        out.append(f"- [skipped figures](#skipped-figures): {len(report.skipped)}")
+    out.append("")
+
+    for made in report.figures:
+        links = " | ".join(f"[{p.suffix[1:].upper()}]({p.name})" for p in made.files)
+        png = next((p for p in made.files if p.suffix == ".png"), None)
+        out += [f"## {made.data.stem}", "", f"**{made.data.title}**", "", made.data.caption, ""]
+        if png is not None:
+            out += [f"![{made.data.stem}]({png.name})", ""]
+        out += [links, "", _jobs_text(made.data.jobs), ""]
+    for table in report.tables:
+        out += [f"## {table.stem}", "", f"**{table.title}**", "", table.markdown, "",
+                " | ".join(f"[{p.name}]({p.name})" for p in table.files), "", _jobs_text(table.jobs), ""]
+    for section in report.extra_sections:
+        out += [f"## {section.title}", "", section.markdown, ""]
+    if report.skipped:
+        out += ["## Skipped figures", "", "Figures of the thesis these logs cannot support:", ""]
+        out += [f"- {s.stem}" + (f" (Fig. {s.number})" if s.number else "") + f": {s.reason}" for s in report.skipped]
+        out.append("")
+    out += ["## Jobs", "", _job_table(sweep.jobs, sweep.grid_keys), ""]
+    return "\n".join(out)
+
+
+def write_report(report: SweepReport, out_dir: Path) -> Path:
+    path = Path(out_dir) / REPORT_NAME
+    path.write_text(render(report))
+    return path
