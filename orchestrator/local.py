@@ -49,6 +49,9 @@ class LocalBackend:
     _processes: dict[str, multiprocessing.Process] = field(default_factory=dict, init=False)
     _killed_by_us: bool = field(default=False, init=False)  # after a second Ctrl-C
 
+    def describe(self) -> str:
+        return f"{self.workers} local worker process{'es' if self.workers > 1 else ''}"
+
     def run(self, db_path: Path, sweep_dir: Path, on_tick: Callable[[JobQueue], None] | None = None) -> bool:
         """Run until every job is finished (or other launchers hold the rest and finish
         them). Returns ``True`` if it was interrupted (Ctrl-C / SIGTERM)."""

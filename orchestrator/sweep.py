@@ -32,13 +32,11 @@ maps to the same id (and folder); any change of its config gives a new id.
 from __future__ import annotations
 
 import copy
-import dataclasses
 import hashlib
 import itertools
 import json
 import re
 import sys
-import typing
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -109,6 +107,7 @@ def parse_sweep(data: dict[str, Any], source: Path | str) -> Sweep:
 
     base = _table(data, "base", source)
     axes = _grid_axes(_table(data, "grid", source), source)
+    _check_axis_keys(axes, base, source)
     explicit = data.get("jobs", [])
     if not isinstance(explicit, list) or not all(isinstance(j, dict) for j in explicit):
         raise ValueError(f"{source}: 'jobs' must be an array of tables ([[jobs]])")
@@ -171,13 +170,26 @@ def _grid_axes(grid: dict[str, Any], source: Path) -> dict[str, list]:
             raise ValueError(f"{source}: [grid] {key} is empty; give it at least one value")
         if len({json.dumps(v, sort_keys=True) for v in value}) != len(value):
             raise ValueError(f"{source}: [grid] {key} repeats a value: {value}")
-        if not is_job_key(key):
-            raise ValueError(
-                f"{source}: [grid] {key} is not a job config key; allowed: {', '.join(known_job_keys())} "
-                "(and any key under a free-form table such as ppo)"
-            )
         axes[key] = value
     return axes
+
+
+def _check_axis_keys(axes: dict[str, list], base: dict[str, Any], source: Path) -> None:
+    """Every axis must name a job config key. The keys of the resolved base config are;
+    any other (say ``ppo.target_kl``, which the base leaves unset) is tried on the base,
+    and the job config's own error, naming the key and what is allowed, is passed on."""
+    resolved = validate_job({**base, "name": "probe"}, source=f"{source}, [base]")
+    known = {key for key, _ in _flatten(resolved)}
+    for key, values in axes.items():
+        if key in known:
+            continue
+        probe = copy.deepcopy(base)
+        set_dotted(probe, key, values[0])
+        probe["name"] = "probe"
+        try:
+            validate_job(probe, source=f"{source}, [grid] axis {key!r}")
+        except ValueError as err:
+            raise ValueError(f"{err} (a grid axis must name a job config key, such as {', '.join(sorted(known)[:6])}, ...)") from err
 
 
 def _flatten(table: dict[str, Any], prefix: str = ""):
@@ -210,57 +222,6 @@ def deep_merge(base: dict[str, Any], overrides: dict[str, Any]) -> dict[str, Any
     return merged
 
 
-# ---- which keys a job config has (read from the JobConfig dataclass) ----------------------
-
-
-def _job_config_class():
-    from agents.config import JobConfig
-
-    return JobConfig
-
-
-def _key_tree(cls) -> dict[str, Any]:
-    """``{field: subtree}`` of a config dataclass; a nested dataclass gives its own tree,
-    a free-form dict field gives ``"*"``, anything else ``None``."""
-    hints = typing.get_type_hints(cls)
-    tree: dict[str, Any] = {}
-    for field in dataclasses.fields(cls):
-        kind = hints.get(field.name)
-        origin = typing.get_origin(kind)
-        if dataclasses.is_dataclass(kind):
-            tree[field.name] = _key_tree(kind)
-        elif kind is dict or origin is dict:
-            tree[field.name] = "*"
-        else:
-            tree[field.name] = None
-    return tree
-
-
-def is_job_key(dotted: str) -> bool:
-    """Whether ``dotted`` names a key of the job config (``"curriculum.delta"``, ``"seed"``)."""
-    node: Any = _key_tree(_job_config_class())
-    for part in dotted.split("."):
-        if node == "*":
-            return True
-        if not isinstance(node, dict) or part not in node:
-            return False
-        node = node[part]
-    return node is None or node == "*"
-
-
-def known_job_keys() -> list[str]:
-    """Every settable job key, dotted."""
-
-    def walk(node: dict[str, Any], prefix: str):
-        for key, sub in node.items():
-            if isinstance(sub, dict):
-                yield from walk(sub, f"{prefix}{key}.")
-            else:
-                yield f"{prefix}{key}" + (".*" if sub == "*" else "")
-
-    return list(walk(_key_tree(_job_config_class()), ""))
-
-
 def _id_part(key: str, value: Any) -> str:
     """``("curriculum.delta", 1500)`` -> ``"delta1500"``."""
     if isinstance(value, bool):
@@ -273,4 +234,4 @@ def _id_part(key: str, value: Any) -> str:
 
 
 def _slug(text: str) -> str:
-    return re.sub(r"[^A-Za-z0-9.]+", "_", text).strip("_.") or "job"
+    return re.sub(r"[^A-Za-z0-9.-]+", "_", text).strip("_.") or "job"

@@ -1,0 +1,78 @@
+"""Live progress of ``slimebot sweep run``: what each running job is doing, and the ETA.
+
+Called by the backend every tick with the queue. Each change of a job's state is printed
+as a line (``done``, ``failed`` with the end of its error, ...). On a terminal a block
+below them, redrawn in place every ``every_s`` seconds, shows each running job's depth and
+steps and the sweep's totals; into a file or pipe the totals line is printed every
+``pipe_every_s`` seconds instead.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from typing import TextIO
+
+from orchestrator.queue import JobQueue
+from orchestrator.status import format_duration, format_totals, job_status, totals
+
+
+class LiveProgress:
+    def __init__(self, stream: TextIO | None = None, every_s: float = 1.0, pipe_every_s: float = 30.0):
+        self.stream = stream or sys.stdout
+        self.tty = self.stream.isatty()
+        self.every_s = every_s if self.tty else pipe_every_s
+        self._last_draw = float("-inf")
+        self._drawn_lines = 0
+        self._states: dict[str, str] = {}
+
+    def __call__(self, queue: JobQueue) -> None:
+        now = time.monotonic()
+        statuses = [job_status(row) for row in queue.jobs()]
+        changes = [s for s in statuses if self._states.get(s["id"]) != s["state"]]
+        if not changes and now - self._last_draw < self.every_s:
+            return
+        self._clear()
+        for s in changes:
+            if s["id"] in self._states or s["state"] != "pending":
+                self.stream.write(self._change_line(s) + "\n")
+            self._states[s["id"]] = s["state"]
+        if now - self._last_draw >= self.every_s or self.tty:
+            self._draw(statuses)
+            self._last_draw = now
+        self.stream.flush()
+
+    def close(self, queue: JobQueue) -> None:
+        """The last picture: the changes since the last tick and the totals, kept on screen."""
+        self._last_draw = float("-inf")
+        self(queue)
+        self._drawn_lines = 0
+
+    @staticmethod
+    def _change_line(s: dict) -> str:
+        line = f"[{time.strftime('%H:%M:%S')}] {s['id']}: {s['state']}"
+        if s["state"] == "running":
+            line += f" (attempt {s['attempts']}, from step {s['steps_done']:,})"
+        elif s["state"] == "done":
+            line += f" ({s['steps_total']:,} steps, depth {s['depth']:g})" if s["depth"] is not None else ""
+        elif s["error"]:
+            line += f": {s['error'].strip().splitlines()[-1]}"
+        return line
+
+    def _draw(self, statuses: list[dict]) -> None:
+        lines = []
+        if self.tty:
+            for s in statuses:
+                if s["state"] == "running":
+                    depth = "-" if s["depth"] is None else f"{s['depth']:g}"
+                    rate = "-" if s["steps_per_s"] is None else f"{s['steps_per_s']:,.0f}"
+                    lines.append(f"  {s['id']}: depth {depth}, steps {s['steps_done']:,}/{s['steps_total']:,}, "
+                                 f"{rate} steps/s, ETA {format_duration(s['eta_s'])}")
+        lines.append(format_totals(totals(statuses)))
+        self.stream.write("\n".join(lines) + "\n")
+        self._drawn_lines = len(lines) if self.tty else 0
+
+    def _clear(self) -> None:
+        if self.tty and self._drawn_lines:
+            self.stream.write(f"\x1b[{self._drawn_lines}F\x1b[J")  # up N lines, erase below
+            self._drawn_lines = 0

@@ -1,0 +1,117 @@
+"""What a sweep's jobs are doing: one status dict per job, the totals, and their text form.
+
+Used by ``slimebot sweep status`` and by the live progress of ``slimebot sweep run``.
+Everything comes from the queue (the workers keep each job's progress there); a job that
+has not reported yet shows its total steps from its config.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Any
+
+from orchestrator.queue import QUEUE_FILENAME, STATES, JobRow
+
+STALE_RATE_S = 120.0  # a running job's steps/s older than this is not used for ETAs
+
+
+def find_sweeps(results: Path, sweep: str | None = None) -> list[Path]:
+    """The sweep folders (each holding a queue) under ``results``, or ``results`` itself."""
+    results = Path(results)
+    if (results / QUEUE_FILENAME).is_file():
+        found = [results]
+    else:
+        found = sorted(p.parent for p in results.glob(f"*/{QUEUE_FILENAME}"))
+    if sweep is not None:
+        found = [p for p in found if p.name == sweep]
+    if not found:
+        what = f"sweep {sweep!r}" if sweep else "sweep"
+        raise FileNotFoundError(f"no {what} under {results} (a sweep folder holds {QUEUE_FILENAME}; "
+                                "'slimebot sweep run SWEEP.toml --results DIR' makes one)")
+    return found
+
+
+def job_status(row: JobRow, now: float | None = None) -> dict[str, Any]:
+    """One job's status: id, state, steps, depth, last evaluation length, rate, ETA, ..."""
+    now = time.time() if now is None else now
+    steps_total = row.steps_total or int(row.config.get("total_steps", 0))
+    steps_done = row.steps_done or 0
+    if row.state == "done":
+        steps_done = max(steps_done, steps_total)
+    rate = row.steps_per_s if row.state == "running" and row.updated and now - row.updated < STALE_RATE_S else None
+    eta_s = (steps_total - steps_done) / rate if rate else None
+    return {
+        "id": row.id,
+        "state": row.state,
+        "steps_done": steps_done,
+        "steps_total": steps_total,
+        "depth": row.depth,
+        "last_eval_length": row.last_eval_length,
+        "champion_generation": row.champion_generation,
+        "steps_per_s": rate,
+        "eta_s": eta_s,
+        "checkpoint_step": row.checkpoint_step,
+        "attempts": row.attempts,
+        "worker": row.lease_owner if row.state == "running" else None,
+        "error": row.error if row.state in ("failed", "pending") else None,
+    }
+
+
+def totals(statuses: list[dict[str, Any]]) -> dict[str, Any]:
+    """Counts per state, steps done of all, the aggregate rate and the sweep's ETA (the
+    steps left over the rate of the jobs running now)."""
+    counts = dict.fromkeys(STATES, 0)
+    for s in statuses:
+        counts[s["state"]] += 1
+    live = [s for s in statuses if s["state"] in ("pending", "running")]
+    rate = sum(s["steps_per_s"] or 0.0 for s in statuses)
+    left = sum(s["steps_total"] - s["steps_done"] for s in live)
+    return {
+        "jobs": len(statuses),
+        **counts,
+        "steps_done": sum(s["steps_done"] for s in statuses),
+        "steps_total": sum(s["steps_total"] for s in statuses),
+        "steps_per_s": rate,
+        "eta_s": left / rate if rate > 0 else None,
+    }
+
+
+def format_duration(seconds: float | None) -> str:
+    if seconds is None:
+        return "-"
+    seconds = int(round(seconds))
+    hours, rest = divmod(seconds, 3600)
+    return f"{hours}:{rest // 60:02d}:{rest % 60:02d}"
+
+
+def _number(value: float | None, spec: str) -> str:
+    return "-" if value is None else format(value, spec)
+
+
+def format_table(statuses: list[dict[str, Any]], title: str | None = None) -> str:
+    """A plain text table of jobs, then the totals line (and the last line of each error)."""
+    header = ("job", "state", "steps", "%", "depth", "eval len", "steps/s", "ETA", "tries")
+    rows = []
+    for s in statuses:
+        percent = 100.0 * s["steps_done"] / s["steps_total"] if s["steps_total"] else 0.0
+        rows.append((
+            s["id"], s["state"], f"{s['steps_done']:,}/{s['steps_total']:,}", f"{percent:.0f}",
+            _number(s["depth"], "g"), _number(s["last_eval_length"], ".0f"), _number(s["steps_per_s"], ",.0f"),
+            format_duration(s["eta_s"]), str(s["attempts"]),
+        ))
+    widths = [max(len(str(r[i])) for r in [header, *rows]) for i in range(len(header))]
+    lines = [title] if title else []
+    lines += ["  ".join(str(cell).ljust(w) for cell, w in zip(row, widths)).rstrip() for row in [header, *rows]]
+    lines.append(format_totals(totals(statuses)))
+    for s in statuses:
+        if s["error"]:
+            lines.append(f"  {s['id']} ({s['state']}): {s['error'].strip().splitlines()[-1]}")
+    return "\n".join(lines)
+
+
+def format_totals(t: dict[str, Any]) -> str:
+    states = ", ".join(f"{t[state]} {state}" for state in STATES if t[state])
+    percent = 100.0 * t["steps_done"] / t["steps_total"] if t["steps_total"] else 0.0
+    return (f"{t['jobs']} jobs: {states} | steps {t['steps_done']:,}/{t['steps_total']:,} ({percent:.1f}%)"
+            f" | {t['steps_per_s']:,.0f} steps/s | ETA {format_duration(t['eta_s'])}")

@@ -1,0 +1,176 @@
+"""``slimebot sweep run / status / retry / cancel``: a sweep of jobs, from its file to its results.
+
+    slimebot sweep run SWEEP.toml --results DIR [--workers N | --dask tcp://HOST:PORT | --dask local]
+    slimebot sweep status --results DIR [--sweep NAME] [--json]
+    slimebot sweep retry  --results DIR [--sweep NAME] [JOB_ID ...]
+    slimebot sweep cancel --results DIR [--sweep NAME] [JOB_ID ...]
+
+``run`` writes ``DIR/<sweep name>/``: the queue (``queue.sqlite``), a copy of the sweep
+file (``sweep.toml``) and one folder per job. Running it again resumes: done jobs are
+skipped, interrupted ones continue from their checkpoints. A sweep file whose jobs
+changed under an existing folder is refused unless ``--allow-changes`` (which adds the
+new jobs and leaves the existing ones as they are).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import sys
+from pathlib import Path
+
+from orchestrator.cli import UsageError
+from orchestrator.queue import QUEUE_FILENAME, JobQueue
+from orchestrator.status import find_sweeps, format_table, job_status, totals
+from orchestrator.sweep import Sweep, load_sweep
+
+EXIT_INTERRUPTED = 130
+EXIT_FAILED = 1
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    commands = parser.add_subparsers(dest="action", required=True, metavar="ACTION")
+
+    run = commands.add_parser("run", help="run (or resume) every job of a sweep file")
+    run.add_argument("sweep_file", type=Path, metavar="SWEEP.toml")
+    run.add_argument("--results", type=Path, required=True, help="results folder; the sweep goes to DIR/<sweep name>/")
+    where = run.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=int, default=None,
+                       help=f"local worker processes (default: the number of cores, {os.cpu_count()})")
+    where.add_argument("--dask", metavar="ADDRESS", default=None,
+                       help="run on a Dask cluster: a scheduler address (tcp://HOST:PORT) whose workers share "
+                            "the results folder, or 'local' for a LocalCluster on this machine")
+    run.add_argument("--max-attempts", type=int, default=3, help="attempts per job before it is failed (default 3)")
+    run.add_argument("--lease-seconds", type=float, default=60.0,
+                     help="how long a silent worker keeps its job before another may take it (default 60)")
+    run.add_argument("--allow-changes", action="store_true",
+                     help="the sweep file's jobs changed since the folder was made: add the new jobs")
+    run.add_argument("--quiet", action="store_true", help="no live progress, only the final table")
+
+    status = commands.add_parser("status", help="every job's state, steps, depth and ETA")
+    _add_results_arguments(status)
+    status.add_argument("--json", action="store_true", help="print a JSON list of job objects")
+
+    for name, text in (("retry", "put failed and cancelled jobs back in the queue"),
+                       ("cancel", "cancel pending and running jobs (running ones checkpoint and stop)")):
+        command = commands.add_parser(name, help=text)
+        _add_results_arguments(command)
+        command.add_argument("job_ids", nargs="*", metavar="JOB_ID", help="only these jobs (default: all)")
+
+
+def _add_results_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--results", type=Path, required=True, help="a results folder, or one sweep's folder")
+    parser.add_argument("--sweep", default=None, help="only this sweep (a folder name under --results)")
+
+
+def main(args: argparse.Namespace) -> int:
+    return {"run": run, "status": status, "retry": retry, "cancel": cancel}[args.action](args)
+
+
+# ---- run ------------------------------------------------------------------------------
+
+
+def run(args: argparse.Namespace) -> int:
+    backend = _make_backend(args)
+    sweep = load_sweep(args.sweep_file)  # every job validated before anything is written
+    sweep_dir = args.results / sweep.name
+    db_path = sweep_dir / QUEUE_FILENAME
+    added = _prepare_queue(sweep, sweep_dir, db_path, args.allow_changes)
+
+    from orchestrator.progress import LiveProgress
+
+    with JobQueue(db_path) as queue:
+        counts = queue.counts()
+    print(f"sweep {sweep.name}: {len(sweep.jobs)} jobs in {sweep_dir} ({added} new; "
+          + ", ".join(f"{n} {state}" for state, n in counts.items() if n) + f"), {backend.describe()}")
+    progress = None if args.quiet else LiveProgress(sys.stdout)
+    interrupted = backend.run(db_path, sweep_dir, on_tick=progress)
+
+    with JobQueue(db_path) as queue:
+        if progress is not None:
+            progress.close(queue)
+        statuses = [job_status(row) for row in queue.jobs()]
+    print(format_table(statuses, title=f"sweep {sweep.name} ({sweep_dir})"))
+    if interrupted:
+        print(f"interrupted: running jobs were checkpointed; run the same command again to resume", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    return EXIT_FAILED if totals(statuses)["failed"] else 0
+
+
+def _make_backend(args: argparse.Namespace):
+    if args.max_attempts < 1:
+        raise UsageError(f"--max-attempts must be at least 1, got {args.max_attempts}")
+    if args.lease_seconds <= 0:
+        raise UsageError(f"--lease-seconds must be positive, got {args.lease_seconds}")
+    if args.dask is not None:
+        from orchestrator.dask_backend import DaskBackend, check_address
+
+        check_address(args.dask)
+        return DaskBackend(args.dask, lease_s=args.lease_seconds, max_attempts=args.max_attempts)
+    from orchestrator.local import LocalBackend
+
+    workers = (os.cpu_count() or 1) if args.workers is None else args.workers
+    if workers < 1:
+        raise UsageError(f"--workers must be at least 1, got {workers}")
+    return LocalBackend(workers=workers, lease_s=args.lease_seconds, max_attempts=args.max_attempts)
+
+
+def _prepare_queue(sweep: Sweep, sweep_dir: Path, db_path: Path, allow_changes: bool) -> int:
+    """Make or check the sweep's queue; returns how many jobs were added."""
+    if db_path.exists():
+        with JobQueue(db_path) as queue:
+            existing = set(queue.job_ids())
+            new = [job for job in sweep.jobs if job.id not in existing]
+            gone = existing - set(sweep.job_ids)
+            if (new or gone) and not allow_changes:
+                raise UsageError(
+                    f"{sweep.source}: the sweep's jobs changed since {sweep_dir} was made "
+                    f"({len(new)} new, {len(gone)} no longer in the file, e.g. "
+                    f"{(new[0].id if new else sorted(gone)[0])}); rerun with --allow-changes to add the new "
+                    "jobs (the existing ones are kept as they are), or use another --results folder")
+            added = queue.add_jobs((job.id, job.config) for job in new)
+    else:
+        sweep_dir.mkdir(parents=True, exist_ok=True)
+        with JobQueue(db_path, create=True) as queue:
+            queue.set_meta("sweep", {"name": sweep.name, "description": sweep.description})
+            added = queue.add_jobs((job.id, job.config) for job in sweep.jobs)
+    shutil.copyfile(sweep.source, sweep_dir / "sweep.toml")
+    return added
+
+
+# ---- status, retry, cancel ------------------------------------------------------------
+
+
+def status(args: argparse.Namespace) -> int:
+    listing = []
+    for sweep_dir in find_sweeps(args.results, args.sweep):
+        with JobQueue(sweep_dir / QUEUE_FILENAME) as queue:
+            statuses = [job_status(row) for row in queue.jobs()]
+        listing.append((sweep_dir, statuses))
+    if args.json:
+        print(json.dumps([{"sweep": d.name, **s} for d, statuses in listing for s in statuses], indent=1))
+    else:
+        print("\n\n".join(format_table(statuses, title=f"sweep {d.name} ({d})") for d, statuses in listing))
+    return 0
+
+
+def retry(args: argparse.Namespace) -> int:
+    return _move(args, "retry", "back to pending; 'slimebot sweep run' on the sweep file runs them")
+
+
+def cancel(args: argparse.Namespace) -> int:
+    return _move(args, "cancel", "cancelled (running ones stop at their next heartbeat)")
+
+
+def _move(args: argparse.Namespace, verb: str, outcome: str) -> int:
+    sweeps = find_sweeps(args.results, args.sweep)
+    if len(sweeps) > 1:
+        names = ", ".join(d.name for d in sweeps)
+        raise UsageError(f"{args.results} holds several sweeps ({names}); choose one with --sweep NAME")
+    with JobQueue(sweeps[0] / QUEUE_FILENAME) as queue:
+        moved = getattr(queue, verb)(args.job_ids or None)
+    print(f"{len(moved)} job(s) {outcome}" + "".join(f"\n  {job_id}" for job_id in moved))
+    return 0
+
