@@ -1,0 +1,116 @@
+"""``slimebot bench env [--json]``: game steps per second of the batched core.
+
+A game step is one frame of one game with every player acting; the random buttons of
+every player are drawn each step and their drawing is timed too. Figures are for N = 1,
+64, 256 and 1024 games stepped together, 1v1 and 2v2, in one process held to one core:
+the measurement runs in a child process started with one thread for every numpy
+backend (OMP/MKL/OPENBLAS) and pinned to one CPU. Each figure is the median of a few
+repeats, each repeat stepping for at least ``--seconds``.
+
+``--json`` prints one JSON object: ``{"env_steps_per_s": {"1": ..., "64": ..., "256":
+..., "1024": ...}, "2v2": {...}, "cpu": ..., "repeats": ...}``; ``env_steps_per_s`` is 1v1.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import time
+
+SIZES = (1, 64, 256, 1024)
+TARGET = 1_000_000  # game steps/s at N = 256, 1v1
+THREAD_VARS = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS", "NUMEXPR_NUM_THREADS",
+               "VECLIB_MAXIMUM_THREADS")
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
+    parser.add_argument("--repeats", type=int, default=5, help="repeats per figure; the median is reported (default 5)")
+    parser.add_argument("--seconds", type=float, default=0.3, help="least time stepped per repeat (default 0.3)")
+
+
+def main(args: argparse.Namespace) -> int:
+    if args.repeats < 1:
+        raise ValueError(f"--repeats must be >= 1, got {args.repeats}")
+    if args.seconds <= 0:
+        raise ValueError(f"--seconds must be > 0, got {args.seconds}")
+    result = _run_child(args.repeats, args.seconds)
+    if args.json:
+        print(json.dumps(result))
+    else:
+        print(_table(result))
+    return 0
+
+
+def _run_child(repeats: int, seconds: float) -> dict:
+    """Measure in a fresh process with one thread per numpy backend, pinned to one CPU."""
+    env = dict(os.environ, **{name: "1" for name in THREAD_VARS})
+    command = [sys.executable, "-m", "envs.bench", "--child", str(repeats), str(seconds)]
+    done = subprocess.run(command, env=env, capture_output=True, text=True, check=False)
+    if done.returncode != 0:
+        raise RuntimeError(f"the benchmark process failed (exit {done.returncode}):\n{done.stderr}")
+    return json.loads(done.stdout)
+
+
+def _measure(mode: str, n_games: int, repeats: int, seconds: float) -> float:
+    """Median game steps per second of ``n_games`` games, random buttons drawn each step."""
+    import numpy as np
+
+    from envs.actions import random_buttons
+    from envs.core import GameConfig, SlimeVolleyCore
+
+    core = SlimeVolleyCore(n_games, GameConfig(mode=mode), seed=0)
+    rng = np.random.default_rng(0)
+    shape = (n_games, core.n_players)
+    for _ in range(20):  # warm-up: caches, first allocations
+        core.step(random_buttons(rng, shape))
+    rates = []
+    for _ in range(repeats):
+        steps, start = 0, time.perf_counter()
+        while True:
+            for _ in range(10):
+                core.step(random_buttons(rng, shape))
+            steps += 10
+            elapsed = time.perf_counter() - start
+            if elapsed >= seconds:
+                break
+        rates.append(n_games * steps / elapsed)
+    return statistics.median(rates)
+
+
+def _child(repeats: int, seconds: float) -> dict:
+    cpu = None
+    if hasattr(os, "sched_setaffinity"):
+        cpu = min(os.sched_getaffinity(0))
+        os.sched_setaffinity(0, {cpu})
+    figures = {mode: {str(n): round(_measure(mode, n, repeats, seconds)) for n in SIZES} for mode in ("1v1", "2v2")}
+    return {"env_steps_per_s": figures["1v1"], "2v2": figures["2v2"], "cpu": cpu,
+            "repeats": repeats, "seconds_per_repeat": seconds}
+
+
+def _table(result: dict) -> str:
+    lines = [
+        "slimebot bench env: game steps per second (every player acting, random buttons drawn each step)",
+        f"one process, one thread, pinned to CPU {result['cpu']}; median of {result['repeats']} repeats "
+        f"of >= {result['seconds_per_repeat']:g} s",
+        "",
+        f"{'games':>6} {'1v1':>12} {'2v2':>12}",
+    ]
+    for n in SIZES:
+        lines.append(f"{n:>6} {result['env_steps_per_s'][str(n)]:>12,} {result['2v2'][str(n)]:>12,}")
+    at_256 = result["env_steps_per_s"]["256"]
+    verdict = "met" if at_256 >= TARGET else f"not met ({at_256 / TARGET:.0%} of it)"
+    lines += ["", f"target: {TARGET:,} game steps/s at N = 256 (1v1): {verdict}"]
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    if len(sys.argv) == 4 and sys.argv[1] == "--child":
+        print(json.dumps(_child(int(sys.argv[2]), float(sys.argv[3]))))
+    else:
+        print("usage: slimebot bench env [--json]", file=sys.stderr)
+        raise SystemExit(2)

@@ -1,0 +1,117 @@
+"""One 2v2 game as a PettingZoo ``ParallelEnv``, all four players agents.
+
+Agents, in the core's seat order: ``right_1``, ``right_2`` (the right team: teammate-1 in
+front, teammate-2 behind), ``left_1``, ``left_2``. Every step needs an action from each
+of them. The episode ends for all four at once: ``terminations`` when a side lost all its
+lives, ``truncations`` when the time limit came first; the last step's ``infos`` carry
+the episode's numbers (:func:`envs.spaces.episode_info`) and ``agents`` becomes empty.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from pettingzoo import ParallelEnv
+
+from envs.actions import N_BUTTONS, check_action_space
+from envs.core import ShapingConfig
+from envs.spaces import action_space as make_action_space
+from envs.spaces import actions_to_buttons, episode_info, make_core, observation_space, truncated
+
+AGENTS = ("right_1", "right_2", "left_1", "left_2")
+
+
+class SlimebotVolley2v2(ParallelEnv):
+    """Slimebot Volleyball, 2v2, one game.
+
+    Args:
+        init_depth, eta, incremental, stuck: the depth curriculum
+            (:class:`~envs.curriculum.DepthCurriculum`); :meth:`increment` grows it.
+        training: serve towards the right team only (the thesis's runs), else either side.
+        reward: "common" (each agent its team's +-1) or "shaped" (section 8.2).
+        regions, shaping, max_steps: see :class:`~envs.core.GameConfig`.
+        action_space: "multibinary" (``MultiBinary(5)``) or "discrete" (``Discrete(18)``).
+    """
+
+    metadata = {"name": "slimebot_volley_2v2_v0", "render_modes": []}
+
+    def __init__(
+        self,
+        init_depth: float = 0.0,
+        stuck: bool = False,
+        incremental: bool = True,
+        eta: float = 1.0,
+        training: bool = True,
+        reward: str = "common",
+        regions: str = "x",
+        shaping: ShapingConfig | None = None,
+        max_steps: int = 3000,
+        action_space: str = "multibinary",
+        render_mode: str | None = None,
+    ):
+        if render_mode is not None:
+            raise ValueError(f"render_mode must be None (this env does not render; see slimebot replay), got {render_mode!r}")
+        self.core = make_core(1, "2v2", init_depth=init_depth, eta=eta, incremental=incremental, stuck=stuck,
+                              training=training, reward=reward, regions=regions, shaping=shaping,
+                              max_steps=max_steps)
+        self.encoding = check_action_space(action_space)
+        self.render_mode = render_mode
+        self.possible_agents = list(AGENTS)
+        self.agents: list[str] = []
+        # one space object per agent, returned as is (PettingZoo seeds spaces through them)
+        self._observation_spaces = {a: observation_space(self.core.obs_dim) for a in AGENTS}
+        self._action_spaces = {a: make_action_space(action_space) for a in AGENTS}
+        self._seeded = False
+
+    def observation_space(self, agent: str) -> spaces.Space:
+        return self._observation_spaces[agent]
+
+    def action_space(self, agent: str) -> spaces.Space:
+        return self._action_spaces[agent]
+
+    @property
+    def curriculum(self):
+        return self.core.curriculum
+
+    @property
+    def depth(self) -> float:
+        return self.core.depth
+
+    def increment(self) -> bool:
+        """Grow the depth by eta; returns whether it grew."""
+        return self.core.curriculum.increment()
+
+    def reset(self, seed: int | None = None, options: dict | None = None) -> tuple[dict, dict]:
+        """A new episode; ``seed`` seeds the game as game 0 of a core seeded ``seed``."""
+        if seed is None and not self._seeded:
+            seed = int(np.random.default_rng().integers(2**62))  # never seeded: a random game
+        self._seeded = True
+        obs = self.core.reset(seed=seed)
+        self.agents = list(AGENTS)
+        return self._per_agent(obs[0]), {a: {} for a in self.agents}
+
+    def step(self, actions: dict[str, Any]) -> tuple[dict, dict, dict, dict, dict]:
+        if not self.agents:
+            raise ValueError("step() after the episode ended: call reset() first")
+        missing = [a for a in self.agents if a not in actions]
+        if missing:
+            raise ValueError(f"actions must hold one action for each of {self.agents}; missing {missing}")
+        batch = np.stack([np.asarray(actions[a]) for a in self.agents])
+        buttons = actions_to_buttons(batch, self.encoding, len(self.agents), what="actions")
+        obs, reward, done, ended = self.core.step(buttons.reshape(1, len(AGENTS), N_BUTTONS))
+        rewards = {a: float(reward[0, seat]) for seat, a in enumerate(AGENTS)}
+        if not done[0]:
+            false = {a: False for a in AGENTS}
+            return self._per_agent(obs[0]), rewards, false, dict(false), {a: {} for a in AGENTS}
+        cut = bool(truncated(ended)[0])
+        self.agents = []
+        return (self._per_agent(ended.final_obs[0]), rewards, {a: not cut for a in AGENTS},
+                {a: cut for a in AGENTS}, {a: episode_info(ended, 0, seat) for seat, a in enumerate(AGENTS)})
+
+    def _per_agent(self, obs: np.ndarray) -> dict[str, np.ndarray]:
+        return {a: obs[seat].copy() for seat, a in enumerate(AGENTS)}
+
+    def close(self) -> None:
+        pass

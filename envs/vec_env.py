@@ -1,0 +1,189 @@
+"""A stable-baselines3 ``VecEnv`` over the learner's seats of one batched core.
+
+One :class:`SlimeVolleyVecEnv` holds one :class:`~envs.core.SlimeVolleyCore` of
+``n_games`` games. Its sub-environments are the learner's seats:
+
+- 1v1: one per game, the right player (seat 0); ``num_envs = n_games``, env ``i`` is game ``i``.
+- 2v2: two per game, the right team (seats 0 and 1, teammate-1 and teammate-2);
+  ``num_envs = 2 * n_games``, env ``2 * g + k`` is teammate ``k + 1`` of game ``g``.
+  One PPO learner then shares its policy between the two teammates.
+
+The other seats (1v1: seat 1; 2v2: seats 2, 3) are driven by ``opponent``: a callable from
+their observations ``[M, obs_dim]`` (M = n_games * opponent seats, in the same game-major
+order) to actions ``[M, 5]`` (buttons) or ``[M]`` (``Discrete(18)``), called once per
+step for every game together, so a self-play opponent costs one batched forward pass,
+e.g. ``opponent=lambda obs: model.predict(obs)[0]``. The default is :class:`RandomButtons`.
+
+At an episode's end its ``info`` carries the episode's numbers (see
+:func:`envs.spaces.episode_info`), ``terminal_observation``, ``TimeLimit.truncated`` and
+SB3's ``episode`` dict (``r``, ``l``, ``t``) as ``Monitor`` would write it; the game is
+already reset and ``obs`` holds its first observation (SB3's convention).
+
+The games share one depth: ``env.depth``, ``env.increment()``. Because they share one
+core, ``get_attr``/``set_attr``/``env_method`` act once on this object and give the result
+for every index asked.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvStepReturn
+
+from envs.actions import N_BUTTONS, check_action_space, random_buttons
+from envs.core import ShapingConfig
+from envs.spaces import action_space as make_action_space
+from envs.spaces import Opponent, actions_to_buttons, episode_info, make_core, observation_space, opponent_buttons, truncated
+
+# The learner's seats and the opponent's seats of each mode.
+LEARNER_SEATS = {"1v1": (0,), "2v2": (0, 1)}
+OPPONENT_SEATS = {"1v1": (1,), "2v2": (2, 3)}
+
+
+class RandomButtons:
+    """The reference random policy as a batched opponent: each button pressed with p = 1/2."""
+
+    def __init__(self, seed: int | None = None):
+        self.rng = np.random.default_rng(seed)
+
+    def seed(self, seed: int | None) -> None:
+        self.rng = np.random.default_rng(seed)
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        return random_buttons(self.rng, (len(obs),))
+
+
+class SlimeVolleyVecEnv(VecEnv):
+    """N games of Slimebot Volleyball as an SB3 ``VecEnv`` of the learner's seats.
+
+    Args:
+        n_games: games stepped together.
+        mode: "1v1" or "2v2".
+        action_space: "multibinary" (``MultiBinary(5)``) or "discrete" (``Discrete(18)``),
+            for the learner and for the opponent's output unless it gives buttons.
+        opponent: the batched policy of the other seats; default :class:`RandomButtons`.
+        seed: game ``i`` gets seed ``seed + i``; the default opponent is seeded with it too.
+        init_depth, eta, incremental, stuck: the depth curriculum (:class:`~envs.curriculum.DepthCurriculum`).
+        training, reward, regions, shaping, max_steps: the rules (:class:`~envs.core.GameConfig`).
+    """
+
+    render_mode = None
+
+    def __init__(
+        self,
+        n_games: int = 1,
+        mode: str = "1v1",
+        *,
+        action_space: str = "multibinary",
+        opponent: Opponent | None = None,
+        seed: int = 0,
+        init_depth: float = 0.0,
+        eta: float = 1.0,
+        incremental: bool = True,
+        stuck: bool = False,
+        training: bool = True,
+        reward: str = "common",
+        regions: str = "x",
+        shaping: ShapingConfig | None = None,
+        max_steps: int = 3000,
+    ):
+        self.core = make_core(n_games, mode, init_depth=init_depth, eta=eta, incremental=incremental,
+                              stuck=stuck, training=training, reward=reward, regions=regions,
+                              shaping=shaping, max_steps=max_steps, seed=seed)
+        self.encoding = check_action_space(action_space)
+        self.mode = mode
+        self.n_games = self.core.n_games
+        self.learner_seats = LEARNER_SEATS[mode]
+        self.opponent_seats = OPPONENT_SEATS[mode]
+        self.opponent = opponent if opponent is not None else RandomButtons(seed)
+        self._actions: np.ndarray | None = None
+        self._obs = self.core.observations()
+        self._episode_start = np.full(self.n_games, time.perf_counter())
+        super().__init__(self.n_games * len(self.learner_seats),
+                         observation_space(self.core.obs_dim), make_action_space(action_space))
+
+    # --- the curriculum -------------------------------------------------------------
+    @property
+    def curriculum(self):
+        return self.core.curriculum
+
+    @property
+    def depth(self) -> float:
+        return self.core.depth
+
+    def increment(self) -> bool:
+        """Grow the depth of every game by eta; returns whether it grew."""
+        return self.core.curriculum.increment()
+
+    # --- VecEnv ---------------------------------------------------------------------
+    def reset(self) -> np.ndarray:
+        """Start new episodes in every game (seeded by the last :meth:`seed` call, if any)."""
+        seed = self._seeds[0]
+        if seed is not None:
+            self.core.seed(int(seed))
+            if isinstance(self.opponent, RandomButtons):
+                self.opponent.seed(int(seed))
+        self._reset_seeds()
+        self._reset_options()
+        self._obs = self.core.reset()
+        self._episode_start[:] = time.perf_counter()
+        return self._learner_view(self._obs)
+
+    def step_async(self, actions: np.ndarray) -> None:
+        self._actions = actions
+
+    def step_wait(self) -> VecEnvStepReturn:
+        if self._actions is None:
+            raise ValueError("step_wait needs step_async(actions) first")
+        learner, opponent = len(self.learner_seats), len(self.opponent_seats)
+        buttons = np.empty((self.n_games, self.core.n_players, N_BUTTONS), dtype=np.int8)
+        buttons[:, self.learner_seats] = actions_to_buttons(
+            self._actions, self.encoding, self.num_envs).reshape(self.n_games, learner, N_BUTTONS)
+        buttons[:, self.opponent_seats] = opponent_buttons(
+            self.opponent, self._obs[:, self.opponent_seats].reshape(-1, self.core.obs_dim)).reshape(self.n_games, opponent, N_BUTTONS)
+        self._actions = None
+
+        obs, reward, done, ended = self.core.step(buttons)
+        self._obs = obs
+        infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
+        if len(ended):
+            now = time.perf_counter()
+            cut = truncated(ended)
+            for j, game in enumerate(ended.index):
+                elapsed = round(float(now - self._episode_start[game]), 6)
+                self._episode_start[game] = now
+                for k, seat in enumerate(self.learner_seats):
+                    info = episode_info(ended, j, seat)
+                    info["terminal_observation"] = ended.final_obs[j, seat]
+                    info["TimeLimit.truncated"] = bool(cut[j])
+                    info["episode"] = {"r": float(ended.reward[j, seat]), "l": int(ended.length[j]), "t": elapsed}
+                    infos[game * learner + k] = info
+        return (self._learner_view(obs), reward[:, self.learner_seats].reshape(-1),
+                np.repeat(done, learner), infos)
+
+    def _learner_view(self, obs: np.ndarray) -> np.ndarray:
+        return obs[:, self.learner_seats].reshape(self.num_envs, self.core.obs_dim)
+
+    def seed(self, seed: int | None = None) -> Sequence[int | None]:
+        """Seed the next :meth:`reset`: game ``i`` gets ``seed + i`` (SB3's convention)."""
+        return super().seed(seed)
+
+    def close(self) -> None:
+        pass
+
+    def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
+        return [getattr(self, attr_name)] * len(list(self._get_indices(indices)))
+
+    def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
+        setattr(self, attr_name, value)
+
+    def env_method(self, method_name: str, *method_args, indices: VecEnvIndices = None, **method_kwargs) -> list[Any]:
+        result = getattr(self, method_name)(*method_args, **method_kwargs)
+        return [result] * len(list(self._get_indices(indices)))
+
+    def env_is_wrapped(self, wrapper_class: type[gym.Wrapper], indices: VecEnvIndices = None) -> list[bool]:
+        return [False] * len(list(self._get_indices(indices)))
