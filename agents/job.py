@@ -175,6 +175,8 @@ class Job:
     def run(self, on_progress=None) -> JobResult:
         resumed_from = self._resume_or_start()
         c, config = self.counters, self.config
+        if c.finished and c.steps_done < config.total_steps:
+            c.finished = False  # resumed with a larger budget: go on
         if not c.finished:
             self._start_step, self._started = c.steps_done, time.monotonic()
             next_checkpoint = (c.steps_done // config.checkpoint_every + 1) * config.checkpoint_every

@@ -1,0 +1,96 @@
+"""Playing the episodes of a replay: one game, two sides, every state recorded.
+
+The right side (seat 0, and 1 in 2v2) is the model being watched, the left side its
+opponent, as in training. Frames are the states *between* steps: each episode starts
+with the state after its reset (step 0) and ends with the state its last step left
+(step L), so an episode of L steps gives L + 1 frames, and a replay of S steps over E
+episodes gives S + E frames.
+
+The core resets an ended game inside ``step``, so the last state of an episode is read
+back from the episode's final observation (seat 0 sees every body, unmirrored for its own
+team and the ball, with the opponents' x mirrored) and its lives from ``EpisodeStats``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from agents.replay.models import Side
+from envs.core import OBS_SCALE, GameConfig, SlimeVolleyCore
+from envs.curriculum import MAX_DEPTH, DepthCurriculum
+from results.render import Trajectory
+
+
+def bodies_from_observation(obs: np.ndarray, mode: str) -> tuple[np.ndarray, np.ndarray]:
+    """Positions of the players [P, 3] and the ball [3] from seat 0's observation.
+
+    Seat 0 sees (1v1) itself, the ball, the opponent, or (2v2) itself, its teammate, the
+    ball, the two opponents: 6 numbers each (position, velocity), divided by 10, the
+    opponents' x multiplied by -1 (``envs/core.py``: ``observations``).
+    """
+    view = np.asarray(obs, dtype=np.float64).reshape(-1, 6)[:, :3] * OBS_SCALE
+    ball_row = 1 if mode == "1v1" else 2
+    players = np.delete(view, ball_row, axis=0)
+    players[len(players) // 2:, 0] *= -1.0  # the opposing team's x, mirrored back
+    return players, view[ball_row]
+
+
+def play(right: Side, left: Side, mode: str, depth: float, episodes: int = 1, max_steps: int | None = None,
+         seed: int = 0, deterministic: bool = False, training: bool = True) -> Trajectory:
+    """Play ``episodes`` episodes (or stop after ``max_steps`` steps) and record every state.
+
+    Args:
+        right, left: the sides; a side with a mode must match ``mode``.
+        depth: the court's depth, fixed for the whole replay.
+        seed: the game's serves and the random side's buttons.
+        deterministic: the policies' most likely actions instead of samples.
+        training: serve towards the right side only, as in training.
+    """
+    for side in (right, left):
+        if side.mode is not None and side.mode != mode:
+            raise ValueError(f"{side.name} plays {side.mode} but this replay is {mode}")
+    if not 0.0 <= depth <= MAX_DEPTH:
+        raise ValueError(f"depth must be in [0, {MAX_DEPTH:g}], got {depth!r}")
+    if episodes < 1:
+        raise ValueError(f"episodes must be >= 1, got {episodes!r}")
+    if max_steps is not None and max_steps < 1:
+        raise ValueError(f"max_steps must be >= 1, got {max_steps!r}")
+
+    config = GameConfig(mode=mode, training=training, reward="common")
+    core = SlimeVolleyCore(1, config, DepthCurriculum(init_depth=depth, stuck=True), seed=seed)
+    rng = np.random.default_rng(seed)
+    seats = core.n_players // 2  # per side
+    pos, ball, lives, step, episode = [], [], [], [], []
+
+    def record(p: np.ndarray, b: np.ndarray, l: np.ndarray, t: int, e: int) -> None:
+        pos.append(np.array(p, dtype=np.float32))
+        ball.append(np.array(b, dtype=np.float32))
+        lives.append(np.array(l, dtype=np.int16))
+        step.append(t)
+        episode.append(e)
+
+    obs = core.reset()
+    record(core.pos[0], core.ball_pos[0], core.lives[0], 0, 0)
+    buttons = np.zeros((1, core.n_players, 5), dtype=np.int8)
+    steps, finished = 0, 0
+    while finished < episodes and (max_steps is None or steps < max_steps):
+        buttons[:, :seats] = right.buttons(obs[:, :seats], rng, deterministic)
+        buttons[:, seats:] = left.buttons(obs[:, seats:], rng, deterministic)
+        obs, _, done, ended = core.step(buttons)
+        steps += 1
+        if not done[0]:
+            record(core.pos[0], core.ball_pos[0], core.lives[0], int(core.t[0]), finished)
+            continue
+        players, ball_at_end = bodies_from_observation(ended.final_obs[0, 0], mode)
+        record(players, ball_at_end, ended.lives[0], int(ended.length[0]), finished)
+        finished += 1
+        if finished < episodes and (max_steps is None or steps < max_steps):
+            record(core.pos[0], core.ball_pos[0], core.lives[0], 0, finished)
+
+    return Trajectory(
+        mode=mode, depth=float(depth), pos=np.array(pos), ball=np.array(ball), lives=np.array(lives),
+        step=np.array(step, dtype=np.int64), episode=np.array(episode, dtype=np.int64), max_lives=config.lives,
+        side_names=(right.name, left.name),
+        metadata={"mode": mode, "depth": f"{depth:g}", "seed": str(seed), "right": right.name, "left": left.name,
+                  "deterministic": str(deterministic).lower(), "steps": str(steps), "episodes_finished": str(finished)},
+    )
