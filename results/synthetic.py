@@ -47,7 +47,7 @@ def job_config(*, mode: str = "1v1", seed: int = 0, total_steps: int = 20_000_00
                eval_every: int = 100_000, eval_episodes: int = 100, checkpoint_every: int = 1_000_000,
                name: str = "synthetic") -> dict[str, Any]:
     """A job config in the layout of ``docs/design.md`` (what ``job.toml`` holds)."""
-    env: dict[str, Any] = {"init_depth": init_depth, "eta": eta, "stuck": stuck}
+    env: dict[str, Any] = {"init_depth": init_depth, "incremental": not stuck, "stuck": stuck, "eta": eta}
     if mode == "2v2":
         env["reward"] = reward
     return {
@@ -55,7 +55,7 @@ def job_config(*, mode: str = "1v1", seed: int = 0, total_steps: int = 20_000_00
         "checkpoint_every": checkpoint_every, "torch_threads": 1,
         "env": env,
         "curriculum": {"delta": delta, "eval_every": eval_every, "eval_episodes": eval_episodes},
-        "selfplay": {"threshold": 0.5 if mode == "1v1" else 0.0},
+        "selfplay": {"champion_threshold": 0.5 if mode == "1v1" else 0.0},
         "ppo": {"preset": "thesis"},
     }
 
@@ -173,4 +173,31 @@ def simulate_incremental_run(config: dict[str, Any], rng: np.random.Generator | 
         eval_step=np.asarray(eval_steps, dtype=np.int64), eval_depth=np.asarray(eval_depths),
         eval_lengths=np.asarray(eval_lengths).reshape(len(eval_steps), eval_n),
         increments=increments, champions=champions,
+    )
+
+
+def scripted_run(lengths, *, agents: int = 1, evals=(), increments=(), champions=(),
+                 reward=None, contacts=None, region_steps=None, depths=None, eval_episodes: int = 4) -> SyntheticRun:
+    """A run with exactly the given values (for tests and examples).
+
+    ``lengths``: the training episodes, played back to back (episode i ends at step
+    ``sum(lengths[:i+1])``); ``evals``: (step, depth, mean_length), every evaluation
+    episode of that length; ``increments``: (step, old_depth, new_depth); per-agent
+    arrays ``[episodes, agents]`` default to zeros, ``depths`` to 0.
+    """
+    lengths = np.asarray(lengths, dtype=np.int64)
+    n = len(lengths)
+
+    def per_agent(values):
+        return np.zeros((n, agents)) if values is None else np.asarray(values, dtype=float).reshape(n, agents)
+
+    evals = list(evals)
+    return SyntheticRun(
+        episode_step=np.cumsum(lengths), episode_length=lengths,
+        episode_depth=np.zeros(n) if depths is None else np.asarray(depths, dtype=float),
+        episode_reward=per_agent(reward), episode_contacts=per_agent(contacts), episode_region_steps=per_agent(region_steps),
+        eval_step=np.array([e[0] for e in evals], dtype=np.int64), eval_depth=np.array([e[1] for e in evals], dtype=float),
+        eval_lengths=np.array([[e[2]] * eval_episodes for e in evals], dtype=float).reshape(len(evals), eval_episodes),
+        increments=[(int(s), float(o), float(w), 0.0) for s, o, w in increments],
+        champions=list(champions),
     )

@@ -1,0 +1,121 @@
+"""Loading a sweep's MCAP logs (written through RunLog) into DataFrames."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from results.experiments import INCREMENTAL, STATIONARY, TEAM_2D, TEAM_3D, experiment_of, facet_keys, flatten_config
+from results.loaders import EPISODE, EVAL, INCREMENT, find_sweeps, load_sweep
+from results.synthetic import job_config, scripted_run, write_job
+
+
+def _incremental_job(sweep: Path, delta, eta, seed, lengths, **kwargs) -> Path:
+    config = job_config(delta=delta, eta=eta, seed=seed, total_steps=int(np.sum(lengths)), checkpoint_every=1000)
+    return write_job(sweep / f"delta{delta}-eta{eta}-seed{seed}", config, scripted_run(lengths, **kwargs))
+
+
+def test_topics_become_tidy_frames_with_grid_columns(tmp_path):
+    sweep = tmp_path / "sw"
+    _incremental_job(sweep, 500, 1, 0, [100] * 25, evals=[(1000, 0.0, 520.0), (2000, 1.0, 480.0)],
+                     increments=[(1000, 0.0, 1.0)], reward=np.arange(25))
+    _incremental_job(sweep, 800, 4, 1, [200] * 10)
+    data = load_sweep(sweep, workers=1)
+
+    assert data.grid_keys[:3] == ["curriculum.delta", "env.eta", "seed"]
+    episodes = data.episodes
+    assert len(episodes) == 35
+    first = episodes[episodes["job_id"] == "delta500-eta1-seed0"]
+    assert first["step"].tolist() == list(range(100, 2501, 100))
+    assert first["reward.learner"].tolist() == list(range(25))
+    assert set(first["curriculum.delta"]) == {500.0} and set(first["env.eta"]) == {1.0}
+    # 2500 steps closed every 1000 steps: three segments
+    assert sorted(first["segment"].unique()) == [1, 2, 3]
+    evals = data.evals
+    assert evals["mean_length"].tolist() == [520.0, 480.0]
+    assert list(evals["lengths"].iloc[0]) == [520.0] * 4
+    assert data.increments[["step", "old_depth", "new_depth"]].values.tolist() == [[1000, 0.0, 1.0]]
+    jobs = data.jobs.set_index("job_id")
+    assert jobs.loc["delta500-eta1-seed0", "steps_done"] == 2500
+    assert jobs["finished"].all() and jobs["experiment"].eq(INCREMENTAL).all()
+    assert data.problems == []
+    # a topic nothing logged is an empty frame with the right columns
+    assert len(data.updates) == 0 and "agent" in data.updates.columns
+
+
+def test_team_lists_become_one_column_per_teammate(tmp_path):
+    config = job_config(mode="2v2", reward="shaped", stuck=True, total_steps=300, checkpoint_every=1000)
+    run = scripted_run([100, 100, 100], agents=2, contacts=[[1, 5], [2, 6], [3, 7]], region_steps=[[0, 9]] * 3)
+    write_job(tmp_path / "sw" / "team", config, run)
+    data = load_sweep(tmp_path / "sw", workers=1)
+    episodes = data.episodes
+    assert episodes["contacts.teammate-1"].tolist() == [1, 2, 3]
+    assert episodes["contacts.teammate-2"].tolist() == [5, 6, 7]
+    assert episodes["region_steps.teammate-2"].tolist() == [9, 9, 9]
+    assert data.jobs["experiment"].tolist() == [TEAM_2D]
+
+
+def test_running_job_is_read_up_to_its_last_closed_segment(tmp_path):
+    config = job_config(total_steps=10_000, checkpoint_every=1000)
+    job = write_job(tmp_path / "sw" / "running", config, scripted_run([250] * 10), close_last=False)
+    assert list((job / "log").glob("*.part"))
+    data = load_sweep(tmp_path / "sw", workers=1)
+    assert data.episodes["step"].max() == 2000          # the open segment (2250, 2500) is not read
+    assert not data.jobs["finished"].iloc[0]
+    assert data.problems == []
+
+
+def test_corrupt_and_missing_segments_are_reported_and_the_rest_still_loads(tmp_path):
+    sweep = tmp_path / "sw"
+    damaged = _incremental_job(sweep, 500, 1, 0, [100] * 30)
+    gappy = _incremental_job(sweep, 500, 1, 1, [100] * 30)
+    _incremental_job(sweep, 500, 1, 2, [100] * 30)
+    segment = damaged / "log" / "segment-00002.mcap"
+    segment.write_bytes(segment.read_bytes()[:200])            # truncated
+    (gappy / "log" / "segment-00002.mcap").unlink()            # lost
+
+    data = load_sweep(sweep, workers=2)
+    assert any("segment-00002.mcap is unreadable" in p and "delta500-eta1-seed0" in p for p in data.problems)
+    assert any("segment-00002.mcap missing" in p and "delta500-eta1-seed1" in p for p in data.problems)
+    counts = data.episodes.groupby("job_id", observed=True).size()
+    assert counts["delta500-eta1-seed2"] == 30
+    assert counts["delta500-eta1-seed0"] == 20 and counts["delta500-eta1-seed1"] == 20   # segments 1 and 3
+    problems = data.jobs.set_index("job_id")["problems"]
+    assert problems["delta500-eta1-seed2"] == "" and "unreadable" in problems["delta500-eta1-seed0"]
+
+
+def test_config_falls_back_to_the_job_message_when_job_toml_is_lost(tmp_path):
+    job = _incremental_job(tmp_path / "sw", 1500, 4, 3, [100] * 5)
+    (job / "job.toml").write_text("this is [not toml")
+    data = load_sweep(tmp_path / "sw", workers=1)
+    assert data.jobs["curriculum.delta"].tolist() == [1500.0]
+    assert any("job.toml is unreadable" in p for p in data.problems)
+
+
+def test_sweep_discovery_and_clear_errors(tmp_path):
+    _incremental_job(tmp_path / "a", 500, 1, 0, [100])
+    _incremental_job(tmp_path / "b", 500, 1, 0, [100])
+    assert [p.name for p in find_sweeps(tmp_path)] == ["a", "b"]
+    assert [p.name for p in find_sweeps(tmp_path, "b")] == ["b"]
+    assert [p.name for p in find_sweeps(tmp_path / "a")] == ["a"]
+    with pytest.raises(FileNotFoundError, match="no sweep 'c'.*a, b"):
+        find_sweeps(tmp_path, "c")
+    with pytest.raises(FileNotFoundError, match="does not exist"):
+        find_sweeps(tmp_path / "nowhere")
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(FileNotFoundError, match="holds no sweep"):
+        find_sweeps(tmp_path / "empty")
+
+
+def test_experiments_and_facets_come_from_the_configs():
+    assert experiment_of(job_config(stuck=True)) == STATIONARY
+    assert experiment_of(job_config()) == INCREMENTAL
+    assert experiment_of(job_config(mode="2v2", stuck=True)) == TEAM_2D
+    assert experiment_of(job_config(mode="2v2")) == TEAM_3D
+    configs = []
+    for preset in ("thesis", "fast"):
+        for seed in range(2):
+            c = job_config(seed=seed, name=f"job{seed}{preset}")
+            c["ppo"] = {"preset": preset, "seed": seed}        # ppo.seed follows the seed: not a facet
+            configs.append(flatten_config(c))
+    assert facet_keys(configs, ["curriculum.delta", "env.eta"]) == ["ppo.preset"]
