@@ -58,19 +58,20 @@ def limit_threads() -> None:
         os.environ[variable] = "1"
 
 
-def terminate_with_parent() -> None:
-    """Ask the kernel to send us SIGTERM when our parent dies (Linux), so that a worker
-    whose launcher was killed checkpoints and stops instead of running on unsupervised."""
+def terminate_with_parent(signum: int = signal.SIGTERM) -> None:
+    """Ask the kernel to send us ``signum`` when our parent dies (Linux), so that a worker
+    whose launcher was killed checkpoints and stops instead of running on unsupervised.
+    (Elsewhere the heartbeat notices the new parent id, within a quarter lease.)"""
     parent = os.getppid()
     if sys.platform.startswith("linux"):
         try:
             libc = ctypes.CDLL("libc.so.6", use_errno=True)
             PR_SET_PDEATHSIG = 1
-            libc.prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
+            libc.prctl(PR_SET_PDEATHSIG, int(signum))
         except OSError:
             pass
     if os.getppid() != parent:  # the parent died before prctl took effect
-        os.kill(os.getpid(), signal.SIGTERM)
+        os.kill(os.getpid(), signum)
 
 
 class _Heartbeat(threading.Thread):
