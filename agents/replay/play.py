@@ -14,6 +14,7 @@ team and the ball, with the opponents' x mirrored) and its lives from ``EpisodeS
 from __future__ import annotations
 
 import numpy as np
+import torch
 
 from agents.replay.models import Side
 from envs.core import OBS_SCALE, GameConfig, SlimeVolleyCore
@@ -42,7 +43,7 @@ def play(right: Side, left: Side, mode: str, depth: float, episodes: int = 1, ma
     Args:
         right, left: the sides; a side with a mode must match ``mode``.
         depth: the court's depth, fixed for the whole replay.
-        seed: the game's serves and the random side's buttons.
+        seed: the game's serves, the random side's buttons and the policies' samples.
         deterministic: the policies' most likely actions instead of samples.
         training: serve towards the right side only, as in training.
     """
@@ -56,18 +57,26 @@ def play(right: Side, left: Side, mode: str, depth: float, episodes: int = 1, ma
     if max_steps is not None and max_steps < 1:
         raise ValueError(f"max_steps must be >= 1, got {max_steps!r}")
 
+    with torch.random.fork_rng(devices=[]):  # the policies sample from torch's global generator
+        torch.manual_seed(seed)
+        return _play(right, left, mode, float(depth), episodes, max_steps, seed, deterministic, training)
+
+
+def _play(right: Side, left: Side, mode: str, depth: float, episodes: int, max_steps: int | None, seed: int,
+          deterministic: bool, training: bool) -> Trajectory:
     config = GameConfig(mode=mode, training=training, reward="common")
     core = SlimeVolleyCore(1, config, DepthCurriculum(init_depth=depth, stuck=True), seed=seed)
     rng = np.random.default_rng(seed)
     seats = core.n_players // 2  # per side
-    pos, ball, lives, step, episode = [], [], [], [], []
+    pos, ball, lives, step, episode, ended_at = [], [], [], [], [], []
 
-    def record(p: np.ndarray, b: np.ndarray, l: np.ndarray, t: int, e: int) -> None:
+    def record(p: np.ndarray, b: np.ndarray, l: np.ndarray, t: int, e: int, last: bool = False) -> None:
         pos.append(np.array(p, dtype=np.float32))
         ball.append(np.array(b, dtype=np.float32))
         lives.append(np.array(l, dtype=np.int16))
         step.append(t)
         episode.append(e)
+        ended_at.append(last)
 
     obs = core.reset()
     record(core.pos[0], core.ball_pos[0], core.lives[0], 0, 0)
@@ -82,14 +91,15 @@ def play(right: Side, left: Side, mode: str, depth: float, episodes: int = 1, ma
             record(core.pos[0], core.ball_pos[0], core.lives[0], int(core.t[0]), finished)
             continue
         players, ball_at_end = bodies_from_observation(ended.final_obs[0, 0], mode)
-        record(players, ball_at_end, ended.lives[0], int(ended.length[0]), finished)
+        record(players, ball_at_end, ended.lives[0], int(ended.length[0]), finished, last=True)
         finished += 1
         if finished < episodes and (max_steps is None or steps < max_steps):
             record(core.pos[0], core.ball_pos[0], core.lives[0], 0, finished)
 
     return Trajectory(
         mode=mode, depth=float(depth), pos=np.array(pos), ball=np.array(ball), lives=np.array(lives),
-        step=np.array(step, dtype=np.int64), episode=np.array(episode, dtype=np.int64), max_lives=config.lives,
+        step=np.array(step, dtype=np.int64), episode=np.array(episode, dtype=np.int64),
+        ended=np.array(ended_at, dtype=bool), max_lives=config.lives,
         side_names=(right.name, left.name),
         metadata={"mode": mode, "depth": f"{depth:g}", "seed": str(seed), "right": right.name, "left": left.name,
                   "deterministic": str(deterministic).lower(), "steps": str(steps), "episodes_finished": str(finished)},
