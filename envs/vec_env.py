@@ -63,9 +63,9 @@ class SlimeVolleyVecEnv(VecEnv):
     Args:
         n_games: games stepped together.
         mode: "1v1" or "2v2".
-        action_space: "multibinary" (``MultiBinary(5)``) or "discrete" (``Discrete(18)``),
-            for the learner and for the opponent's output unless it gives buttons.
-        opponent: the batched policy of the other seats; default :class:`RandomButtons`.
+        action_space: the learner's: "multibinary" (``MultiBinary(5)``) or "discrete" (``Discrete(18)``).
+        opponent: the batched policy of the other seats, answering in either encoding
+            (told apart by shape); default :class:`RandomButtons`.
         seed: game ``i`` gets seed ``seed + i``; the default opponent is seeded with it too.
         init_depth, eta, incremental, stuck: the depth curriculum (:class:`~envs.curriculum.DepthCurriculum`).
         training, reward, regions, shaping, max_steps: the rules (:class:`~envs.core.GameConfig`).
@@ -102,7 +102,7 @@ class SlimeVolleyVecEnv(VecEnv):
         self.opponent = opponent if opponent is not None else RandomButtons(seed)
         self._actions: np.ndarray | None = None
         self._obs = self.core.observations()
-        self._episode_start = np.full(self.n_games, time.perf_counter())
+        self._started = time.time()  # Monitor's clock: an episode's "t" is the time since then
         super().__init__(self.n_games * len(self.learner_seats),
                          observation_space(self.core.obs_dim), make_action_space(action_space))
 
@@ -130,7 +130,6 @@ class SlimeVolleyVecEnv(VecEnv):
         self._reset_seeds()
         self._reset_options()
         self._obs = self.core.reset()
-        self._episode_start[:] = time.perf_counter()
         return self._learner_view(self._obs)
 
     def step_async(self, actions: np.ndarray) -> None:
@@ -151,11 +150,9 @@ class SlimeVolleyVecEnv(VecEnv):
         self._obs = obs
         infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
         if len(ended):
-            now = time.perf_counter()
+            elapsed = round(time.time() - self._started, 6)
             cut = truncated(ended)
             for j, game in enumerate(ended.index):
-                elapsed = round(float(now - self._episode_start[game]), 6)
-                self._episode_start[game] = now
                 for k, seat in enumerate(self.learner_seats):
                     info = episode_info(ended, j, seat)
                     info["terminal_observation"] = ended.final_obs[j, seat]
