@@ -73,7 +73,7 @@ def evaluate(learners: Sequence[Learner], opponent: Opponent, game_config: GameC
 
     obs = core.reset()
     while not finished.all():
-        with torch.no_grad():
+        with torch.inference_mode():
             for learner in learners:
                 actions = learner.ppo.policy.get_distribution(torch.as_tensor(obs[:, learner.seat])).get_actions()
                 buttons[:, learner.seat] = learner_buttons(actions.numpy(), action_space_name)
