@@ -19,11 +19,12 @@ import gymnasium as gym
 import numpy as np
 
 from envs.actions import N_BUTTONS, check_action_space, random_buttons
+from envs.spaces import DepthControl
 from envs.spaces import action_space as make_action_space
 from envs.spaces import Opponent, actions_to_buttons, episode_info, make_core, observation_space, opponent_buttons, truncated
 
 
-class SlimebotVolleyEnv(gym.Env):
+class SlimebotVolleyEnv(DepthControl, gym.Env):
     """Slimebot Volleyball, 1v1, one game.
 
     Args:
@@ -60,18 +61,6 @@ class SlimebotVolleyEnv(gym.Env):
         self.action_space = make_action_space(action_space)
         self.render_mode = render_mode
         self._obs = self.core.observations()
-
-    @property
-    def curriculum(self):
-        return self.core.curriculum
-
-    @property
-    def depth(self) -> float:
-        return self.core.depth
-
-    def increment(self) -> bool:
-        """Grow the depth by eta; returns whether it grew."""
-        return self.core.curriculum.increment()
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict]:
         first = self._np_random is None

@@ -17,13 +17,14 @@ from pettingzoo import ParallelEnv
 
 from envs.actions import N_BUTTONS, check_action_space
 from envs.core import ShapingConfig
+from envs.spaces import DepthControl
 from envs.spaces import action_space as make_action_space
 from envs.spaces import actions_to_buttons, episode_info, make_core, observation_space, truncated
 
 AGENTS = ("right_1", "right_2", "left_1", "left_2")
 
 
-class SlimebotVolley2v2(ParallelEnv):
+class SlimebotVolley2v2(DepthControl, ParallelEnv):
     """Slimebot Volleyball, 2v2, one game.
 
     Args:
@@ -70,18 +71,6 @@ class SlimebotVolley2v2(ParallelEnv):
 
     def action_space(self, agent: str) -> spaces.Space:
         return self._action_spaces[agent]
-
-    @property
-    def curriculum(self):
-        return self.core.curriculum
-
-    @property
-    def depth(self) -> float:
-        return self.core.depth
-
-    def increment(self) -> bool:
-        """Grow the depth by eta; returns whether it grew."""
-        return self.core.curriculum.increment()
 
     def reset(self, seed: int | None = None, options: dict | None = None) -> tuple[dict, dict]:
         """A new episode; ``seed`` seeds the game as game 0 of a core seeded ``seed``."""

@@ -1,6 +1,6 @@
 """What the three adapters (SB3 ``VecEnv``, gymnasium ``Env``, PettingZoo ``ParallelEnv``) share.
 
-Building a core from the adapters' keyword arguments, the gymnasium spaces of a seat,
+Building a core from the adapters' keyword arguments, the depth, the gymnasium spaces of a seat,
 checking a batch of actions in either encoding, and the ``info`` of an ended episode.
 Only numpy and gymnasium here: importing this never imports torch.
 """
@@ -48,6 +48,24 @@ def make_core(
 #: most 22.5 after the limit, plus twice a player's (< 28.2) per bounce off a player and
 #: a 2v2 ball meets at most two in one step: < 14 after the division by 10.
 OBS_BOUND = 20.0
+
+
+class DepthControl:
+    """The depth of an adapter's games (one core, one depth for all): read it, grow it."""
+
+    core: SlimeVolleyCore
+
+    @property
+    def curriculum(self) -> DepthCurriculum:
+        return self.core.curriculum
+
+    @property
+    def depth(self) -> float:
+        return self.core.depth
+
+    def increment(self) -> bool:
+        """Grow the depth by eta; returns whether it grew."""
+        return self.core.curriculum.increment()
 
 
 def observation_space(obs_dim: int) -> spaces.Box:

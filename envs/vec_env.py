@@ -36,6 +36,7 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices,
 
 from envs.actions import N_BUTTONS, check_action_space, random_buttons
 from envs.core import ShapingConfig
+from envs.spaces import DepthControl
 from envs.spaces import action_space as make_action_space
 from envs.spaces import Opponent, actions_to_buttons, episode_info, make_core, observation_space, opponent_buttons, truncated
 
@@ -57,7 +58,7 @@ class RandomButtons:
         return random_buttons(self.rng, (len(obs),))
 
 
-class SlimeVolleyVecEnv(VecEnv):
+class SlimeVolleyVecEnv(DepthControl, VecEnv):
     """N games of Slimebot Volleyball as an SB3 ``VecEnv`` of the learner's seats.
 
     Args:
@@ -105,19 +106,6 @@ class SlimeVolleyVecEnv(VecEnv):
         self._started = time.time()  # Monitor's clock: an episode's "t" is the time since then
         super().__init__(self.n_games * len(self.learner_seats),
                          observation_space(self.core.obs_dim), make_action_space(action_space))
-
-    # --- the curriculum -------------------------------------------------------------
-    @property
-    def curriculum(self):
-        return self.core.curriculum
-
-    @property
-    def depth(self) -> float:
-        return self.core.depth
-
-    def increment(self) -> bool:
-        """Grow the depth of every game by eta; returns whether it grew."""
-        return self.core.curriculum.increment()
 
     # --- VecEnv ---------------------------------------------------------------------
     def reset(self) -> np.ndarray:
