@@ -41,6 +41,7 @@ WHAT_EXPERIMENT = {
     TEAM_3D: "2v2 jobs with the depth curriculum",
 }
 TEAMMATE_COLORS = ("tab:blue", "tab:orange")     # the thesis's blue and orange agents
+TEAMMATES_NOTE = "teammate-1 starts at the front (|x| = 9), teammate-2 at the back (|x| = 15)."
 
 
 @dataclass(frozen=True)
@@ -331,12 +332,15 @@ def team_figures(runs: Runs, experiment: str) -> list[FigureData | Skipped]:
         reward_label = f"{'shaped ' if reward == 'shaped' else ''}training reward per episode\n(rolling mean of {window})"
         contacts_label = f"ball contacts per episode\n(rolling mean of {window})"
         region_label = f"steps in the teammate's region\nper episode (rolling mean of {window})"
-        length_panel = Panel("(a) episode length" + (" (red diamonds: depth increments)" if experiment == TEAM_3D and len(jobs) == 1 else ""),
+        single_3d = experiment == TEAM_3D and len(jobs) == 1
+        deltas = {runs.value(j, DELTA) for j in jobs}
+        length_panel = Panel("(a) episode length" + (" (red diamonds: depth increments)" if single_3d else ""),
                              length_label(runs.options), series=length_series(runs, jobs, "team", "tab:green"),
-                             markers=increment_markers(runs, jobs[0]) if experiment == TEAM_3D and len(jobs) == 1 else [])
+                             markers=increment_markers(runs, jobs[0]) if single_3d else [],
+                             hlines=delta_line(deltas.pop()) if experiment == TEAM_3D and len(deltas) == 1 else [])
         first = FigureData(stems[0], numbers[0],
                            f"{_fig(numbers[0])}2v2 team {where}, {reward} reward ({seeds}){runs.facet}",
-                           "(a) The team's episode length; (b) each teammate's training reward.",
+                           "(a) The team's episode length; (b) each teammate's training reward. " + TEAMMATES_NOTE,
                            [length_panel, Panel("(b) reward per teammate", reward_label, series=per_teammate("reward"))],
                            jobs, columns=2, sharey=False)
         contacts = Panel("(a) ball contacts per teammate", contacts_label, series=per_teammate("contacts"))
@@ -346,7 +350,8 @@ def team_figures(runs: Runs, experiment: str) -> list[FigureData | Skipped]:
             contacts.title = "ball contacts per teammate"
         second = FigureData(stems[1], numbers[1],
                             f"{_fig(numbers[1])}2v2 team {where}, {reward} reward: who plays the ball ({seeds}){runs.facet}",
-                            "Ball contacts per episode of each teammate" + ("; time spent in the teammate's region." if len(panels) > 1 else "."),
+                            "Ball contacts per episode of each teammate" + ("; time spent in the teammate's region." if len(panels) > 1 else ".")
+                            + " " + TEAMMATES_NOTE,
                             panels, jobs, columns=len(panels), sharey=False)
         out += [first, second]
     return out

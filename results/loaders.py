@@ -28,7 +28,9 @@ from __future__ import annotations
 
 import json
 import os
+import struct
 import tomllib
+import zlib
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from multiprocessing import get_context
@@ -37,7 +39,8 @@ from typing import Any, Iterable
 
 import numpy as np
 import pandas as pd
-from mcap.reader import make_reader
+import lz4.frame
+import zstandard
 
 from results.experiments import experiment_of, flatten_config, grid_keys
 from results.records import AGENT_NAMES, TOPIC_FIELDS, CorruptSegmentError, closed_segments
@@ -166,24 +169,85 @@ def _sweep_dirs(results_dir: Path) -> list[Path]:
 
 # ----------------------------------------------------------------------------- one job
 
+MCAP_MAGIC = b"\x89MCAP0\r\n"
+_OP_FOOTER, _OP_CHANNEL, _OP_MESSAGE, _OP_CHUNK = 0x02, 0x04, 0x05, 0x06
+_RECORD = struct.Struct("<BQ")                 # opcode, length
+_CHUNK_HEAD = struct.Struct("<QQQII")          # start time, end time, uncompressed size, crc, compression length
+_CHANNEL_HEAD = struct.Struct("<HHI")          # id, schema id, topic length
+_U16, _U64 = struct.Struct("<H"), struct.Struct("<Q")
+_MESSAGE_HEAD = 22                             # channel id, sequence, log time, publish time
+
+
 def segment_payloads(path: Path, topics: Iterable[str]) -> dict[str, tuple[list[int], list[dict]]]:
     """The decoded messages of one closed segment: topic -> (log times, payloads).
 
-    The same data as :func:`results.records.read_segment`, decoded in one ``json.loads``
-    per topic instead of one per message, which makes reading a full sweep about twice as
-    fast. Raises :class:`~results.records.CorruptSegmentError` naming the file.
+    The same data as :func:`results.records.read_segment` (a test checks it), about three
+    times faster: the MCAP records are walked directly (a closed segment is read whole;
+    it is small) and each topic's JSON is decoded in one ``json.loads``. Every chunk's CRC
+    is checked. Raises :class:`~results.records.CorruptSegmentError` naming the file.
     """
-    raw: dict[str, tuple[list[int], list[bytes]]] = {}
     try:
-        with open(path, "rb") as f:
-            reader = make_reader(f, validate_crcs=True)
-            for _, channel, message in reader.iter_messages(topics=list(topics), log_time_order=False):
-                times, datas = raw.setdefault(channel.topic, ([], []))
-                times.append(message.log_time)
-                datas.append(message.data)
+        raw = _mcap_messages(Path(path).read_bytes(), set(topics))
         return {topic: (times, json.loads(b"[" + b",".join(datas) + b"]")) for topic, (times, datas) in raw.items()}
-    except Exception as err:  # mcap and json raise many types on damaged files
+    except Exception as err:  # a damaged file raises from struct, zstd, json, ...
         raise CorruptSegmentError(f"log segment {path} is unreadable: {type(err).__name__}: {err}") from err
+
+
+def _mcap_messages(data: bytes, topics: set[str]) -> dict[str, tuple[list[int], list[bytes]]]:
+    if len(data) < 2 * len(MCAP_MAGIC) or not data.startswith(MCAP_MAGIC) or not data.endswith(MCAP_MAGIC):
+        raise ValueError("not a complete MCAP file (its magic bytes are missing: truncated or overwritten)")
+    out: dict[str, tuple[list[int], list[bytes]]] = {}
+    wanted: dict[int, tuple[list[int], list[bytes]]] = {}   # channel id -> where its messages go
+    footer = _walk_records(data, len(MCAP_MAGIC), len(data) - len(MCAP_MAGIC), topics, out, wanted, top=True)
+    if not footer:
+        raise ValueError("no footer record: the file was not closed")
+    return out
+
+
+def _walk_records(data: bytes, start: int, end: int, topics: set[str], out: dict, wanted: dict, top: bool = False) -> bool:
+    """Walk the records in ``data[start:end]``, collecting wanted messages; True at a footer."""
+    i = start
+    while i < end:
+        opcode, length = _RECORD.unpack_from(data, i)
+        body, i = i + 9, i + 9 + length
+        if i > end:
+            raise ValueError(f"record at byte {body - 9} runs past the end of its container")
+        if opcode == _OP_MESSAGE:
+            target = wanted.get(_U16.unpack_from(data, body)[0])
+            if target is not None:
+                target[0].append(_U64.unpack_from(data, body + 6)[0])
+                target[1].append(data[body + _MESSAGE_HEAD:i])
+        elif opcode == _OP_CHANNEL:
+            channel, _, topic_length = _CHANNEL_HEAD.unpack_from(data, body)
+            topic = data[body + 8:body + 8 + topic_length].decode()
+            if topic in topics:
+                wanted[channel] = out.setdefault(topic, ([], []))
+        elif opcode == _OP_CHUNK and top:
+            _, _, size, crc, name_length = _CHUNK_HEAD.unpack_from(data, body)
+            compression = data[body + 32:body + 32 + name_length].decode()
+            records_start = body + 32 + name_length + 8
+            (records_length,) = _U64.unpack_from(data, records_start - 8)
+            records = _decompress(compression, data[records_start:records_start + records_length], size)
+            if crc and zlib.crc32(records) != crc:
+                raise ValueError(f"chunk at byte {body - 9} fails its CRC check")
+            _walk_records(records, 0, len(records), topics, out, wanted)
+        elif opcode == _OP_FOOTER and top:
+            return True
+    return False
+
+
+def _decompress(compression: str, data: bytes, size: int) -> bytes:
+    if compression == "zstd":
+        records = zstandard.ZstdDecompressor().decompress(data, max_output_size=size)
+    elif compression == "lz4":
+        records = lz4.frame.decompress(data)
+    elif compression == "":
+        records = data
+    else:
+        raise ValueError(f"unknown chunk compression {compression!r}")
+    if len(records) != size:
+        raise ValueError(f"chunk decompresses to {len(records)} bytes, not {size}")
+    return records
 
 
 def payload_columns(payloads: list[dict], agents: list[str], prefix: str = "") -> dict[str, np.ndarray]:
@@ -197,7 +261,7 @@ def payload_columns(payloads: list[dict], agents: list[str], prefix: str = "") -
         name = prefix + key
         if isinstance(sample, dict):
             columns.update(payload_columns([v if isinstance(v, dict) else {} for v in values], agents, name + "."))
-        elif isinstance(sample, list) and agents and all(isinstance(v, list) and len(v) == len(agents) for v in values):
+        elif isinstance(sample, list) and agents and _all_of_length(values, len(agents)):
             matrix = np.asarray(values, dtype=float).reshape(len(values), len(agents))
             for i, agent in enumerate(agents):
                 columns[f"{name}.{agent}"] = matrix[:, i]
@@ -205,11 +269,19 @@ def payload_columns(payloads: list[dict], agents: list[str], prefix: str = "") -
             column = np.empty(len(values), dtype=object)
             column[:] = values
             columns[name] = column
-        elif any(v is None for v in values):
-            columns[name] = np.array([np.nan if v is None else v for v in values], dtype=float)
         else:
-            columns[name] = np.asarray(values)
+            column = np.asarray(values)
+            if column.dtype == object:   # numbers with gaps (None)
+                column = np.array([np.nan if v is None else v for v in values], dtype=float)
+            columns[name] = column
     return columns
+
+
+def _all_of_length(values: list, n: int) -> bool:
+    try:
+        return all(len(v) == n for v in values)
+    except TypeError:   # a None or a number among the lists
+        return False
 
 
 def read_config(job_dir: Path) -> tuple[dict[str, Any] | None, str | None]:
@@ -232,7 +304,6 @@ def load_job(job_dir: Path | str, topics: Iterable[str] = FIGURE_TOPICS) -> JobL
     config, why = read_config(job_dir)
     problems = [] if why is None else [why]
 
-    per_topic: dict[str, list[pd.DataFrame]] = {t: [] for t in topics}
     numbers: list[int] = []
     pending: list[tuple[int, dict]] = []   # decoded before the config was known
     for path in closed_segments(job_dir / LOG_DIR):
@@ -260,16 +331,15 @@ def load_job(job_dir: Path | str, topics: Iterable[str] = FIGURE_TOPICS) -> JobL
         problems.append(f"{job_dir}: no config (no readable job.toml and no /job message); plotted without grid values")
 
     agents = AGENT_NAMES.get(str(config.get("mode", "1v1")), [])
-    for number, decoded in pending:
-        for topic in topics:
-            if topic not in decoded:
-                continue
-            times, payloads = decoded[topic]
-            columns = {"segment": np.full(len(times), number, dtype=np.int32),
-                       "log_time_ns": np.asarray(times, dtype=np.int64)}
-            columns.update(payload_columns(payloads, agents))
-            per_topic[topic].append(pd.DataFrame(columns))
-    tables = {t: pd.concat(frames, ignore_index=True) for t, frames in per_topic.items() if frames}
+    tables = {}
+    for topic in topics:   # one table per topic, built from all segments at once
+        parts = [(number, decoded[topic]) for number, decoded in pending if topic in decoded]
+        if not parts:
+            continue
+        columns = {"segment": np.concatenate([np.full(len(times), number, dtype=np.int32) for number, (times, _) in parts]),
+                   "log_time_ns": np.concatenate([np.asarray(times, dtype=np.int64) for _, (times, _) in parts])}
+        columns.update(payload_columns([p for _, (_, payloads) in parts for p in payloads], agents))
+        tables[topic] = pd.DataFrame(columns)
     finished = _has_final_model(job_dir) or _steps_done(tables) >= int(config.get("total_steps", np.iinfo(np.int64).max))
     return JobLog(job_dir.name, job_dir, config, numbers, tables, finished, problems)
 

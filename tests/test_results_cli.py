@@ -77,3 +77,22 @@ def test_figures_never_import_torch_or_the_trainer(tmp_path):
             "bad = [m for m in sys.modules if m == 'torch' or m.startswith(('torch.', 'agents', 'stable_baselines3'))]; "
             "assert not bad, bad")
     subprocess.run([sys.executable, "-c", code], cwd=REPO, check=True, capture_output=True)
+
+
+def test_extra_report_sections_plug_in_with_their_own_flag(tmp_path, monkeypatch):
+    from results import cli
+    from results.report import ReportSection
+
+    class Provider:
+        def add_arguments(self, parser):
+            parser.add_argument("--shout", action="store_true")
+
+        def sections(self, args, sweep, out_dir):
+            return [ReportSection("Shouting", f"{len(sweep.jobs)} JOBS")] if args.shout else []
+
+    monkeypatch.setattr(cli, "SECTION_PROVIDERS", [Provider()])
+    _sweep(tmp_path)
+    out = tmp_path / "o"
+    assert main(["figures", "--results", str(tmp_path / "results"), "--out", str(out), "--format", "png",
+                 "--workers", "1", "--shout"]) == 0
+    assert "## Shouting\n\n4 JOBS" in (out / "report.md").read_text()

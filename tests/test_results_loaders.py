@@ -119,3 +119,26 @@ def test_experiments_and_facets_come_from_the_configs():
             c["ppo"] = {"preset": preset, "seed": seed}        # ppo.seed follows the seed: not a facet
             configs.append(flatten_config(c))
     assert facet_keys(configs, ["curriculum.delta", "env.eta"]) == ["ppo.preset"]
+
+
+def test_fast_segment_reader_matches_the_reference_reader(tmp_path):
+    from results.loaders import segment_payloads
+    from results.records import CorruptSegmentError, read_segment
+
+    job = _incremental_job(tmp_path / "sw", 500, 4, 0, [100, 200, 300] * 5, evals=[(900, 0.0, 450.5)],
+                           increments=[(900, 0.0, 4.0)])
+    segment = job / "log" / "segment-00001.mcap"
+    topics = ["/job", EPISODE, EVAL, INCREMENT]
+    fast = segment_payloads(segment, topics)
+    reference: dict = {}
+    for record in read_segment(segment, topics):
+        times, payloads = reference.setdefault(record.topic, ([], []))
+        times.append(record.log_time_ns)
+        payloads.append(record.payload)
+    assert fast == reference and len(fast[EPISODE][1]) == 5
+
+    data = bytearray(segment.read_bytes())
+    data[data.index(b"zstd") + 4 + 8 + 20] ^= 0xFF                # one flipped byte in the compressed messages
+    segment.write_bytes(bytes(data))
+    with pytest.raises(CorruptSegmentError, match="segment-00001.mcap is unreadable"):
+        segment_payloads(segment, topics)
