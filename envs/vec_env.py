@@ -40,9 +40,6 @@ from envs.spaces import DepthControl
 from envs.spaces import action_space as make_action_space
 from envs.spaces import Opponent, actions_to_buttons, episode_info, make_core, observation_space, opponent_buttons, truncated
 
-# The learner's seats and the opponent's seats of each mode.
-LEARNER_SEATS = {"1v1": (0,), "2v2": (0, 1)}
-OPPONENT_SEATS = {"1v1": (1,), "2v2": (2, 3)}
 
 
 class RandomButtons:
@@ -98,13 +95,13 @@ class SlimeVolleyVecEnv(DepthControl, VecEnv):
         self.encoding = check_action_space(action_space)
         self.mode = mode
         self.n_games = self.core.n_games
-        self.learner_seats = LEARNER_SEATS[mode]
-        self.opponent_seats = OPPONENT_SEATS[mode]
+        # the learner's team is the right side, the first half of the seats (1v1: 0; 2v2: 0, 1)
+        self.team_size = self.core.n_players // 2
         self.opponent = opponent if opponent is not None else RandomButtons(seed)
         self._actions: np.ndarray | None = None
         self._obs = self.core.observations()
         self._started = time.time()  # Monitor's clock: an episode's "t" is the time since then
-        super().__init__(self.n_games * len(self.learner_seats),
+        super().__init__(self.n_games * self.team_size,
                          observation_space(self.core.obs_dim), make_action_space(action_space))
 
     # --- VecEnv ---------------------------------------------------------------------
@@ -126,12 +123,10 @@ class SlimeVolleyVecEnv(DepthControl, VecEnv):
     def step_wait(self) -> VecEnvStepReturn:
         if self._actions is None:
             raise ValueError("step_wait needs step_async(actions) first")
-        learner, opponent = len(self.learner_seats), len(self.opponent_seats)
-        buttons = np.empty((self.n_games, self.core.n_players, N_BUTTONS), dtype=np.int8)
-        buttons[:, self.learner_seats] = actions_to_buttons(
-            self._actions, self.encoding, self.num_envs).reshape(self.n_games, learner, N_BUTTONS)
-        buttons[:, self.opponent_seats] = opponent_buttons(
-            self.opponent, self._obs[:, self.opponent_seats].reshape(-1, self.core.obs_dim)).reshape(self.n_games, opponent, N_BUTTONS)
+        n, team, dim = self.n_games, self.team_size, self.core.obs_dim
+        buttons = np.empty((n, 2 * team, N_BUTTONS), dtype=np.int8)
+        buttons[:, :team] = actions_to_buttons(self._actions, self.encoding, self.num_envs).reshape(n, team, N_BUTTONS)
+        buttons[:, team:] = opponent_buttons(self.opponent, self._obs[:, team:].reshape(n * team, dim)).reshape(n, team, N_BUTTONS)
         self._actions = None
 
         obs, reward, done, ended = self.core.step(buttons)
@@ -141,17 +136,16 @@ class SlimeVolleyVecEnv(DepthControl, VecEnv):
             elapsed = round(time.time() - self._started, 6)
             cut = truncated(ended)
             for j, game in enumerate(ended.index):
-                for k, seat in enumerate(self.learner_seats):
+                for seat in range(team):  # the learner's seats
                     info = episode_info(ended, j, seat)
                     info["terminal_observation"] = ended.final_obs[j, seat]
                     info["TimeLimit.truncated"] = bool(cut[j])
                     info["episode"] = {"r": float(ended.reward[j, seat]), "l": int(ended.length[j]), "t": elapsed}
-                    infos[game * learner + k] = info
-        return (self._learner_view(obs), reward[:, self.learner_seats].reshape(-1),
-                np.repeat(done, learner), infos)
+                    infos[game * team + seat] = info
+        return self._learner_view(obs), reward[:, :team].reshape(-1), np.repeat(done, team), infos
 
     def _learner_view(self, obs: np.ndarray) -> np.ndarray:
-        return obs[:, self.learner_seats].reshape(self.num_envs, self.core.obs_dim)
+        return obs[:, :self.team_size].reshape(self.num_envs, self.core.obs_dim)
 
     def seed(self, seed: int | None = None) -> Sequence[int | None]:
         """Seed the next :meth:`reset`: game ``i`` gets ``seed + i`` (SB3's convention)."""
