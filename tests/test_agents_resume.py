@@ -26,6 +26,16 @@ JOB_1V1 = {
     "ppo": {"preset": "parallel", "n_steps": 128, "batch_size": 256},
 }
 
+# 2v2 with the shaped reward and turn-based training: two PPOs, the turn counter resumed too.
+JOB_2V2 = {
+    "name": "resume-2v2", "mode": "2v2", "seed": 5, "total_steps": 12_288, "checkpoint_every": 2_048,
+    "env": {"n_games": 8, "eta": 2.0, "reward": "shaped"},
+    "curriculum": {"delta": 50.0, "eval_every": 3_000, "eval_episodes": 4},
+    "selfplay": {"champion_threshold": -9.0},
+    "ppo": {"preset": "parallel", "n_steps": 128, "batch_size": 256},
+    "turn_based": {"enabled": True, "swap_every": 3},
+}
+
 
 def payloads(out_dir: Path) -> dict[str, list[dict]]:
     """Every logged payload by topic, wall-clock fields dropped (``/job`` differs per segment)."""
@@ -74,7 +84,7 @@ def kill_after_checkpoints(job_file: Path, out: Path, n_checkpoints: int, extra_
     return proc.wait(timeout=60)
 
 
-@pytest.mark.parametrize("job", [JOB_1V1], ids=["1v1"])
+@pytest.mark.parametrize("job", [JOB_1V1, JOB_2V2], ids=["1v1", "2v2"])
 def test_sigkill_then_resume_equals_uninterrupted(tmp_path, job):
     config = JobConfig.from_dict(job)
     names = ["learner"] if config.mode == "1v1" else ["teammate-1", "teammate-2"]
