@@ -30,6 +30,7 @@ BENCHES: dict[str, tuple[str, str]] = {
     "train": ("agents.bench", "training steps per second of each PPO preset"),
     "sweep": ("orchestrator.bench", "worker scaling and queue overhead"),
     "figures": ("results.bench", "time and memory to regenerate every figure"),
+    "replay": ("agents.replay.bench", "frames per second to play, draw and write a replay"),
 }
 
 

@@ -7,6 +7,7 @@ and the ``slimebot figures --replays`` section.
 
 from __future__ import annotations
 
+import json
 import shutil
 import zipfile
 from pathlib import Path
@@ -149,3 +150,11 @@ def test_figures_report_links_a_replay_per_job(jobs, tmp_path):
     plain = tmp_path / "plain"
     assert slimebot(["figures", "--results", str(jobs["sweep"]), "--out", str(plain), "--format", "png"]) == 0
     assert "## Replays" not in (plain / "report.md").read_text() and not (plain / "replays").exists()
+
+
+def test_bench_replay_prints_rates(capsys):
+    assert slimebot(["bench", "replay", "--json", "--steps", "30"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert result["steps"] == 30
+    for mode in ("1v1", "2v2"):
+        assert {"play", "draw", "gif", "scene"} <= set(result[mode]) and all(v > 0 for v in result[mode].values())
