@@ -8,7 +8,9 @@ backend (OMP/MKL/OPENBLAS) and pinned to one CPU. Each figure is the median of a
 repeats, each repeat stepping for at least ``--seconds``.
 
 ``--json`` prints one JSON object: ``{"env_steps_per_s": {"1": ..., "64": ..., "256":
-..., "1024": ...}, "2v2": {...}, "cpu": ..., "repeats": ...}``; ``env_steps_per_s`` is 1v1.
+..., "1024": ...}, "2v2": {...}, "cpu": ..., "load_avg_1min": ..., ...}``;
+``env_steps_per_s`` is 1v1. The load average is there because other processes on the
+machine lower the figures.
 """
 
 from __future__ import annotations
@@ -87,16 +89,20 @@ def _child(repeats: int, seconds: float) -> dict:
     if hasattr(os, "sched_setaffinity"):
         cpu = min(os.sched_getaffinity(0))
         os.sched_setaffinity(0, {cpu})
+    load_before = os.getloadavg()[0]
     figures = {mode: {str(n): round(_measure(mode, n, repeats, seconds)) for n in SIZES} for mode in ("1v1", "2v2")}
+    # other processes on the machine slow the measurement down: say how busy it was
+    load = round(max(load_before, os.getloadavg()[0]), 2)
     return {"env_steps_per_s": figures["1v1"], "2v2": figures["2v2"], "cpu": cpu,
-            "repeats": repeats, "seconds_per_repeat": seconds}
+            "repeats": repeats, "seconds_per_repeat": seconds, "load_avg_1min": load, "cpus": os.cpu_count()}
 
 
 def _table(result: dict) -> str:
     lines = [
         "slimebot bench env: game steps per second (every player acting, random buttons drawn each step)",
         f"one process, one thread, pinned to CPU {result['cpu']}; median of {result['repeats']} repeats "
-        f"of >= {result['seconds_per_repeat']:g} s",
+        f"of >= {result['seconds_per_repeat']:g} s; load average {result['load_avg_1min']:g} on {result['cpus']} CPUs"
+        + (" (busy: figures are low)" if result["load_avg_1min"] > result["cpus"] else ""),
         "",
         f"{'games':>6} {'1v1':>12} {'2v2':>12}",
     ]
