@@ -16,6 +16,7 @@ team in blue. This module needs neither torch nor the trainer.
 from __future__ import annotations
 
 import functools
+import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -170,8 +171,8 @@ class FrameDrawer:
         for z in (-depth / 2, depth / 2):
             draw.line([x0, L.top(z), x1, L.top(z)], fill=WALL, width=3)
         draw.rectangle([L.px(-NET_HALF_WIDTH), L.top(-depth / 2) - 1, L.px(NET_HALF_WIDTH), L.top(depth / 2) + 1], fill=NET)
-        draw.text((x0, L.top_view_y0 - 20), f"top view: length x, depth z (walls at z = \u00b1{depth / 2:g})",
-                  fill=FAINT_TEXT, font=self.small_font)
+        walls = f"walls at z = \u00b1{depth / 2:g}" if depth > 2 * BALL_RADIUS else "no depth walls: the 2D game, z = 0"
+        draw.text((x0, L.top_view_y0 - 20), f"top view: length x, depth z ({walls})", fill=FAINT_TEXT, font=self.small_font)
         # side view: sky, ground, net with its round stub
         draw.rectangle([x0, L.side(SIDE_VIEW_HEIGHT), x1, L.side(0)], fill=SKY)
         draw.line([x0, L.side(0), x1, L.side(0)], fill=GROUND, width=3)
@@ -243,13 +244,15 @@ class FrameDrawer:
 
 
 def ffmpeg_executable() -> str | None:
-    """The ffmpeg binary of the imageio-ffmpeg wheel (or of the system), or None."""
+    """The ffmpeg binary of the imageio-ffmpeg wheel (or ``IMAGEIO_FFMPEG_EXE``, or the
+    system's), or None when there is none that can run."""
     try:
         import imageio_ffmpeg
 
-        return imageio_ffmpeg.get_ffmpeg_exe()
+        exe = imageio_ffmpeg.get_ffmpeg_exe()
     except (ImportError, RuntimeError):
         return None
+    return exe if shutil.which(exe) else None  # IMAGEIO_FFMPEG_EXE is returned unchecked
 
 
 def video_path(out: Path | str) -> Path:
@@ -301,6 +304,8 @@ def _write_mp4(frames, size: tuple[int, int], path: Path) -> None:
 def _write_gif(frames, path: Path) -> None:
     # Every frame is mapped onto one palette (the colours above are few), which is much
     # faster than an adaptive palette per frame and keeps colours steady between frames.
+    # (PIL merges identical consecutive frames, adding up their durations; frames of a
+    # replay always differ, if only in the step shown.)
     frames = iter(frames)
     first = next(frames).quantize(colors=64, dither=Image.Dither.NONE)
     rest = (image.quantize(palette=first, dither=Image.Dither.NONE) for image in frames)
