@@ -223,14 +223,18 @@ def deep_merge(base: dict[str, Any], overrides: dict[str, Any]) -> dict[str, Any
 
 
 def _id_part(key: str, value: Any) -> str:
-    """``("curriculum.delta", 1500)`` -> ``"delta1500"``."""
+    """``("curriculum.delta", 1500)`` -> ``"delta1500"``; ``("env.reward", "shaped")`` ->
+    ``"reward_shaped"``."""
+    name = key.rsplit(".", 1)[-1]
+    if isinstance(value, str):
+        return _slug(f"{name}_{value}")
     if isinstance(value, bool):
         text = "true" if value else "false"
     elif isinstance(value, float) and value.is_integer():
         text = str(int(value))
     else:
         text = str(value)
-    return _slug(key.rsplit(".", 1)[-1] + text)
+    return _slug(name + text)
 
 
 def _slug(text: str) -> str:

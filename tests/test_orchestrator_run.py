@@ -1,0 +1,267 @@
+"""Sweeps run end to end with the real trainer: the smoke sweep on 2 workers, a worker
+SIGKILLed mid-job, the launcher SIGKILLed and rerun, two launchers at once, a changed grid,
+and the Dask backend against real ``dask scheduler`` / ``dask worker`` processes."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+import tomllib
+from pathlib import Path
+
+import psutil
+import pytest
+
+from orchestrator.queue import JobQueue
+from results.records import AGENT_NAMES, read_log_dir
+
+ROOT = Path(__file__).resolve().parent.parent
+TINY = """
+[sweep]
+name = "tiny"
+[base]
+mode = "1v1"
+total_steps = {total_steps}
+checkpoint_every = 4096
+[base.env]
+n_games = 16
+[base.curriculum]
+delta = 50.0
+eval_every = 8192
+eval_episodes = 4
+[base.selfplay]
+champion_threshold = -9.0
+[base.ppo]
+preset = "parallel"
+n_steps = 128
+batch_size = 256
+[grid]
+seed = {seeds}
+"""
+
+
+def tiny_sweep(tmp_path: Path, seeds: list[int], total_steps: int = 12_288, name: str = "tiny.toml") -> Path:
+    path = tmp_path / name
+    path.write_text(TINY.format(total_steps=total_steps, seeds=seeds))
+    return path
+
+
+def slimebot(*args: str) -> list[str]:
+    return [sys.executable, "-m", "orchestrator.cli", *args]
+
+
+def run_sweep(sweep_file: Path, results: Path, *options: str, timeout: float = 240) -> subprocess.CompletedProcess:
+    return subprocess.run(slimebot("sweep", "run", str(sweep_file), "--results", str(results), "--quiet", *options),
+                          capture_output=True, text=True, timeout=timeout, cwd=ROOT)
+
+
+def status(results: Path) -> dict[str, dict]:
+    out = subprocess.run(slimebot("sweep", "status", "--results", str(results), "--json"),
+                         capture_output=True, text=True, check=True, cwd=ROOT).stdout
+    return {job["id"]: job for job in json.loads(out)}
+
+
+def assert_logged_once(job_dir: Path) -> None:
+    """Every rollout's update and every episode is in the log exactly once, none missing."""
+    config = tomllib.loads((job_dir / "job.toml").read_text())
+    rollout = config["env"]["n_games"] * config["ppo"]["n_steps"]
+    updates: dict[str, list[int]] = {}
+    episodes, segments = [], []
+    for record in read_log_dir(job_dir / "log"):
+        if record.topic == "/ppo/update":
+            updates.setdefault(record.payload["agent"], []).append(record.payload["step"])
+        elif record.topic == "/train/episode":
+            episodes.append(record.payload["episode"])
+        elif record.topic == "/job":
+            segments.append(record.payload["segment"])
+    expected = list(range(rollout, config["total_steps"] + 1, rollout))
+    assert sorted(updates) == AGENT_NAMES[config["mode"]]
+    for agent, steps in updates.items():
+        assert steps == expected, f"{job_dir.name}: {agent}'s updates are not every rollout exactly once"
+    assert episodes == list(range(1, len(episodes) + 1)) and episodes
+    assert segments == list(range(1, len(segments) + 1))
+
+
+def wait_for(condition, timeout: float = 120, what: str = "condition"):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        value = condition()
+        if value:
+            return value
+        time.sleep(0.1)
+    raise AssertionError(f"timed out waiting for {what}")
+
+
+def running_job(db: Path, min_steps: int) -> tuple[str, str] | None:
+    """(job id, lease owner) of a job running past ``min_steps``, if any."""
+    if not db.exists():
+        return None
+    with JobQueue(db) as queue:
+        for row in queue.jobs():
+            if row.state == "running" and (row.steps_done or 0) >= min_steps:
+                return row.id, row.lease_owner
+    return None
+
+
+def owner_pid(owner: str) -> int:
+    return int(owner.split(":")[1])
+
+
+def test_smoke_sweep_end_to_end_with_two_workers_then_figures(tmp_path):
+    results = tmp_path / "runs"
+    done = run_sweep(ROOT / "sweeps" / "smoke.toml", results, "--workers", "2", timeout=400)
+    assert done.returncode == 0, done.stderr
+    jobs = status(results)
+    assert len(jobs) >= 6 and {j["state"] for j in jobs.values()} == {"done"}
+    for job_id, job in jobs.items():
+        assert job["steps_done"] == job["steps_total"] > 0 and job["depth"] is not None and job["attempts"] == 1
+        assert_logged_once(results / "smoke" / job_id)
+    # Running it again resumes: everything is done, nothing runs again.
+    again = run_sweep(ROOT / "sweeps" / "smoke.toml", results, "--workers", "2")
+    assert again.returncode == 0 and {j["attempts"] for j in status(results).values()} == {1}
+    # The README's main job: figures from the sweep's logs.
+    figures = subprocess.run(slimebot("figures", "--results", str(results), "--out", str(results / "figures")),
+                             capture_output=True, text=True, cwd=ROOT, timeout=120)
+    assert figures.returncode == 0, figures.stderr
+    assert list((results / "figures").glob("*.png"))
+
+
+def test_a_sigkilled_worker_s_job_resumes_from_its_checkpoint(tmp_path):
+    results = tmp_path / "runs"
+    sweep = tiny_sweep(tmp_path, [0, 1], total_steps=32_768)
+    launcher = subprocess.Popen(slimebot("sweep", "run", str(sweep), "--results", str(results), "--quiet",
+                                         "--workers", "2", "--lease-seconds", "5"), cwd=ROOT,
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    job_id, owner = wait_for(lambda: running_job(results / "tiny" / "queue.sqlite", 10_000), what="a job past 10k steps")
+    os.kill(owner_pid(owner), signal.SIGKILL)
+    out, err = launcher.communicate(timeout=240)
+    assert launcher.returncode == 0, err
+    jobs = status(results)
+    assert {j["state"] for j in jobs.values()} == {"done"}
+    assert jobs[job_id]["attempts"] == 2
+    with JobQueue(results / "tiny" / "queue.sqlite") as queue:
+        assert "killed by SIGKILL" in queue.job(job_id).error
+    for job in jobs:
+        assert_logged_once(results / "tiny" / job)
+
+
+def test_a_sigkilled_launcher_s_workers_stop_and_a_rerun_completes(tmp_path):
+    results = tmp_path / "runs"
+    sweep = tiny_sweep(tmp_path, [0, 1, 2], total_steps=24_576)
+    db = results / "tiny" / "queue.sqlite"
+    launcher = subprocess.Popen(slimebot("sweep", "run", str(sweep), "--results", str(results), "--quiet",
+                                         "--workers", "2"), cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    _, owner = wait_for(lambda: running_job(db, 6_000), what="a job past 6k steps")
+    workers = psutil.Process(launcher.pid).children()
+    launcher.kill()
+    launcher.wait()
+    # Its workers are told (the kernel's parent-death signal): they checkpoint and give their jobs back.
+    psutil.wait_procs(workers, timeout=60)
+    assert not any(w.is_running() and w.status() != psutil.STATUS_ZOMBIE for w in workers)
+    with JobQueue(db) as queue:
+        assert queue.counts()["running"] == 0
+        assert all(row.attempts == 0 for row in queue.jobs() if row.state == "pending")
+    rerun = run_sweep(sweep, results, "--workers", "2")
+    assert rerun.returncode == 0, rerun.stderr
+    for job_id, job in status(results).items():
+        assert job["state"] == "done"
+        assert_logged_once(results / "tiny" / job_id)
+
+
+def test_two_launchers_at_once_never_run_a_job_twice(tmp_path):
+    results = tmp_path / "runs"
+    sweep = tiny_sweep(tmp_path, [0, 1, 2, 3])
+    launchers = [subprocess.Popen(slimebot("sweep", "run", str(sweep), "--results", str(results), "--workers", "1"),
+                                  cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for _ in range(2)]
+    outputs = [launcher.communicate(timeout=240) for launcher in launchers]
+    assert [launcher.returncode for launcher in launchers] == [0, 0], outputs
+    jobs = status(results)
+    assert {j["state"] for j in jobs.values()} == {"done"} and {j["attempts"] for j in jobs.values()} == {1}
+    started = [{line.split("] ")[1].split(":")[0] for line in out.splitlines() if ": running (" in line}
+               for out, _ in outputs]
+    assert started[0].isdisjoint(started[1]) and started[0] | started[1] == set(jobs)
+    for job_id in jobs:
+        assert_logged_once(results / "tiny" / job_id)
+
+
+def test_a_changed_grid_is_refused_unless_allowed(tmp_path):
+    results = tmp_path / "runs"
+    assert run_sweep(tiny_sweep(tmp_path, [0], total_steps=4096), results, "--workers", "1").returncode == 0
+    before = status(results)
+    grown = tiny_sweep(tmp_path, [0, 1], total_steps=4096, name="grown.toml")
+    refused = run_sweep(grown, results, "--workers", "1")
+    assert refused.returncode == 2
+    assert "changed" in refused.stderr and "--allow-changes" in refused.stderr and "1 new" in refused.stderr
+    assert status(results) == before
+    allowed = run_sweep(grown, results, "--workers", "1", "--allow-changes")
+    assert allowed.returncode == 0, allowed.stderr
+    after = status(results)
+    assert len(after) == 2 and {j["state"] for j in after.values()} == {"done"}
+    assert {k: after[k]["attempts"] for k in before} == {k: 1 for k in before}  # the old job did not rerun
+
+
+# ---- Dask: a real scheduler and workers on 127.0.0.1 ------------------------------------------
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture
+def dask_cluster(tmp_path):
+    port = free_port()
+    address = f"tcp://127.0.0.1:{port}"
+    logs = open(tmp_path / "dask.log", "w")
+    scheduler = subprocess.Popen(["dask", "scheduler", "--host", "127.0.0.1", "--port", str(port),
+                                  "--no-dashboard"], stdout=logs, stderr=logs, cwd=ROOT)
+    workers = subprocess.Popen(["dask", "worker", address, "--host", "127.0.0.1", "--nworkers", "2", "--nthreads", "1",
+                                "--no-dashboard"], stdout=logs, stderr=logs, cwd=ROOT)
+    from distributed import Client
+
+    with Client(address, timeout="60s") as client:
+        client.wait_for_workers(2, timeout=60)
+    yield address
+    for process in (workers, scheduler):
+        process.terminate()
+    for process in (workers, scheduler):
+        try:
+            process.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            process.kill()
+    logs.close()
+
+
+def job_processes() -> list[psutil.Process]:
+    found = []
+    for process in psutil.process_iter(["cmdline"]):
+        if "orchestrator.job_process" in (process.info["cmdline"] or []):
+            found.append(process)
+    return found
+
+
+def test_dask_backend_survives_a_lost_worker(tmp_path, dask_cluster):
+    results = tmp_path / "runs"
+    sweep = tiny_sweep(tmp_path, [0, 1, 2], total_steps=32_768)
+    launcher = subprocess.Popen(slimebot("sweep", "run", str(sweep), "--results", str(results), "--quiet",
+                                         "--dask", dask_cluster), cwd=ROOT,
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    job_id, _ = wait_for(lambda: running_job(results / "tiny" / "queue.sqlite", 10_000), what="a job past 10k steps")
+    victims = [p for p in job_processes() if p.is_running()]
+    assert victims, "no job process found on the Dask workers"
+    dask_worker = victims[0].parent()
+    dask_worker.kill()  # the Dask worker process (its nanny restarts it); its job process dies with it
+    psutil.wait_procs([victims[0]], timeout=10)
+    assert not victims[0].is_running() or victims[0].status() == psutil.STATUS_ZOMBIE
+    out, err = launcher.communicate(timeout=300)
+    assert launcher.returncode == 0, err
+    jobs = status(results)
+    assert {j["state"] for j in jobs.values()} == {"done"}
+    for job in jobs:
+        assert_logged_once(results / "tiny" / job)
