@@ -20,7 +20,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("model", type=Path, metavar="RUN_DIR_OR_MODEL",
                         help="a job folder (its final models), a folder of models (final/, champions/gen-NNNN/) "
                              "or one model .zip; it plays the right side")
-    parser.add_argument("--out", required=True, type=Path, help="the video: FILE.mp4 (FILE.gif without ffmpeg) or FILE.gif")
+    parser.add_argument("--out", required=True, type=Path, metavar="FILE", help="the video: FILE.mp4 (FILE.gif without ffmpeg) or FILE.gif")
     parser.add_argument("--opponent", default=None, metavar="|".join([*OPPONENTS, "MODEL"]),
                         help="the left side: the job's newest champion, random buttons, or models given as above "
                              "(default: the champion if the job has one, else random)")
@@ -29,7 +29,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--episodes", type=int, default=1, metavar="N", help="episodes to play (default: 1)")
     parser.add_argument("--max-steps", type=int, default=None, metavar="S",
                         help="stop after S steps, even within an episode (default: play the episodes out)")
-    parser.add_argument("--seed", type=int, default=0, help="the serves and the random side's buttons (default: 0)")
+    parser.add_argument("--seed", type=int, default=0, help="the serves, the random side's buttons and the policies' samples (default: 0)")
     parser.add_argument("--deterministic", action="store_true", help="the policies' most likely actions, not samples")
     scene = parser.add_mutually_exclusive_group()
     scene.add_argument("--scene", type=Path, default=None, metavar="FILE.mcap",
