@@ -15,16 +15,18 @@ from agents.config import JobConfig
 from agents.job import Job, run_job
 from agents.rollout import collect_rollout
 from results.records import TOPIC_FIELDS, read_log_dir
+from test_agents_job import PEAK_MEMORY_LIMIT_KB, train_measuring_memory
 
 REPO = Path(__file__).resolve().parents[1]
+PEAK_MEMORY_LIMIT_KB = 1024 * 1024  # a job's peak resident memory stays under 1 GB
 SMOKE_2V2 = REPO / "sweeps" / "jobs" / "smoke-2v2.toml"
 
 
 def test_smoke_2v2_end_to_end(tmp_path):
     out = tmp_path / "smoke"
-    proc = subprocess.run([sys.executable, "-m", "orchestrator.cli", "train", str(SMOKE_2V2), "--out", str(out), "--quiet"],
-                          capture_output=True, text=True, timeout=120)
+    proc, peak_kb = train_measuring_memory(SMOKE_2V2, out, "--quiet")
     assert proc.returncode == 0, proc.stderr
+    assert 0 < peak_kb < PEAK_MEMORY_LIMIT_KB
     records = list(read_log_dir(out / "log"))
     assert set(Counter(r.topic for r in records)) == set(TOPIC_FIELDS)
     by = lambda t: [r.payload for r in records if r.topic == t]
