@@ -118,3 +118,14 @@ def test_mp4_falls_back_to_gif_without_ffmpeg(tmp_path):
 def test_trajectory_shapes_are_checked():
     with pytest.raises(ValueError, match="pos"):
         Trajectory("2v2", 0.0, np.zeros((3, 2, 3)), np.zeros((3, 3)), np.zeros((3, 2)), np.arange(3), np.zeros(3))
+
+
+def test_court_constants_agree_with_the_game():
+    # results/ does not import the game, so render.py repeats the court's sizes: keep them equal
+    import envs.core as core
+    import envs.curriculum as curriculum
+    import results.render as render
+
+    for name in ("COURT_HALF_LENGTH", "NET_HALF_WIDTH", "NET_HEIGHT", "STUB_RADIUS", "PLAYER_RADIUS", "BALL_RADIUS", "DT"):
+        assert getattr(render, name) == getattr(core, name), name
+    assert render.MAX_DEPTH == curriculum.MAX_DEPTH
