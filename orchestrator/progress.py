@@ -52,7 +52,7 @@ class LiveProgress:
     def _change_line(s: dict) -> str:
         line = f"[{time.strftime('%H:%M:%S')}] {s['id']}: {s['state']}"
         if s["state"] == "running":
-            line += f" (attempt {s['attempts']}, from step {s['steps_done']:,})"
+            line += f" (attempt {s['attempts']}, from step {s['steps_done']:,}) on {s['worker']}"
         elif s["state"] == "done":
             line += f" ({s['steps_total']:,} steps, depth {s['depth']:g})" if s["depth"] is not None else ""
         elif s["error"]:

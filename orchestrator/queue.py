@@ -171,6 +171,22 @@ class JobQueue:
                 added += cursor.rowcount
         return added
 
+    def sync_jobs(self, jobs: list[tuple[str, dict[str, Any]]], add_new: bool) -> tuple[list[str], list[str], bool]:
+        """Compare a sweep's ``(job_id, config)`` pairs with the queue, in one transaction
+        (two launchers starting together see one consistent queue).
+
+        Returns the ids new to the queue, the queued ids missing from ``jobs``, and whether
+        the queue was empty. An empty queue takes them all; otherwise the new ones are added
+        only if ``add_new``.
+        """
+        with self._transaction():
+            existing = set(self.job_ids())
+            new = [job_id for job_id, _ in jobs if job_id not in existing]
+            gone = sorted(existing - {job_id for job_id, _ in jobs})
+            if not existing or add_new:
+                self.add_jobs(job for job in jobs if job[0] in set(new))
+        return new, gone, not existing
+
     def job_ids(self) -> list[str]:
         return [row[0] for row in self._db.execute("SELECT id FROM jobs ORDER BY position")]
 

@@ -21,7 +21,6 @@ import shutil
 import sys
 from pathlib import Path
 
-from orchestrator.cli import UsageError
 from orchestrator.queue import QUEUE_FILENAME, JobQueue
 from orchestrator.status import find_sweeps, format_table, job_status, totals
 from orchestrator.sweep import Sweep, load_sweep
@@ -101,9 +100,9 @@ def run(args: argparse.Namespace) -> int:
 
 def _make_backend(args: argparse.Namespace):
     if args.max_attempts < 1:
-        raise UsageError(f"--max-attempts must be at least 1, got {args.max_attempts}")
+        raise ValueError(f"--max-attempts must be at least 1, got {args.max_attempts}")
     if args.lease_seconds <= 0:
-        raise UsageError(f"--lease-seconds must be positive, got {args.lease_seconds}")
+        raise ValueError(f"--lease-seconds must be positive, got {args.lease_seconds}")
     if args.dask is not None:
         from orchestrator.dask_backend import DaskBackend, check_address
 
@@ -113,31 +112,26 @@ def _make_backend(args: argparse.Namespace):
 
     workers = (os.cpu_count() or 1) if args.workers is None else args.workers
     if workers < 1:
-        raise UsageError(f"--workers must be at least 1, got {workers}")
+        raise ValueError(f"--workers must be at least 1, got {workers}")
     return LocalBackend(workers=workers, lease_s=args.lease_seconds, max_attempts=args.max_attempts)
 
 
 def _prepare_queue(sweep: Sweep, sweep_dir: Path, db_path: Path, allow_changes: bool) -> int:
     """Make or check the sweep's queue; returns how many jobs were added."""
-    if db_path.exists():
-        with JobQueue(db_path) as queue:
-            existing = set(queue.job_ids())
-            new = [job for job in sweep.jobs if job.id not in existing]
-            gone = existing - set(sweep.job_ids)
-            if (new or gone) and not allow_changes:
-                raise UsageError(
-                    f"{sweep.source}: the sweep's jobs changed since {sweep_dir} was made "
-                    f"({len(new)} new, {len(gone)} no longer in the file, e.g. "
-                    f"{(new[0].id if new else sorted(gone)[0])}); rerun with --allow-changes to add the new "
-                    "jobs (the existing ones are kept as they are), or use another --results folder")
-            added = queue.add_jobs((job.id, job.config) for job in new)
-    else:
-        sweep_dir.mkdir(parents=True, exist_ok=True)
-        with JobQueue(db_path, create=True) as queue:
+    fresh = not db_path.exists()
+    sweep_dir.mkdir(parents=True, exist_ok=True)
+    with JobQueue(db_path, create=True) as queue:
+        new, gone, was_empty = queue.sync_jobs([(job.id, job.config) for job in sweep.jobs], add_new=allow_changes)
+        if not was_empty and (new or gone) and not allow_changes:
+            raise ValueError(
+                f"{sweep.source}: the sweep's jobs changed since {sweep_dir} was made "
+                f"({len(new)} new, {len(gone)} no longer in the file, e.g. {(new or gone)[0]}); rerun with "
+                "--allow-changes to add the new jobs (the existing ones are kept as they are), "
+                "or use another --results folder")
+        if fresh:
             queue.set_meta("sweep", {"name": sweep.name, "description": sweep.description})
-            added = queue.add_jobs((job.id, job.config) for job in sweep.jobs)
     shutil.copyfile(sweep.source, sweep_dir / "sweep.toml")
-    return added
+    return len(new)
 
 
 # ---- status, retry, cancel ------------------------------------------------------------
@@ -168,7 +162,7 @@ def _move(args: argparse.Namespace, verb: str, outcome: str) -> int:
     sweeps = find_sweeps(args.results, args.sweep)
     if len(sweeps) > 1:
         names = ", ".join(d.name for d in sweeps)
-        raise UsageError(f"{args.results} holds several sweeps ({names}); choose one with --sweep NAME")
+        raise ValueError(f"{args.results} holds several sweeps ({names}); choose one with --sweep NAME")
     with JobQueue(sweeps[0] / QUEUE_FILENAME) as queue:
         moved = getattr(queue, verb)(args.job_ids or None)
     print(f"{len(moved)} job(s) {outcome}" + "".join(f"\n  {job_id}" for job_id in moved))

@@ -182,9 +182,14 @@ def test_two_launchers_at_once_never_run_a_job_twice(tmp_path):
     assert [launcher.returncode for launcher in launchers] == [0, 0], outputs
     jobs = status(results)
     assert {j["state"] for j in jobs.values()} == {"done"} and {j["attempts"] for j in jobs.values()} == {1}
-    started = [{line.split("] ")[1].split(":")[0] for line in out.splitlines() if ": running (" in line}
-               for out, _ in outputs]
-    assert started[0].isdisjoint(started[1]) and started[0] | started[1] == set(jobs)
+    # Both launchers print every job's start, with the worker that runs it: one worker per job.
+    workers: dict[str, set[str]] = {}
+    for out, _ in outputs:
+        for line in out.splitlines():
+            if ": running (" in line:
+                job_id, worker = line.split("] ", 1)[1].split(":", 1)[0], line.rsplit(" on ", 1)[1]
+                workers.setdefault(job_id, set()).add(worker)
+    assert set(workers) == set(jobs) and all(len(w) == 1 for w in workers.values()), workers
     for job_id in jobs:
         assert_logged_once(results / "tiny" / job_id)
 
