@@ -31,7 +31,7 @@ from results.synthetic import job_config, job_id_of, simulate_incremental_run, w
 
 TARGET_SECONDS = 60.0
 TARGET_PEAK_MB = 2048.0
-GENERATOR_VERSION = "1"    # bump when the synthetic runs change, to refresh the cache
+GENERATOR_VERSION = "2"    # bump when the synthetic runs change, to refresh the cache
 SAMPLE_S = 0.02
 
 

@@ -19,7 +19,7 @@ from results.experiments import INCREMENTAL, TEAM_3D
 from results.figure_data import FigureData, Skipped
 from results.figures import LENGTH_SOURCES, FigureOptions, build_figures, experiment_runs
 from results.loaders import Sweep, find_sweeps, load_sweep
-from results.plotting import FORMATS, save
+from results.plotting import FORMATS, save_all
 from results.report import REPORT_NAME, MadeFigure, ReportSection, SweepReport, TableResult, write_report
 from results.table import DEFAULT_THRESHOLD, heatmap_figure, job_times, summarize, table_markdown
 
@@ -96,13 +96,12 @@ def make_figures(sweep_dir: Path, out_dir: Path, options: FigureOptions = Figure
         report.tables.append(table)
         items.append(heat)
         log(f"table  {table.stem}.md, .csv")
-    for item in sorted(items, key=lambda item: item.stem):   # the thesis's order: 8.x, B.x, then the rest
-        if isinstance(item, Skipped):
-            report.skipped.append(item)
-            continue
-        files = save(item, out_dir, formats)
-        report.figures.append(MadeFigure(item, files))
-        log(f"figure {item.stem}: " + ", ".join(p.name for p in files))
+    items.sort(key=lambda item: item.stem)   # the thesis's order: 8.x, B.x, then the rest
+    report.skipped = [item for item in items if isinstance(item, Skipped)]
+    figures = [item for item in items if isinstance(item, FigureData)]
+    for figure, files in zip(figures, save_all(figures, out_dir, formats, workers)):
+        report.figures.append(MadeFigure(figure, files))
+        log(f"figure {figure.stem}: " + ", ".join(p.name for p in files))
     for provider in SECTION_PROVIDERS:
         if args is not None:
             report.extra_sections += provider.sections(args, sweep, out_dir)

@@ -79,7 +79,7 @@ class Sweep:
     grid_keys: list[str]
     configs: dict[str, dict[str, Any]]          # job_id -> nested config
     problems: list[str]
-    _by_job: dict[str, dict[str, pd.DataFrame]] = field(default_factory=dict, repr=False)
+    spans: dict[str, dict[str, tuple[int, int]]] = field(default_factory=dict, repr=False)  # topic -> job -> rows
 
     def topic(self, topic: str) -> pd.DataFrame:
         """The messages of ``topic`` from every job (an empty frame if none were logged)."""
@@ -89,21 +89,10 @@ class Sweep:
             return self.tables[topic]
         return pd.DataFrame(columns=["job_id", "segment", "log_time_ns", *self.grid_keys, *TOPIC_FIELDS[topic]])
 
-    def by_job(self, topic: str) -> dict[str, pd.DataFrame]:
-        """One job's rows of ``topic`` per job id, in step order (computed once per topic)."""
-        if topic not in self._by_job:
-            table = self.topic(topic)
-            groups = {str(job): rows for job, rows in table.groupby("job_id", observed=True, sort=False)} if len(table) else {}
-            for job, rows in groups.items():
-                if not rows["step"].is_monotonic_increasing:
-                    groups[job] = rows.sort_values("step", kind="stable")
-            self._by_job[topic] = groups
-        return self._by_job[topic]
-
     def job_topic(self, topic: str, job_id: str) -> pd.DataFrame:
-        """One job's rows of ``topic`` (an empty frame if it logged none)."""
-        rows = self.by_job(topic).get(job_id)
-        return rows if rows is not None else self.topic(topic).iloc[0:0]
+        """One job's rows of ``topic``, in step order (an empty frame if it logged none)."""
+        start, stop = self.spans.get(topic, {}).get(job_id, (0, 0))
+        return self.topic(topic).iloc[start:stop]
 
     @property
     def episodes(self) -> pd.DataFrame:
@@ -339,7 +328,10 @@ def load_job(job_dir: Path | str, topics: Iterable[str] = FIGURE_TOPICS) -> JobL
         columns = {"segment": np.concatenate([np.full(len(times), number, dtype=np.int32) for number, (times, _) in parts]),
                    "log_time_ns": np.concatenate([np.asarray(times, dtype=np.int64) for _, (times, _) in parts])}
         columns.update(payload_columns([p for _, (_, payloads) in parts for p in payloads], agents))
-        tables[topic] = pd.DataFrame(columns)
+        table = pd.DataFrame(columns)
+        if "step" in table and not table["step"].is_monotonic_increasing:
+            table = table.sort_values("step", kind="stable", ignore_index=True)
+        tables[topic] = table
     finished = _has_final_model(job_dir) or _steps_done(tables) >= int(config.get("total_steps", np.iinfo(np.int64).max))
     return JobLog(job_dir.name, job_dir, config, numbers, tables, finished, problems)
 
@@ -392,26 +384,34 @@ def assemble_sweep(sweep_dir: Path, logs: list[JobLog], topics: list[str]) -> Sw
     jobs = pd.DataFrame(rows)
 
     tables: dict[str, pd.DataFrame] = {}
+    spans: dict[str, dict[str, tuple[int, int]]] = {}
     for topic in topics:
-        frames = []
-        for log, row in zip(logs, rows):
-            table = log.tables.get(topic)
-            if table is None or not len(table):
-                continue
-            grid = pd.DataFrame({"job_id": _constant(log.job_id, len(table)), **{k: _constant(row[k], len(table)) for k in keys}})
-            frames.append(pd.concat([grid, table], axis=1))
-        if frames:
-            frame = pd.concat(frames, ignore_index=True)
-            frame["job_id"] = frame["job_id"].astype("category")
-            tables[topic] = frame
+        parts = [(log, row) for log, row in zip(logs, rows) if len(log.tables.get(topic, ()))]
+        if not parts:
+            continue
+        counts = np.array([len(log.tables[topic]) for log, _ in parts])
+        ends = np.cumsum(counts)
+        spans[topic] = {log.job_id: (int(end - n), int(end)) for (log, _), n, end in zip(parts, counts, ends)}
+        # grid values as categoricals (a byte per row, not a float or an object)
+        grid = {key: _repeated_category([row[key] for _, row in parts], counts) for key in ["job_id", *keys]}
+        payload = pd.concat([log.tables.pop(topic) for log, _ in parts], ignore_index=True)
+        tables[topic] = pd.concat([pd.DataFrame(grid), payload], axis=1)
     problems = [p for log in logs for p in log.problems]
-    return Sweep(Path(sweep_dir).name, Path(sweep_dir), jobs, tables, keys, configs, problems)
+    return Sweep(Path(sweep_dir).name, Path(sweep_dir), jobs, tables, keys, configs, problems, spans)
 
 
-def _constant(value: Any, n: int) -> np.ndarray:
-    """A column holding one value ``n`` times (numbers stay numbers, anything else is an object)."""
-    if isinstance(value, (int, float)) and not isinstance(value, bool):
-        return np.full(n, value)
-    column = np.empty(n, dtype=object)
-    column.fill(value)
-    return column
+def _repeated_category(values: list, counts: np.ndarray) -> pd.Categorical:
+    """Value i repeated counts[i] times, as a categorical (None: missing)."""
+    keys = [_category_key(v) for v in values]
+    categories = list(dict.fromkeys(k for k in keys if k is not None))
+    try:
+        categories.sort()
+    except TypeError:   # mixed types: keep the order of appearance
+        pass
+    index = {c: i for i, c in enumerate(categories)}
+    codes = np.repeat(np.array([index[k] if k is not None else -1 for k in keys], dtype=np.int32), counts)
+    return pd.Categorical.from_codes(codes, categories=categories)
+
+
+def _category_key(value: Any) -> Any:
+    return str(value) if isinstance(value, (tuple, list, dict)) else value

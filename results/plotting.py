@@ -8,7 +8,10 @@ increments as red diamonds, thresholds as dotted grey lines.
 from __future__ import annotations
 
 import math
+import os
 import textwrap
+from concurrent.futures import ProcessPoolExecutor
+from multiprocessing import get_context
 from pathlib import Path
 
 import matplotlib
@@ -21,7 +24,7 @@ from matplotlib.ticker import FuncFormatter  # noqa: E402
 from results.figure_data import FigureData, Panel  # noqa: E402
 
 FORMATS = ("png", "pdf")
-PANEL_SIZE = (5.2, 3.4)     # inches per panel
+PANEL_SIZE = (4.8, 3.3)     # inches per panel
 PNG_DPI = 110
 
 
@@ -31,12 +34,27 @@ def _steps(x, _pos) -> str:
     return f"{x / 1e6:g}M" if abs(x) >= 1e5 else f"{x / 1e3:g}k"
 
 
+# Fixed margins (inches) instead of matplotlib's constrained layout, which costs more than
+# the drawing itself: the figure is sized around panels of PANEL_SIZE.
+MARGIN_LEFT, MARGIN_RIGHT, MARGIN_BOTTOM, GAP_X, GAP_Y = 0.95, 0.25, 0.55, 1.05, 0.85
+TITLE_LINE = 0.28
+
+
 def draw(data: FigureData) -> plt.Figure:
     columns = max(1, data.columns)
     rows = math.ceil(len(data.panels) / columns)
-    width = max(PANEL_SIZE[0] * columns, 7.0)   # one-panel figures get room for their titles
-    fig, axes = plt.subplots(rows, columns, figsize=(width, PANEL_SIZE[1] * rows + 0.9),
-                             squeeze=False, sharey=data.sharey and len(data.panels) > 1, layout="constrained")
+    heat = any(p.heatmap is not None for p in data.panels)
+    panel_w, panel_h = PANEL_SIZE[0], PANEL_SIZE[1]
+    gap_x = GAP_X + (1.6 if heat else 0.0)          # room for a colour bar and its label
+    width = max(MARGIN_LEFT + MARGIN_RIGHT + (1.6 if heat else 0.0) + columns * panel_w + (columns - 1) * gap_x, 7.0)
+    title = textwrap.wrap(data.title, int(10 * width))
+    top = 0.35 + TITLE_LINE * len(title)
+    height = MARGIN_BOTTOM + top + rows * panel_h + (rows - 1) * GAP_Y
+    fig, axes = plt.subplots(rows, columns, figsize=(width, height), squeeze=False,
+                             sharey=data.sharey and len(data.panels) > 1,
+                             gridspec_kw=dict(left=MARGIN_LEFT / width, right=1 - (MARGIN_RIGHT + (1.6 if heat else 0.0)) / width,
+                                              bottom=MARGIN_BOTTOM / height, top=1 - top / height,
+                                              wspace=gap_x / panel_w, hspace=GAP_Y / panel_h))
     for ax, panel in zip(axes.flat, data.panels):
         if panel.heatmap is not None:
             _draw_heatmap(fig, ax, panel)
@@ -47,7 +65,7 @@ def draw(data: FigureData) -> plt.Figure:
     if data.sharey and len(data.panels) > 1:
         for ax in axes.flat:
             ax.yaxis.set_tick_params(labelleft=True)
-    fig.suptitle("\n".join(textwrap.wrap(data.title, int(11 * width))), fontsize=12)
+    fig.suptitle("\n".join(title), fontsize=12, y=1 - 0.12 / height, va="top")
     return fig
 
 
@@ -94,7 +112,7 @@ def _draw_heatmap(fig: plt.Figure, ax: plt.Axes, panel: Panel) -> None:
             light_text = not dark and values[r, c] > middle
             ax.text(c, r, heat.text[r][c], ha="center", va="center", fontsize=8,
                     color="white" if light_text else "black")
-    bar = fig.colorbar(image, ax=ax, shrink=0.9)
+    bar = fig.colorbar(image, ax=ax, shrink=0.9, fraction=0.08, pad=0.04)
     bar.set_label(heat.colorbar, fontsize=8)
     bar.ax.yaxis.set_major_formatter(FuncFormatter(_steps))
 
@@ -112,3 +130,17 @@ def save(data: FigureData, out_dir: Path, formats: tuple[str, ...] = FORMATS) ->
     finally:
         plt.close(fig)
     return paths
+
+
+def save_all(figures: list[FigureData], out_dir: Path, formats: tuple[str, ...] = FORMATS,
+             workers: int | None = None) -> list[list[Path]]:
+    """:func:`save` for each figure, on ``workers`` processes (default: the cores); files per figure."""
+    workers = min(len(figures), workers or os.cpu_count() or 1)
+    if workers <= 1 or len(figures) < 4:
+        return [save(f, out_dir, formats) for f in figures]
+    out_dir.mkdir(parents=True, exist_ok=True)
+    # the biggest figures first, so that no worker is left with a long one at the end
+    order = sorted(range(len(figures)), key=lambda i: -len(figures[i].panels))
+    with ProcessPoolExecutor(workers, mp_context=get_context("spawn")) as pool:
+        done = dict(zip(order, pool.map(save, [figures[i] for i in order], [out_dir] * len(order), [formats] * len(order))))
+    return [done[i] for i in range(len(figures))]

@@ -108,7 +108,6 @@ def _merged_messages(run: SyntheticRun, agents: list[str]) -> list[tuple[int, st
             "reward": [float(v) for v in run.episode_reward[i]],
             "contacts": [float(v) for v in run.episode_contacts[i]],
             "region_steps": [float(v) for v in run.episode_region_steps[i]],
-            "wall": {"fps": 1000.0},
         }))
     for i in range(len(run.eval_step)):
         lengths = [float(v) for v in run.eval_lengths[i]]
@@ -131,8 +130,9 @@ def simulate_incremental_run(config: dict[str, Any], rng: np.random.Generator | 
 
     The agent's adaptation ``a`` in [0, 1] to the current depth grows logistically at a
     seed-dependent rate, slower at larger depths; the mean episode length is
-    ``450 + 2550 a``. An increment by eta keeps only ``0.5 ** (eta / 4)`` of ``a`` (a big
-    step costs more). Every ``eval_every`` steps an evaluation of ``eval_episodes`` episodes is
+    ``450 + 2550 a``. An increment by eta keeps only ``0.5 ** (eta / 4)`` of ``a``, and
+    slows the learning that follows by ``exp(-eta (1 - a) / 4)``: a big step taken with a
+    low delta (little skill) is hard to adapt to, as the thesis saw. Every ``eval_every`` steps an evaluation of ``eval_episodes`` episodes is
     drawn; if its mean reaches delta the depth grows by eta, up to 24.
     """
     rng = rng or np.random.default_rng(config["seed"])
@@ -141,8 +141,8 @@ def simulate_incremental_run(config: dict[str, Any], rng: np.random.Generator | 
     eval_every, eval_n = config["curriculum"]["eval_every"], config["curriculum"]["eval_episodes"]
     stuck = config["env"]["stuck"]
     depth = float(config["env"]["init_depth"])
-    rate = 0.6e-6 * rng.lognormal(0.0, 0.5)      # adaptation per step at depth 0
-    a = 0.01
+    rate = 1.5e-6 * rng.lognormal(0.0, 0.5)      # adaptation per step at depth 0
+    a, shock = 0.01, 1.0
 
     steps, lengths, depths = [], [], []
     eval_steps, eval_depths, eval_lengths = [], [], []
@@ -153,7 +153,7 @@ def simulate_incremental_run(config: dict[str, Any], rng: np.random.Generator | 
         length = int(np.clip(rng.normal(mean, 0.25 * mean), 50, MAX_LENGTH))
         step += length
         steps.append(step), lengths.append(length), depths.append(depth)
-        a += rate / (1.0 + depth / 6.0) * length * (1.0 - a) * (a + 0.02)
+        a += rate * shock / (1.0 + depth / 12.0) * length * (1.0 - a) * (a + 0.02)
         if step >= next_eval:
             next_eval += eval_every
             drawn = np.clip(rng.normal(mean, 0.2 * mean, eval_n), 50, MAX_LENGTH).round()
@@ -163,7 +163,8 @@ def simulate_incremental_run(config: dict[str, Any], rng: np.random.Generator | 
             if not stuck and drawn.mean() >= delta and depth < 24.0:
                 new = min(24.0, depth + eta)
                 increments.append((step, depth, new, float(drawn.mean())))
-                depth, a = new, a * 0.5 ** (eta / 4.0)
+                # a big step taken with little skill slows the learning at the new depth
+                depth, a, shock = new, a * 0.5 ** (eta / 4.0), float(np.exp(-eta * (1.0 - a) / 4.0))
     n = len(steps)
     return SyntheticRun(
         episode_step=np.asarray(steps), episode_length=np.asarray(lengths), episode_depth=np.asarray(depths),
