@@ -39,7 +39,9 @@ def run_agents_job(config: dict[str, Any], out_dir: Path, job_id: str, on_progre
     job_config = JobConfig.from_dict(config, source=f"job {job_id} (from the sweep queue)")
     try:
         run_job(job_config, Path(out_dir), job_id=job_id, on_progress=on_progress)
-    except JobInterrupted:
+    except JobInterrupted as stop:
+        # The job checkpointed where it stopped: that is where it will resume.
+        on_progress({"steps_done": stop.steps_done, "checkpoint_step": stop.steps_done})
         return "interrupted"
     return "done"
 

@@ -270,3 +270,49 @@ def test_dask_backend_survives_a_lost_worker(tmp_path, dask_cluster):
     assert {j["state"] for j in jobs.values()} == {"done"}
     for job in jobs:
         assert_logged_once(results / "tiny" / job)
+
+
+def test_ctrl_c_checkpoints_running_jobs_and_a_rerun_resumes(tmp_path):
+    results = tmp_path / "runs"
+    sweep = tiny_sweep(tmp_path, [0, 1], total_steps=24_576)
+    db = results / "tiny" / "queue.sqlite"
+    launcher = subprocess.Popen(slimebot("sweep", "run", str(sweep), "--results", str(results), "--quiet",
+                                         "--workers", "2"), cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    wait_for(lambda: running_job(db, 6_000), what="a job past 6k steps")
+    launcher.send_signal(signal.SIGINT)  # what Ctrl-C sends
+    out, err = launcher.communicate(timeout=120)
+    assert launcher.returncode == 130 and "run the same command again to resume" in err
+    with JobQueue(db) as queue:
+        rows = queue.jobs()
+    interrupted = [row for row in rows if row.state == "pending" and row.steps_done]
+    assert interrupted and all(row.attempts == 0 and row.lease_owner is None for row in interrupted)
+    for row in interrupted:  # each stopped at a checkpoint of its own
+        assert list((results / "tiny" / row.id / "checkpoints").glob(f"*{row.steps_done}*"))
+    rerun = run_sweep(sweep, results, "--workers", "2")
+    assert rerun.returncode == 0, rerun.stderr
+    for job_id, job in status(results).items():
+        assert job["state"] == "done" and job["attempts"] == 1
+        assert_logged_once(results / "tiny" / job_id)
+
+
+def test_cancel_stops_a_running_job_and_retry_finishes_it(tmp_path):
+    results = tmp_path / "runs"
+    sweep = tiny_sweep(tmp_path, [0, 1], total_steps=24_576)
+    db = results / "tiny" / "queue.sqlite"
+    launcher = subprocess.Popen(slimebot("sweep", "run", str(sweep), "--results", str(results), "--quiet",
+                                         "--workers", "1", "--lease-seconds", "4"), cwd=ROOT,
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    job_id, _ = wait_for(lambda: running_job(db, 4_000), what="a job past 4k steps")
+    cancel = subprocess.run(slimebot("sweep", "cancel", "--results", str(results), job_id),
+                            capture_output=True, text=True, cwd=ROOT)
+    assert cancel.returncode == 0 and job_id in cancel.stdout
+    out, err = launcher.communicate(timeout=180)
+    assert launcher.returncode == 0, err  # the other job ran; the cancelled one stopped
+    jobs = status(results)
+    assert jobs[job_id]["state"] == "cancelled" and jobs[job_id]["steps_done"] < jobs[job_id]["steps_total"]
+    assert [j["state"] for k, j in jobs.items() if k != job_id] == ["done"]
+    retry = subprocess.run(slimebot("sweep", "retry", "--results", str(results)), capture_output=True, text=True, cwd=ROOT)
+    assert retry.returncode == 0 and job_id in retry.stdout
+    assert run_sweep(sweep, results, "--workers", "1").returncode == 0
+    assert {j["state"] for j in status(results).values()} == {"done"}
+    assert_logged_once(results / "tiny" / job_id)
