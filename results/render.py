@@ -34,6 +34,7 @@ BALL_RADIUS = 0.5
 DT = 1.0 / 30.0
 FPS = 30  # one frame per game step: the video plays in real time
 SIDE_VIEW_HEIGHT = 24.0  # the side view shows y in [0, 24]; a higher ball is marked at the top
+TRAIL_FRAMES = 12  # the ball's path over the last 0.4 s
 
 VIDEO_SUFFIXES = (".mp4", ".gif")
 
@@ -94,6 +95,7 @@ GROUND = (150, 132, 92)
 WALL = (92, 64, 40)
 NET = (70, 70, 76)
 BALL = (250, 204, 20)
+TRAIL = (196, 160, 40)
 OUTLINE = (20, 20, 20)
 # one colour per seat: right team warm (front, back), left team blue (front, back)
 SEAT_COLOURS = {
@@ -189,8 +191,9 @@ class FrameDrawer:
         image = self.background.copy()
         draw = ImageDraw.Draw(image)
         self._draw_header(draw, frame)
+        self._draw_trail(draw, frame)  # under the bodies
         r_player, r_ball = PLAYER_RADIUS * L.scale, BALL_RADIUS * L.scale
-        # draw the farther bodies first in the side view (larger |z| towards -z is farther)
+        # the side view looks from +z: draw the farther (smaller z) bodies first; the ball last, always seen
         order = np.argsort(tr.pos[frame, :, 2])
         for seat in order:
             x, y, z = tr.pos[frame, seat]
@@ -205,7 +208,6 @@ class FrameDrawer:
                 draw.text((cx, cy - r_player / 2), label, fill=(255, 255, 255), font=self.small_font, anchor="mm")
         bx, by, bz = tr.ball[frame]
         cx = L.px(bx)
-        # top view: the ball's shadow on the floor, then the ball
         draw.ellipse([cx - r_ball, L.top(bz) - r_ball, cx + r_ball, L.top(bz) + r_ball], fill=BALL, outline=OUTLINE, width=2)
         if by <= SIDE_VIEW_HEIGHT - BALL_RADIUS:
             cy = L.side(by)
@@ -215,6 +217,20 @@ class FrameDrawer:
             draw.polygon([(cx, top), (cx - 6, top + 10), (cx + 6, top + 10)], fill=BALL, outline=OUTLINE)
             draw.text((cx + 9, top + 1), f"y={by:.0f}", fill=TEXT, font=self.small_font)
         return image
+
+    def _draw_trail(self, draw: ImageDraw.ImageDraw, frame: int) -> None:
+        """Small dots where the ball was in the last few frames of this episode: its path."""
+        tr, L = self.trajectory, self.layout
+        first = max(0, frame - TRAIL_FRAMES)
+        for k in range(first, frame):
+            if tr.episode[k] != tr.episode[frame] or tr.step[k + 1] != tr.step[k] + 1 or tr.ended[k]:
+                continue
+            x, y, z = tr.ball[k]
+            if np.hypot(x - tr.ball[k + 1][0], y - tr.ball[k + 1][1]) > 3.0:
+                continue  # the serve after a point: a jump, not a path
+            cx = L.px(x)
+            for cy in (L.top(z), L.side(y)):
+                draw.ellipse([cx - 2, cy - 2, cx + 2, cy + 2], fill=TRAIL)
 
     def _draw_header(self, draw: ImageDraw.ImageDraw, frame: int) -> None:
         tr, L = self.trajectory, self.layout
