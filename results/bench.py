@@ -6,7 +6,9 @@ The synthetic logs are written once through :class:`results.records.RunLog` (abo
 2.5 million episode messages; a few minutes on two cores) and cached in the temporary
 folder; later runs reuse them. The measured command is ``slimebot figures`` in a child
 process; its peak memory is the largest sum of the resident memory of it and its worker
-processes, sampled every 20 ms. Targets: under 60 s and under 2 GB.
+processes, sampled every 20 ms; its CPU time (all its processes) is printed too, since
+the wall time depends on what else the machine runs (the load average is printed).
+Targets: under 60 s and under 2 GB.
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import shutil
 import subprocess
 import sys
@@ -71,8 +74,10 @@ def synthetic_sweep(cache: Path, seeds: int, steps: int, log=print) -> tuple[Pat
     return sweep, messages
 
 
-def _measure(command: list[str]) -> tuple[float, float, str]:
-    """Run ``command``; its wall time, peak memory of its process tree (MB) and its stdout."""
+def _measure(command: list[str]) -> tuple[float, float, float, str]:
+    """Run ``command``; its wall time, CPU time (its process tree, user + system), peak
+    memory of its process tree (MB) and its output."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     proc = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     parent = psutil.Process(proc.pid)
@@ -91,9 +96,11 @@ def _measure(command: list[str]) -> tuple[float, float, str]:
         time.sleep(SAMPLE_S)
     seconds = time.perf_counter() - t0
     reader.join()
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
     if proc.returncode != 0:
         raise RuntimeError(f"slimebot figures failed (exit {proc.returncode}):\n{''.join(output)[-2000:]}")
-    return seconds, peak / 2**20, "".join(output)
+    return seconds, cpu, peak / 2**20, "".join(output)
 
 
 def main(args: argparse.Namespace) -> int:
@@ -107,7 +114,9 @@ def main(args: argparse.Namespace) -> int:
                    "--sweep", sweep.name, "--out", str(out)]
         if args.workers:
             command += ["--workers", str(args.workers)]
-        seconds, peak_mb, output = _measure(command)
+        load_before = os.getloadavg()[0]
+        seconds, cpu, peak_mb, output = _measure(command)
+        load_after = os.getloadavg()[0]
         figures = len(list(out.glob("*.png")))
         pdfs = len(list(out.glob("*.pdf")))
     finally:
@@ -115,7 +124,8 @@ def main(args: argparse.Namespace) -> int:
     jobs = len(THESIS_DELTAS) * len(THESIS_ETAS) * args.seeds
     result = {
         "jobs": jobs, "steps_per_job": args.steps, "messages": messages,
-        "seconds": round(seconds, 2), "peak_rss_mb": round(peak_mb, 1),
+        "seconds": round(seconds, 2), "cpu_seconds": round(cpu, 2), "peak_rss_mb": round(peak_mb, 1),
+        "load_average": [round(load_before, 2), round(load_after, 2)],
         "png": figures, "pdf": pdfs, "cores": os.cpu_count(),
         "target_seconds": TARGET_SECONDS, "target_peak_mb": TARGET_PEAK_MB,
         "meets_targets": seconds < TARGET_SECONDS and peak_mb < TARGET_PEAK_MB,
@@ -126,6 +136,8 @@ def main(args: argparse.Namespace) -> int:
         print(f"regenerated {figures} figures (PNG and {pdfs} PDF) and the eq. 6.4 table from {jobs} jobs x "
               f"{args.steps / 1e6:g}M steps ({messages:,} messages) on {os.cpu_count()} cores")
         print(f"  time        {seconds:7.1f} s    (target < {TARGET_SECONDS:g} s)")
+        print(f"  cpu time    {cpu:7.1f} s    (all processes; the machine's load average was "
+              f"{load_before:.1f} before, {load_after:.1f} after, on {os.cpu_count()} cores)")
         print(f"  peak memory {peak_mb:7.0f} MB   (target < {TARGET_PEAK_MB:g} MB)")
         print("  " + ("meets both targets" if result["meets_targets"] else "MISSES a target"))
     return 0

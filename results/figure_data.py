@@ -59,6 +59,7 @@ class Panel:
     markers: list[Markers] = field(default_factory=list)
     hlines: list[tuple[float, str]] = field(default_factory=list)   # (y, legend label)
     heatmap: Heatmap | None = None
+    legend: bool = True
 
 
 @dataclass

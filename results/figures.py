@@ -177,7 +177,7 @@ def _combine(curves: list[Curve], grid: np.ndarray, label: str, color, band: boo
         return Series(label, curve.x, curve.y, None, color, dashed)
     stats = seed_band(curves, grid)
     keep = stats.n > 0
-    suffix = f" (mean of {len(curves)} seeds" + (", +-1 std)" if band else ")")
+    suffix = f" (mean of {len(curves)} seeds)"
     return Series(label + suffix, stats.x[keep], stats.mean[keep], stats.std[keep] if band else None, color, dashed)
 
 
@@ -300,7 +300,8 @@ def _delta_figures(runs: Runs, delta, etas: list) -> list[FigureData | Skipped]:
             continue
         panels = [Panel(f"seed {fmt(runs.value(j, SEED))}: {runs.depth_summary(j)}", length_label(runs.options),
                         series=length_series(runs, [j], "episode length", "tab:blue"),
-                        markers=increment_markers(runs, j), hlines=delta_line(delta)) for j in jobs]
+                        markers=increment_markers(runs, j), hlines=delta_line(delta), legend=i == 0)
+                  for i, j in enumerate(jobs)]
         label = f"Fig. {number}: " if number else "In the form of Figs. B.1-B.12: "
         out.append(FigureData(stem, number, f"{label}every seed, delta = {fmt(delta)}, eta = {fmt(eta)}{runs.facet}",
                               "One panel per seed; a red diamond marks each depth increment.",

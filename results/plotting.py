@@ -75,7 +75,7 @@ def _draw_curves(ax: plt.Axes, panel: Panel) -> None:
                         ls="--" if series.dashed else "-")
         if series.std is not None:
             ax.fill_between(series.x, series.y - series.std, series.y + series.std, color=line.get_color(),
-                            alpha=0.22, lw=0, label="+-1 std over seeds" if len(panel.series) == 1 else None)
+                            alpha=0.22, lw=0, label="\u00b11 std over seeds" if len(panel.series) == 1 else None)
     for markers in panel.markers:
         ax.plot(markers.x, markers.y, ls="none", marker="D", ms=5, color="red", markeredgecolor="darkred",
                 label=markers.label, zorder=5)
@@ -87,7 +87,7 @@ def _draw_curves(ax: plt.Axes, panel: Panel) -> None:
     ax.xaxis.set_major_formatter(FuncFormatter(_steps))
     ax.tick_params(labelsize=8)
     ax.grid(alpha=0.3)
-    if any(s.label for s in panel.series) or panel.markers or panel.hlines:
+    if panel.legend and (any(s.label for s in panel.series) or panel.markers or panel.hlines):
         ax.legend(fontsize=7, loc="best", framealpha=0.8)
 
 
