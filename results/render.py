@@ -219,15 +219,13 @@ class FrameDrawer:
         return image
 
     def _draw_trail(self, draw: ImageDraw.ImageDraw, frame: int) -> None:
-        """Small dots where the ball was in the last few frames of this episode: its path."""
+        """Small dots where the ball was in the last few frames, back to the last serve: its path."""
         tr, L = self.trajectory, self.layout
-        first = max(0, frame - TRAIL_FRAMES)
-        for k in range(first, frame):
-            if tr.episode[k] != tr.episode[frame] or tr.step[k + 1] != tr.step[k] + 1 or tr.ended[k]:
-                continue
+        for k in range(frame - 1, max(-1, frame - 1 - TRAIL_FRAMES), -1):
             x, y, z = tr.ball[k]
-            if np.hypot(x - tr.ball[k + 1][0], y - tr.ball[k + 1][1]) > 3.0:
-                continue  # the serve after a point: a jump, not a path
+            nx, ny, _ = tr.ball[k + 1]
+            if tr.ended[k] or tr.episode[k] != tr.episode[frame] or np.hypot(x - nx, y - ny) > 3.0:
+                break  # a new episode or the serve after a point: a jump, not a path
             cx = L.px(x)
             for cy in (L.top(z), L.side(y)):
                 draw.ellipse([cx - 2, cy - 2, cx + 2, cy + 2], fill=TRAIL)

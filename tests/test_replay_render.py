@@ -13,7 +13,7 @@ from PIL import Image
 from envs.actions import random_buttons
 from envs.core import GameConfig, SlimeVolleyCore
 from envs.curriculum import DepthCurriculum
-from results.render import (BALL, FLOOR, OUTSIDE_DEPTH, SEAT_COLOURS, FrameDrawer, Layout, Trajectory, count_frames,
+from results.render import (BALL, FLOOR, OUTSIDE_DEPTH, SEAT_COLOURS, TRAIL, FrameDrawer, Layout, Trajectory, count_frames,
                             ffmpeg_executable, video_path, write_video)
 
 
@@ -129,3 +129,18 @@ def test_court_constants_agree_with_the_game():
     for name in ("COURT_HALF_LENGTH", "NET_HALF_WIDTH", "NET_HEIGHT", "STUB_RADIUS", "PLAYER_RADIUS", "BALL_RADIUS", "DT"):
         assert getattr(render, name) == getattr(core, name), name
     assert render.MAX_DEPTH == curriculum.MAX_DEPTH
+
+
+def test_the_ball_leaves_a_short_path_that_stops_at_a_serve():
+    n = 20
+    ball = np.stack([np.linspace(-20.0, -10.0, n), np.full(n, 8.0), np.zeros(n)], axis=1)
+    ball[15:] = (0.0, 10.5, 0.0)  # a point at frame 15: the ball is served again from above the net
+    pos = np.tile([[12.0, 0.0, 0.0], [-12.0, 0.0, 0.0]], (n, 1, 1))
+    tr = Trajectory("1v1", 10.0, pos, ball, np.full((n, 2), 5), np.arange(n), np.zeros(n))
+    drawer, layout = FrameDrawer(tr), Layout()
+    image = drawer.draw(14)
+    for k in (6, 10):  # frames within the trail's reach
+        assert pixel(image, (layout.px(ball[k, 0]), layout.side(ball[k, 1]))) == TRAIL
+        assert pixel(image, (layout.px(ball[k, 0]), layout.top(ball[k, 2]))) == TRAIL
+    after_serve = drawer.draw(16)
+    assert pixel(after_serve, (layout.px(ball[13, 0]), layout.side(ball[13, 1]))) != TRAIL
