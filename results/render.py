@@ -10,7 +10,8 @@ The picture, top to bottom: a header (episode, step, depth, each side's score an
 the top view (x along the court, the depth z downwards: the near side is at the bottom,
 where the side view's camera stands), and the side view (x along the court, height y up).
 The right team is the learners' (seat 0, and 1 in 2v2), drawn in warm colours; the left
-team in blue. This module needs neither torch nor the trainer.
+team in blue; dots behind the ball show its path since the last serve (0.4 s at most).
+This module needs neither torch nor the trainer.
 """
 
 from __future__ import annotations
