@@ -1,4 +1,4 @@
-"""``slimebot replay`` on real trained jobs: the smoke job's final model, a tiny 2v2 job.
+"""``slimebot replay`` on real trained jobs: the final models of the 1v1 and 2v2 smoke jobs.
 
 Checks the video's frame count, that every MCAP message decodes against the schema stored
 in the file (not the one in our process) and shows the recorded states, the clear errors,
@@ -25,19 +25,17 @@ from results.render import count_frames, ffmpeg_executable
 
 REPO = Path(__file__).resolve().parents[1]
 SMOKE_1V1 = REPO / "sweeps" / "jobs" / "smoke-1v1.toml"
+SMOKE_2V2 = REPO / "sweeps" / "jobs" / "smoke-2v2.toml"
 VIDEO = ".mp4" if ffmpeg_executable() else ".gif"
 
 
 @pytest.fixture(scope="module")
 def jobs(tmp_path_factory) -> dict[str, Path]:
-    """The smoke job (1v1, ~10 s) and a one-rollout 2v2 job, trained for real."""
+    """The two smoke jobs (1v1 and 2v2, a few seconds each), trained for real."""
     root = tmp_path_factory.mktemp("sweep")
     run_job(JobConfig.load(SMOKE_1V1), root / "smoke-1v1")
-    small_2v2 = JobConfig.load(SMOKE_1V1).with_overrides(
-        {"name": "tiny-2v2", "mode": "2v2", "total_steps": 4096, "checkpoint_every": 4096,
-         "curriculum.eval_every": 4096, "curriculum.eval_episodes": 2})
-    run_job(small_2v2, root / "tiny-2v2")
-    return {"1v1": root / "smoke-1v1", "2v2": root / "tiny-2v2", "sweep": root}
+    run_job(JobConfig.load(SMOKE_2V2), root / "smoke-2v2")
+    return {"1v1": root / "smoke-1v1", "2v2": root / "smoke-2v2", "sweep": root}
 
 
 def decoded_scene(path: Path) -> tuple[dict, list]:
@@ -88,7 +86,7 @@ def test_2v2_replay_against_random_at_a_chosen_depth(jobs, tmp_path, capsys):
                      "--depth", "20", "--max-steps", "90", "--out", str(out), "--no-scene", "--deterministic"])
     assert code == 0
     printed = capsys.readouterr().out
-    assert "tiny-2v2 final (right) vs random buttons (left), 2v2, depth 20" in printed
+    assert "smoke-2v2 final (right) vs random buttons (left), 2v2, depth 20" in printed
     assert count_frames(out) == 91 and not out.with_suffix(".mcap").exists()
     result = replay(jobs["2v2"], None, opponent=str(jobs["2v2"] / "champions" / "gen-0001"), max_steps=10,
                     scene=tmp_path / "team.mcap")
@@ -142,7 +140,7 @@ def test_figures_report_links_a_replay_per_job(jobs, tmp_path):
                      "--replays", "--replay-steps", "60"]) == 0
     report = (figures / "report.md").read_text()
     section = report[report.index("## Replays"):]
-    for job in ("smoke-1v1", "tiny-2v2"):
+    for job in ("smoke-1v1", "smoke-2v2"):
         assert f"[3D scene](replays/{job}.mcap)" in section
         assert count_frames(figures / "replays" / f"{job}{VIDEO}") == 61
         assert (figures / "replays" / f"{job}.mcap").stat().st_size > 0
