@@ -8,7 +8,9 @@ folder; later runs reuse them. The measured command is ``slimebot figures`` in a
 process; its peak memory is the largest sum of the resident memory of it and its worker
 processes, sampled every 20 ms; its CPU time (all its processes) is printed too, since
 the wall time depends on what else the machine runs (the load average is printed).
-Targets: under 60 s and under 2 GB.
+It runs twice: cold (every segment decoded; the targets, under 60 s and under 2 GB,
+apply to this run) and warm (the same output folder, so decoded segments come from its
+cache, as when a researcher regenerates the figures of a running sweep).
 """
 
 from __future__ import annotations
@@ -109,35 +111,39 @@ def main(args: argparse.Namespace) -> int:
     log = (lambda *a: print(*a, file=sys.stderr)) if args.json else print
     sweep, messages = synthetic_sweep(args.cache, args.seeds, args.steps, log)
     out = Path(tempfile.mkdtemp(prefix="slimebot-bench-figures-out-"))
+    runs = {}
     try:
         command = [sys.executable, "-m", "orchestrator.cli", "figures", "--results", str(sweep.parent),
                    "--sweep", sweep.name, "--out", str(out)]
         if args.workers:
             command += ["--workers", str(args.workers)]
-        load_before = os.getloadavg()[0]
-        seconds, cpu, peak_mb, output = _measure(command)
-        load_after = os.getloadavg()[0]
+        # cold: nothing decoded yet (the target); warm: again, with the decoded-segment cache
+        for run in ("cold", "warm"):
+            load_before = os.getloadavg()[0]
+            seconds, cpu, peak_mb, _ = _measure(command)
+            runs[run] = {"seconds": round(seconds, 2), "cpu_seconds": round(cpu, 2), "peak_rss_mb": round(peak_mb, 1),
+                         "load_average": [round(load_before, 2), round(os.getloadavg()[0], 2)]}
         figures = len(list(out.glob("*.png")))
         pdfs = len(list(out.glob("*.pdf")))
     finally:
         shutil.rmtree(out, ignore_errors=True)
     jobs = len(THESIS_DELTAS) * len(THESIS_ETAS) * args.seeds
+    cold = runs["cold"]
     result = {
-        "jobs": jobs, "steps_per_job": args.steps, "messages": messages,
-        "seconds": round(seconds, 2), "cpu_seconds": round(cpu, 2), "peak_rss_mb": round(peak_mb, 1),
-        "load_average": [round(load_before, 2), round(load_after, 2)],
+        "jobs": jobs, "steps_per_job": args.steps, "messages": messages, **cold, "warm": runs["warm"],
         "png": figures, "pdf": pdfs, "cores": os.cpu_count(),
         "target_seconds": TARGET_SECONDS, "target_peak_mb": TARGET_PEAK_MB,
-        "meets_targets": seconds < TARGET_SECONDS and peak_mb < TARGET_PEAK_MB,
+        "meets_targets": cold["seconds"] < TARGET_SECONDS and cold["peak_rss_mb"] < TARGET_PEAK_MB,
     }
     if args.json:
         print(json.dumps(result))
-    else:
-        print(f"regenerated {figures} figures (PNG and {pdfs} PDF) and the eq. 6.4 table from {jobs} jobs x "
-              f"{args.steps / 1e6:g}M steps ({messages:,} messages) on {os.cpu_count()} cores")
-        print(f"  time        {seconds:7.1f} s    (target < {TARGET_SECONDS:g} s)")
-        print(f"  cpu time    {cpu:7.1f} s    (all processes; the machine's load average was "
-              f"{load_before:.1f} before, {load_after:.1f} after, on {os.cpu_count()} cores)")
-        print(f"  peak memory {peak_mb:7.0f} MB   (target < {TARGET_PEAK_MB:g} MB)")
-        print("  " + ("meets both targets" if result["meets_targets"] else "MISSES a target"))
+        return 0
+    print(f"regenerated {figures} figures (PNG and {pdfs} PDF) and the eq. 6.4 table from {jobs} jobs x "
+          f"{args.steps / 1e6:g}M steps ({messages:,} messages) on {os.cpu_count()} cores")
+    for run, label in (("cold", "every segment decoded"), ("warm", "decoded segments cached")):
+        r = runs[run]
+        print(f"  {run} ({label}): {r['seconds']:6.1f} s wall, {r['cpu_seconds']:6.1f} s CPU (all processes), "
+              f"peak {r['peak_rss_mb']:5.0f} MB; load average {r['load_average'][0]:.1f} -> {r['load_average'][1]:.1f}")
+    print(f"  targets (cold): < {TARGET_SECONDS:g} s and < {TARGET_PEAK_MB:g} MB: "
+          + ("met" if result["meets_targets"] else "MISSED"))
     return 0

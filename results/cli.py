@@ -24,6 +24,9 @@ from results.report import REPORT_NAME, MadeFigure, ReportSection, SweepReport, 
 from results.table import DEFAULT_THRESHOLD, heatmap_figure, job_times, summarize, table_markdown
 
 
+CACHE_DIR = ".decoded-segments"
+
+
 class SectionProvider(Protocol):
     """An optional part of the report with its own flags (issue 7's replays plug in here)."""
 
@@ -51,7 +54,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              f"(default: {DEFAULT_THRESHOLD:g})")
     parser.add_argument("--format", dest="formats", default=",".join(FORMATS),
                         help=f"comma-separated image formats (default: {','.join(FORMATS)})")
-    parser.add_argument("--workers", type=int, default=None, help="processes decoding logs (default: the number of cores)")
+    parser.add_argument("--workers", type=int, default=None,
+                        help="processes decoding logs and drawing (default: the number of cores)")
+    parser.add_argument("--cache", type=Path, default=None,
+                        help="folder keeping decoded log segments between runs, so that a re-run only decodes "
+                             f"new segments (default: OUT/{CACHE_DIR})")
+    parser.add_argument("--no-cache", action="store_true", help="decode every segment afresh and keep nothing")
     for provider in SECTION_PROVIDERS:
         provider.add_arguments(parser)
 
@@ -77,9 +85,10 @@ def eq64_tables(sweep: Sweep, options: FigureOptions, threshold: float) -> list[
 
 def make_figures(sweep_dir: Path, out_dir: Path, options: FigureOptions = FigureOptions(),
                  threshold: float = DEFAULT_THRESHOLD, formats: tuple[str, ...] = FORMATS,
-                 workers: int | None = None, args: argparse.Namespace | None = None, log=print) -> SweepReport:
+                 workers: int | None = None, args: argparse.Namespace | None = None, log=print,
+                 cache_dir: Path | None = None) -> SweepReport:
     """Load one sweep, write every figure and table it supports and its report.md."""
-    sweep = load_sweep(sweep_dir, workers=workers)
+    sweep = load_sweep(sweep_dir, workers=workers, cache_dir=cache_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     for problem in sweep.problems:
         log(f"warning: {problem}")
@@ -120,13 +129,19 @@ def main(args: argparse.Namespace) -> int:
         raise ValueError(f"--workers must be at least 1, not {args.workers}")
     options = FigureOptions(length=args.length, window=args.window)
     sweeps = find_sweeps(args.results, args.sweep)
+
+    def cache_for(out_dir: Path) -> Path | None:   # keys hold the segments' paths: one folder may serve all
+        return None if args.no_cache else (args.cache or out_dir / CACHE_DIR)
+
     if len(sweeps) == 1:
-        make_figures(sweeps[0], args.out, options, args.threshold, formats, args.workers, args)
+        make_figures(sweeps[0], args.out, options, args.threshold, formats, args.workers, args, cache_dir=cache_for(args.out))
         return 0
     index = ["# Figures", "", f"Sweeps under `{args.results}`:", ""]
     for sweep_dir in sweeps:
         print(f"sweep {sweep_dir.name}", file=sys.stderr)
-        report = make_figures(sweep_dir, args.out / sweep_dir.name, options, args.threshold, formats, args.workers, args)
+        out_dir = args.out / sweep_dir.name
+        report = make_figures(sweep_dir, out_dir, options, args.threshold, formats, args.workers, args,
+                              cache_dir=cache_for(out_dir))
         index.append(f"- [{sweep_dir.name}]({sweep_dir.name}/{REPORT_NAME}): {len(report.figures)} figure(s), "
                      f"{len(report.tables)} table(s), {len(report.skipped)} skipped")
     (args.out / REPORT_NAME).write_text("\n".join(index) + "\n")

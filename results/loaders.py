@@ -26,8 +26,10 @@ A damaged job never stops the others: an unreadable or missing segment, or an un
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
+import pickle
 import struct
 import tomllib
 import zlib
@@ -285,55 +287,135 @@ def read_config(job_dir: Path) -> tuple[dict[str, Any] | None, str | None]:
         return None, f"{path} is unreadable: {err}"
 
 
-def load_job(job_dir: Path | str, topics: Iterable[str] = FIGURE_TOPICS) -> JobLog:
-    """Decode one job folder: its config and every closed segment; damage goes to ``problems``."""
+class SegmentCache:
+    """Decoded columns of closed segments, kept between runs in a folder of pickles.
+
+    A closed segment never changes, so its decoded columns can be reused: the key is the
+    segment's absolute path, size and modification time (a job resumed from an earlier
+    checkpoint rewrites its later segments, which changes them), and what was decoded.
+    Only a cache this program wrote is ever loaded; delete the folder to clear it.
+    """
+
+    VERSION = 1
+
+    def __init__(self, folder: Path | str):
+        self.folder = Path(folder)
+
+    def _path(self, segment: Path, agents: list[str], topics: list[str]) -> Path:
+        stat = segment.stat()
+        key = repr((self.VERSION, str(segment.resolve()), stat.st_size, stat.st_mtime_ns, agents, sorted(topics)))
+        return self.folder / f"{hashlib.sha1(key.encode()).hexdigest()}.pkl"
+
+    def get(self, segment: Path, agents: list[str], topics: list[str]) -> dict | None:
+        try:
+            with open(self._path(segment, agents, topics), "rb") as f:
+                return pickle.load(f)
+        except (OSError, pickle.UnpicklingError, EOFError, AttributeError, ValueError):
+            return None
+
+    def put(self, segment: Path, agents: list[str], topics: list[str], decoded: dict) -> None:
+        self.folder.mkdir(parents=True, exist_ok=True)
+        path = self._path(segment, agents, topics)
+        part = path.with_suffix(f".{os.getpid()}.part")
+        with open(part, "wb") as f:
+            pickle.dump(decoded, f, protocol=pickle.HIGHEST_PROTOCOL)
+        os.replace(part, path)
+
+
+def decode_segment(path: Path, topics: list[str], agents: list[str]) -> dict:
+    """One segment as ``{"job": its /job payload, "columns": {topic: {column: array}}}``."""
+    decoded = segment_payloads(path, [*topics, "/job"])
+    job = decoded["/job"][1][0] if "/job" in decoded else None
+    columns = {}
+    for topic in topics:
+        if topic in decoded:
+            times, payloads = decoded[topic]
+            columns[topic] = {"log_time_ns": np.asarray(times, dtype=np.int64), **payload_columns(payloads, agents)}
+    return {"job": job, "columns": columns}
+
+
+def load_job(job_dir: Path | str, topics: Iterable[str] = FIGURE_TOPICS, cache_dir: Path | str | None = None) -> JobLog:
+    """Decode one job folder: its config and every closed segment; damage goes to ``problems``.
+
+    With ``cache_dir``, segments decoded by an earlier run are taken from there.
+    """
     job_dir = Path(job_dir)
-    topics = list(topics)
-    wanted = sorted(set(topics) | {"/job"})
+    topics = sorted(topics)
+    cache = SegmentCache(cache_dir) if cache_dir is not None else None
     config, why = read_config(job_dir)
     problems = [] if why is None else [why]
+    segments = closed_segments(job_dir / LOG_DIR)
+    if config is None:
+        config = _config_from_segments(job_dir, segments, problems)
+    agents = AGENT_NAMES.get(str(config.get("mode", "1v1")), [])
 
     numbers: list[int] = []
-    pending: list[tuple[int, dict]] = []   # decoded before the config was known
-    for path in closed_segments(job_dir / LOG_DIR):
+    parts: dict[str, list[tuple[int, dict]]] = {t: [] for t in topics}
+    for path in segments:
         number = int(path.name.split("-")[1].split(".")[0])
-        try:
-            decoded = segment_payloads(path, wanted)
-        except CorruptSegmentError as err:
-            problems.append(f"{err}; its steps are missing from the figures")
-            continue
+        decoded = cache.get(path, agents, topics) if cache else None
+        if decoded is None:
+            try:
+                decoded = decode_segment(path, topics, agents)
+            except CorruptSegmentError as err:
+                problems.append(f"{err}; its steps are missing from the figures")
+                continue
+            if cache:
+                cache.put(path, agents, topics, decoded)
         numbers.append(number)
-        if config is None and "/job" in decoded and "config" in decoded["/job"][1][0]:
-            config = decoded["/job"][1][0]["config"]
-            problems.append(f"{job_dir}: config taken from the /job message of {path.name}")
-        pending.append((number, decoded))
+        for topic, columns in decoded["columns"].items():
+            parts[topic].append((number, columns))
 
-    expected = list(range(1, max(numbers) + 1)) if numbers else []
-    missing = sorted(set(expected) - set(numbers))
-    unreadable = {p for p in problems if "unreadable" in p}
+    missing = sorted(set(range(1, max(numbers, default=0) + 1)) - set(numbers))
+    unreadable = [p for p in problems if "unreadable" in p]
     missing_not_reported = [n for n in missing if not any(f"segment-{n:05d}" in p for p in unreadable)]
     if missing_not_reported:
         names = ", ".join(f"segment-{n:05d}.mcap" for n in missing_not_reported)
         problems.append(f"{job_dir / LOG_DIR}: {names} missing (between closed segments); those steps are absent")
-    if config is None:
-        config = {}
-        problems.append(f"{job_dir}: no config (no readable job.toml and no /job message); plotted without grid values")
 
-    agents = AGENT_NAMES.get(str(config.get("mode", "1v1")), [])
     tables = {}
-    for topic in topics:   # one table per topic, built from all segments at once
-        parts = [(number, decoded[topic]) for number, decoded in pending if topic in decoded]
-        if not parts:
+    for topic, pieces in parts.items():   # one table per topic, all segments joined
+        if not pieces:
             continue
-        columns = {"segment": np.concatenate([np.full(len(times), number, dtype=np.int32) for number, (times, _) in parts]),
-                   "log_time_ns": np.concatenate([np.asarray(times, dtype=np.int64) for _, (times, _) in parts])}
-        columns.update(payload_columns([p for _, (_, payloads) in parts for p in payloads], agents))
+        columns = {"segment": np.concatenate([np.full(len(c["log_time_ns"]), n, dtype=np.int32) for n, c in pieces])}
+        columns.update(_concat_columns([c for _, c in pieces]))
         table = pd.DataFrame(columns)
         if "step" in table and not table["step"].is_monotonic_increasing:
             table = table.sort_values("step", kind="stable", ignore_index=True)
         tables[topic] = table
     finished = _has_final_model(job_dir) or _steps_done(tables) >= int(config.get("total_steps", np.iinfo(np.int64).max))
     return JobLog(job_dir.name, job_dir, config, numbers, tables, finished, problems)
+
+
+def _config_from_segments(job_dir: Path, segments: list[Path], problems: list[str]) -> dict[str, Any]:
+    """The config recorded in the first readable segment's /job message (job.toml lost)."""
+    for path in segments:
+        try:
+            jobs = segment_payloads(path, ["/job"]).get("/job", ([], []))[1]
+        except CorruptSegmentError:
+            continue
+        if jobs and isinstance(jobs[0].get("config"), dict):
+            problems.append(f"{job_dir}: config taken from the /job message of {path.name}")
+            return jobs[0]["config"]
+    problems.append(f"{job_dir}: no config (no readable job.toml and no /job message); plotted without grid values")
+    return {}
+
+
+def _concat_columns(pieces: list[dict[str, np.ndarray]]) -> dict[str, np.ndarray]:
+    """Join per-segment columns; a column some segments lack is NaN (or None) there."""
+    names = list(dict.fromkeys(name for piece in pieces for name in piece))
+    out = {}
+    for name in names:
+        arrays = []
+        for piece in pieces:
+            n = len(piece["log_time_ns"])
+            if name in piece:
+                arrays.append(piece[name])
+            else:
+                gap = np.empty(n, dtype=object)
+                arrays.append(gap if any(p.get(name, np.zeros(0)).dtype == object for p in pieces) else np.full(n, np.nan))
+        out[name] = np.concatenate(arrays) if len(arrays) > 1 else arrays[0]
+    return out
 
 
 def _has_final_model(job_dir: Path) -> bool:
@@ -348,8 +430,10 @@ def _steps_done(tables: dict[str, pd.DataFrame]) -> int:
 
 # ----------------------------------------------------------------------------- one sweep
 
-def load_sweep(sweep_dir: Path | str, topics: Iterable[str] = FIGURE_TOPICS, workers: int | None = None) -> Sweep:
-    """Every job of a sweep folder; ``workers`` processes decode jobs in parallel (default: cores)."""
+def load_sweep(sweep_dir: Path | str, topics: Iterable[str] = FIGURE_TOPICS, workers: int | None = None,
+               cache_dir: Path | str | None = None) -> Sweep:
+    """Every job of a sweep folder; ``workers`` processes decode jobs in parallel (default:
+    the cores); with ``cache_dir``, segments decoded before are reused (:class:`SegmentCache`)."""
     sweep_dir = Path(sweep_dir)
     if not sweep_dir.is_dir():
         raise FileNotFoundError(f"sweep folder {sweep_dir} does not exist")
@@ -363,9 +447,10 @@ def load_sweep(sweep_dir: Path | str, topics: Iterable[str] = FIGURE_TOPICS, wor
     workers = min(len(dirs), workers or os.cpu_count() or 1)
     if workers > 1 and len(dirs) > 2:
         with ProcessPoolExecutor(workers, mp_context=get_context("spawn")) as pool:
-            logs = list(pool.map(load_job, dirs, [topics] * len(dirs), chunksize=max(1, len(dirs) // (4 * workers))))
+            logs = list(pool.map(load_job, dirs, [topics] * len(dirs), [cache_dir] * len(dirs),
+                                 chunksize=max(1, len(dirs) // (4 * workers))))
     else:
-        logs = [load_job(d, topics) for d in dirs]
+        logs = [load_job(d, topics, cache_dir) for d in dirs]
     return assemble_sweep(sweep_dir, logs, topics)
 
 

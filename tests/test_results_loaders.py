@@ -142,3 +142,18 @@ def test_fast_segment_reader_matches_the_reference_reader(tmp_path):
     segment.write_bytes(bytes(data))
     with pytest.raises(CorruptSegmentError, match="segment-00001.mcap is unreadable"):
         segment_payloads(segment, topics)
+
+
+def test_cached_segments_give_the_same_frames_and_a_rewritten_segment_is_decoded_again(tmp_path):
+    sweep, cache = tmp_path / "sw", tmp_path / "cache"
+    job = _incremental_job(sweep, 500, 1, 0, [100] * 30, evals=[(1000, 0.0, 510.0)], increments=[(1000, 0.0, 1.0)])
+    cold = load_sweep(sweep, workers=1, cache_dir=cache)
+    assert len(list(cache.glob("*.pkl"))) == 3
+    warm = load_sweep(sweep, workers=1, cache_dir=cache)
+    for topic in (EPISODE, EVAL, INCREMENT):
+        assert warm.topic(topic).equals(cold.topic(topic))
+    # the job is resumed from its first checkpoint and logs different episodes afterwards
+    config = job_config(delta=500, eta=1, seed=0, total_steps=3000, checkpoint_every=1000)
+    write_job(job, config, scripted_run([100] * 10 + [200] * 10))
+    rewritten = load_sweep(sweep, workers=1, cache_dir=cache)
+    assert rewritten.episodes["length"].tolist() == [100] * 10 + [200] * 10
