@@ -71,8 +71,14 @@ class DaskBackend:
 
         cluster = None
         if self.address == "local":
-            cluster = LocalCluster(n_workers=self.local_workers or os.cpu_count() or 1, threads_per_worker=1,
-                                   processes=True, host="127.0.0.1", dashboard_address=None)
+            # The cluster's processes ignore SIGINT (the disposition is inherited), so that
+            # Ctrl-C reaches only the launcher, which stops the jobs in order.
+            previous_sigint = signal.signal(signal.SIGINT, signal.SIG_IGN)
+            try:
+                cluster = LocalCluster(n_workers=self.local_workers or os.cpu_count() or 1, threads_per_worker=1,
+                                       processes=True, host="127.0.0.1", dashboard_address=None)
+            finally:
+                signal.signal(signal.SIGINT, previous_sigint)
             client = Client(cluster)
         else:
             client = Client(self.address, timeout="30s")
@@ -107,7 +113,7 @@ class _Session:
     def run(self, on_tick) -> bool:
         self.client.subscribe_topic(self.topic, self.events.put)
         self._publish_control()
-        stop_requests = 0
+        stop_requests, stopping_since = 0, 0.0
         try:
             while True:
                 try:
@@ -115,6 +121,8 @@ class _Session:
                     if stop_requests:
                         if not self.futures:
                             return True
+                        if time.monotonic() - stopping_since > self.backend.lease_s:
+                            raise KeyboardInterrupt  # the tasks did not answer: stop waiting
                     elif not self.futures and self.queue.unfinished() == 0:
                         return False
                     else:
@@ -125,6 +133,7 @@ class _Session:
                 except KeyboardInterrupt:
                     stop_requests += 1
                     self.stop_all = True
+                    stopping_since = time.monotonic()
                     if stop_requests > 1:
                         # Not waiting for the checkpoints: the jobs resume from the previous
                         # ones; their tasks stop on their own when the control record stops.
@@ -201,6 +210,7 @@ def run_task(config: dict, out_dir: str, job_id: str, control_name: str, topic: 
         process = subprocess.Popen(
             [sys.executable, "-m", "orchestrator.job_process", str(write_fd)],
             stdin=subprocess.PIPE, stderr=stderr, pass_fds=(write_fd,),
+            start_new_session=True,  # a terminal's Ctrl-C is for the launcher; the job gets SIGTERM from us
         )
         os.close(write_fd)
         process.stdin.write(json.dumps({"config": config, "out_dir": out_dir, "job_id": job_id,

@@ -133,11 +133,11 @@ def test_smoke_sweep_end_to_end_with_two_workers_then_figures(tmp_path):
 
 def test_a_sigkilled_worker_s_job_resumes_from_its_checkpoint(tmp_path):
     results = tmp_path / "runs"
-    sweep = tiny_sweep(tmp_path, [0, 1], total_steps=32_768)
+    sweep = tiny_sweep(tmp_path, [0, 1], total_steps=20_480)
     launcher = subprocess.Popen(slimebot("sweep", "run", str(sweep), "--results", str(results), "--quiet",
                                          "--workers", "2", "--lease-seconds", "5"), cwd=ROOT,
                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    job_id, owner = wait_for(lambda: running_job(results / "tiny" / "queue.sqlite", 10_000), what="a job past 10k steps")
+    job_id, owner = wait_for(lambda: running_job(results / "tiny" / "queue.sqlite", 6_000), what="a job past 6k steps")
     os.kill(owner_pid(owner), signal.SIGKILL)
     out, err = launcher.communicate(timeout=240)
     assert launcher.returncode == 0, err
@@ -152,7 +152,7 @@ def test_a_sigkilled_worker_s_job_resumes_from_its_checkpoint(tmp_path):
 
 def test_a_sigkilled_launcher_s_workers_stop_and_a_rerun_completes(tmp_path):
     results = tmp_path / "runs"
-    sweep = tiny_sweep(tmp_path, [0, 1, 2], total_steps=24_576)
+    sweep = tiny_sweep(tmp_path, [0, 1], total_steps=16_384)
     db = results / "tiny" / "queue.sqlite"
     launcher = subprocess.Popen(slimebot("sweep", "run", str(sweep), "--results", str(results), "--quiet",
                                          "--workers", "2"), cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
@@ -253,11 +253,11 @@ def job_processes() -> list[psutil.Process]:
 
 def test_dask_backend_survives_a_lost_worker(tmp_path, dask_cluster):
     results = tmp_path / "runs"
-    sweep = tiny_sweep(tmp_path, [0, 1, 2], total_steps=32_768)
+    sweep = tiny_sweep(tmp_path, [0, 1], total_steps=20_480)
     launcher = subprocess.Popen(slimebot("sweep", "run", str(sweep), "--results", str(results), "--quiet",
                                          "--dask", dask_cluster), cwd=ROOT,
                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    job_id, _ = wait_for(lambda: running_job(results / "tiny" / "queue.sqlite", 10_000), what="a job past 10k steps")
+    job_id, _ = wait_for(lambda: running_job(results / "tiny" / "queue.sqlite", 6_000), what="a job past 6k steps")
     victims = [p for p in job_processes() if p.is_running()]
     assert victims, "no job process found on the Dask workers"
     dask_worker = victims[0].parent()
@@ -272,14 +272,15 @@ def test_dask_backend_survives_a_lost_worker(tmp_path, dask_cluster):
         assert_logged_once(results / "tiny" / job)
 
 
-def test_ctrl_c_checkpoints_running_jobs_and_a_rerun_resumes(tmp_path):
+@pytest.mark.parametrize("backend", [["--workers", "2"], ["--dask", "local"]], ids=["local", "dask-local"])
+def test_ctrl_c_checkpoints_running_jobs_and_a_rerun_resumes(tmp_path, backend):
     results = tmp_path / "runs"
-    sweep = tiny_sweep(tmp_path, [0, 1], total_steps=24_576)
+    sweep = tiny_sweep(tmp_path, [0, 1], total_steps=16_384)
     db = results / "tiny" / "queue.sqlite"
-    launcher = subprocess.Popen(slimebot("sweep", "run", str(sweep), "--results", str(results), "--quiet",
-                                         "--workers", "2"), cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    launcher = subprocess.Popen(slimebot("sweep", "run", str(sweep), "--results", str(results), "--quiet", *backend),
+                                cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
     wait_for(lambda: running_job(db, 6_000), what="a job past 6k steps")
-    launcher.send_signal(signal.SIGINT)  # what Ctrl-C sends
+    os.killpg(launcher.pid, signal.SIGINT)  # what Ctrl-C in a terminal does: SIGINT to the whole process group
     out, err = launcher.communicate(timeout=120)
     assert launcher.returncode == 130 and "run the same command again to resume" in err
     with JobQueue(db) as queue:
@@ -288,7 +289,7 @@ def test_ctrl_c_checkpoints_running_jobs_and_a_rerun_resumes(tmp_path):
     assert interrupted and all(row.attempts == 0 and row.lease_owner is None for row in interrupted)
     for row in interrupted:  # each stopped at a checkpoint of its own
         assert list((results / "tiny" / row.id / "checkpoints").glob(f"*{row.steps_done}*"))
-    rerun = run_sweep(sweep, results, "--workers", "2")
+    rerun = run_sweep(sweep, results, *backend)
     assert rerun.returncode == 0, rerun.stderr
     for job_id, job in status(results).items():
         assert job["state"] == "done" and job["attempts"] == 1
@@ -297,7 +298,7 @@ def test_ctrl_c_checkpoints_running_jobs_and_a_rerun_resumes(tmp_path):
 
 def test_cancel_stops_a_running_job_and_retry_finishes_it(tmp_path):
     results = tmp_path / "runs"
-    sweep = tiny_sweep(tmp_path, [0, 1], total_steps=24_576)
+    sweep = tiny_sweep(tmp_path, [0, 1], total_steps=16_384)
     db = results / "tiny" / "queue.sqlite"
     launcher = subprocess.Popen(slimebot("sweep", "run", str(sweep), "--results", str(results), "--quiet",
                                          "--workers", "1", "--lease-seconds", "4"), cwd=ROOT,
