@@ -149,7 +149,9 @@ def length_label(options: FigureOptions) -> str:
     return "mean episode length"
 
 
-SOURCE_NAMES = {"train": "training, rolling mean", "eval": "evaluation mean"}
+SOURCE_NAMES = {"train": "training (rolling mean)", "eval": "evaluation mean"}
+SINGLE_CURVE_COLORS = ("tab:blue", "tab:green")
+EVAL_COLOR = "tab:purple"
 
 
 def length_series(runs: Runs, jobs: list[str], label: str, color: str | None = None, band: bool = True) -> list[Series]:
@@ -159,9 +161,13 @@ def length_series(runs: Runs, jobs: list[str], label: str, color: str | None = N
         for source, curve in runs.length_curves(job):
             per_source.setdefault(source, []).append(curve)
     out = []
+    both = runs.options.length == "both"
     for source, curves in per_source.items():
-        name = label if runs.options.length != "both" else f"{label} ({SOURCE_NAMES[source]})".strip()
-        out.append(_combine(curves, runs.grid, name, color, band, dashed=source == "eval" and runs.options.length == "both"))
+        name = f"{label}, {SOURCE_NAMES[source]}" if both else label
+        second = both and source == "eval"
+        # a panel's one curve pair: the evaluation in purple; among several curves, the same colour dashed
+        shade = EVAL_COLOR if second and color in SINGLE_CURVE_COLORS else color
+        out.append(_combine(curves, runs.grid, name, shade, band, dashed=second))
     return out
 
 

@@ -33,9 +33,7 @@ import pickle
 import struct
 import tomllib
 import zlib
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
-from multiprocessing import get_context
 from pathlib import Path
 from typing import Any, Iterable
 
@@ -45,6 +43,7 @@ import lz4.frame
 import zstandard
 
 from results.experiments import experiment_of, flatten_config, grid_keys
+from results.parallel import pool_map
 from results.records import AGENT_NAMES, TOPIC_FIELDS, CorruptSegmentError, closed_segments
 
 JOB_TOML = "job.toml"
@@ -444,13 +443,7 @@ def load_sweep(sweep_dir: Path | str, topics: Iterable[str] = FIGURE_TOPICS, wor
     for topic in topics:
         if topic not in TOPIC_FIELDS:
             raise ValueError(f"unknown topic {topic!r}; topics: {', '.join(TOPIC_FIELDS)}")
-    workers = min(len(dirs), workers or os.cpu_count() or 1)
-    if workers > 1 and len(dirs) > 2:
-        with ProcessPoolExecutor(workers, mp_context=get_context("spawn")) as pool:
-            logs = list(pool.map(load_job, dirs, [topics] * len(dirs), [cache_dir] * len(dirs),
-                                 chunksize=max(1, len(dirs) // (4 * workers))))
-    else:
-        logs = [load_job(d, topics, cache_dir) for d in dirs]
+    logs = pool_map(load_job, dirs, [topics] * len(dirs), [cache_dir] * len(dirs), workers=workers)
     return assemble_sweep(sweep_dir, logs, topics)
 
 

@@ -8,10 +8,7 @@ increments as red diamonds, thresholds as dotted grey lines.
 from __future__ import annotations
 
 import math
-import os
 import textwrap
-from concurrent.futures import ProcessPoolExecutor
-from multiprocessing import get_context
 from pathlib import Path
 
 import matplotlib
@@ -22,6 +19,7 @@ import numpy as np  # noqa: E402
 from matplotlib.ticker import FuncFormatter  # noqa: E402
 
 from results.figure_data import FigureData, Panel  # noqa: E402
+from results.parallel import pool_map  # noqa: E402
 
 FORMATS = ("png", "pdf")
 PANEL_SIZE = (4.8, 3.3)     # inches per panel
@@ -135,12 +133,9 @@ def save(data: FigureData, out_dir: Path, formats: tuple[str, ...] = FORMATS) ->
 def save_all(figures: list[FigureData], out_dir: Path, formats: tuple[str, ...] = FORMATS,
              workers: int | None = None) -> list[list[Path]]:
     """:func:`save` for each figure, on ``workers`` processes (default: the cores); files per figure."""
-    workers = min(len(figures), workers or os.cpu_count() or 1)
-    if workers <= 1 or len(figures) < 4:
-        return [save(f, out_dir, formats) for f in figures]
     out_dir.mkdir(parents=True, exist_ok=True)
     # the biggest figures first, so that no worker is left with a long one at the end
     order = sorted(range(len(figures)), key=lambda i: -len(figures[i].panels))
-    with ProcessPoolExecutor(workers, mp_context=get_context("spawn")) as pool:
-        done = dict(zip(order, pool.map(save, [figures[i] for i in order], [out_dir] * len(order), [formats] * len(order))))
+    files = pool_map(save, [figures[i] for i in order], [out_dir] * len(order), [formats] * len(order), workers=workers)
+    done = dict(zip(order, files))
     return [done[i] for i in range(len(figures))]

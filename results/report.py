@@ -86,7 +86,7 @@ def render(report: SweepReport) -> str:
 
     out += ["## Contents", ""]
     for made in report.figures:
-        label = f"Fig. {made.data.number}" if made.data.number else "Extra figure"
+        label = f"Fig. {made.data.number}" if made.data.number else made.data.title.split(":")[0]
         out.append(f"- [{made.data.stem}](#{made.data.stem.lower().replace('.', '')}): {label}, {len(made.data.jobs)} job(s)")
     for table in report.tables:
         out.append(f"- [{table.stem}](#{table.stem.lower().replace('.', '')}): table, {len(table.jobs)} job(s)")

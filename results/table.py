@@ -98,7 +98,7 @@ def summarize(times: pd.DataFrame, measure: str) -> pd.DataFrame:
 
 
 def cell_text(row: dict) -> str:
-    """``"7.3M +- 1.2M [6.5M, 8.1M] (8/10; 2 > 20M)"``."""
+    """``"7.3M \u00b1 1.2M [6.5M, 8.1M] (8/10; 2 > 20M)"``."""
     counts = f"{row['reached']}/{row['seeds']}"
     extra = []
     if row["censored"]:
@@ -109,7 +109,7 @@ def cell_text(row: dict) -> str:
     if row["reached"] == 0:
         head = f"> {millions(row['budget'])}" if row["censored"] else "not yet"
         return f"{head} {counts}"
-    spread = f" +- {millions(row['std'])}" if not np.isnan(row["std"]) else ""
+    spread = f" \u00b1 {millions(row['std'])}" if not np.isnan(row["std"]) else ""
     return f"{millions(row['mean'])}{spread} [{millions(row['ci_low'])}, {millions(row['ci_high'])}] {counts}"
 
 
@@ -122,7 +122,7 @@ def table_markdown(times: pd.DataFrame, threshold: float) -> str:
     ]
     for a, b in zip(full.to_dict("records"), play.to_dict("records")):
         lines.append(f"| {fmt(a['delta'])} | {fmt(a['eta'])} | {a['seeds']} | {cell_text(a)} | {cell_text(b)} |")
-    lines += ["", "Each cell: mean +- sample standard deviation [bootstrap 95% interval of the mean] over the seeds "
+    lines += ["", "Each cell: mean \u00b1 sample standard deviation [bootstrap 95% interval of the mean] over the seeds "
               "that got there (got there / seeds; censored runs that finished without getting there: "
               "\"> budget\"; runs still going: \"running\")."]
     return "\n".join(lines)

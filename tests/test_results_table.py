@@ -63,7 +63,7 @@ def test_summary_mean_std_interval_and_censoring(times):
 def test_markdown_shows_censored_runs_as_more_than_the_budget(times):
     text = table_markdown(times, threshold=2500)
     rows = [line for line in text.splitlines() if line.startswith("| 500")]
-    assert rows[0].startswith("| 500 | 1 | 3 | 7,000 +- 2,000 [")
+    assert rows[0].startswith("| 500 | 1 | 3 | 7,000 \u00b1 2,000 [")
     assert "(2/3; 1 > 20,000)" in rows[0]
     assert "(1/2; 1 > 20,000)" in rows[1]
 
