@@ -41,6 +41,7 @@ WHAT_EXPERIMENT = {
     TEAM_3D: "2v2 jobs with the depth curriculum",
 }
 TEAMMATE_COLORS = ("tab:blue", "tab:orange")     # the thesis's blue and orange agents
+TEAMMATE_PLACES = ("front", "back")
 TEAMMATES_NOTE = "teammate-1 starts at the front (|x| = 9), teammate-2 at the back (|x| = 15)."
 
 
@@ -333,7 +334,8 @@ def team_figures(runs: Runs, experiment: str) -> list[FigureData | Skipped]:
         seeds = f"{len(jobs)} seed{'s' if len(jobs) > 1 else ''}"
 
         def per_teammate(field: str) -> list[Series]:
-            return [field_series(runs, jobs, f"{field}.{t}", t, TEAMMATE_COLORS[i]) for i, t in enumerate(teammates)]
+            return [field_series(runs, jobs, f"{field}.{t}", f"{t} ({TEAMMATE_PLACES[i]})", TEAMMATE_COLORS[i])
+                    for i, t in enumerate(teammates)]
 
         window = runs.options.window
         reward_label = f"{'shaped ' if reward == 'shaped' else ''}training reward per episode\n(rolling mean of {window})"

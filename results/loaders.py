@@ -171,8 +171,8 @@ _MESSAGE_HEAD = 22                             # channel id, sequence, log time,
 def segment_payloads(path: Path, topics: Iterable[str]) -> dict[str, tuple[list[int], list[dict]]]:
     """The decoded messages of one closed segment: topic -> (log times, payloads).
 
-    The same data as :func:`results.records.read_segment` (a test checks it), about three
-    times faster: the MCAP records are walked directly (a closed segment is read whole;
+    The same data as :func:`results.records.read_segment` (a test checks it), 2.5 times
+    faster: the MCAP records are walked directly (a closed segment is read whole;
     it is small) and each topic's JSON is decoded in one ``json.loads``. Every chunk's CRC
     is checked. Raises :class:`~results.records.CorruptSegmentError` naming the file.
     """

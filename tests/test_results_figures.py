@@ -103,7 +103,7 @@ def test_team_figures_draw_each_teammate(tmp_path):
                                                        reward=[[1.0, -1.0]] * 10, region_steps=[[3.0, 0.0]] * 10))
     figures = _by_stem(build_figures(load_sweep(sweep, workers=1)))
     contacts_panel = figures["fig-8.17"].panels[0]
-    assert [s.label for s in contacts_panel.series] == ["teammate-1", "teammate-2"]
+    assert [s.label for s in contacts_panel.series] == ["teammate-1 (front)", "teammate-2 (back)"]
     assert np.allclose(contacts_panel.series[0].y, 2.0) and np.allclose(contacts_panel.series[1].y, 8.0)
     assert np.allclose(figures["fig-8.20"].panels[1].series[0].y, 3.0)       # region steps, shaped
     assert np.allclose(figures["fig-8.19"].panels[1].series[1].y, -1.0)      # reward of teammate-2
