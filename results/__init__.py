@@ -1,1 +1,14 @@
-"""What a run records (topics, schemas, MCAP writer and reader), loaders, figures and tables."""
+"""What a run records (topics, schemas, MCAP writer and reader), loaders, figures and tables.
+
+Logs in, pictures out; nothing here imports torch or ``agents/``:
+
+- ``records``: the log format (owned with the trainer): topics, ``RunLog``, readers.
+- ``loaders``: a sweep's segments into pandas DataFrames (``load_sweep``).
+- ``experiments``: which thesis experiment a job is, and a sweep's grid keys, from configs.
+- ``curves``: rolling means, common step grids, mean and std over seeds.
+- ``figures`` (and ``figure_data``): every thesis figure as data, or why it is skipped.
+- ``table``: the table of eq. 6.4 and its heatmap.
+- ``plotting``: any figure's data to PNG and PDF; ``report``: the index ``report.md``.
+- ``cli``: ``slimebot figures``; ``bench``: ``slimebot bench figures``.
+- ``synthetic``: job folders with known or thesis-like values, for tests and the bench.
+"""
