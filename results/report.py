@@ -79,7 +79,8 @@ def render(report: SweepReport) -> str:
     out += ["Experiments found: " + ", ".join(f"{name} ({n} jobs)" for name, n in counts.items()), ""]
     running = sweep.jobs[~sweep.jobs["finished"]]
     if len(running):
-        out += [f"{len(running)} job(s) not finished: read up to their last closed segment.", ""]
+        out += [f"{len(running)} job(s) not finished: read up to their last closed segment. Where some seeds "
+                "have no data yet, a mean over seeds is over those that have.", ""]
     if sweep.problems:
         out += ["## Problems in the logs", "", *[f"- {p}" for p in sweep.problems], "",
                 "Every other job, and whatever of these jobs could be read, is still plotted.", ""]
