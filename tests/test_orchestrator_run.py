@@ -60,6 +60,23 @@ def run_sweep(sweep_file: Path, results: Path, *options: str, timeout: float = 2
                           capture_output=True, text=True, timeout=timeout, cwd=ROOT)
 
 
+def start_sweep(sweep_file: Path, results: Path, *options: str, **popen) -> subprocess.Popen:
+    """A launcher in the background (output captured unless told otherwise)."""
+    popen = {"stdout": subprocess.PIPE, "stderr": subprocess.PIPE, "text": True, **popen}
+    return subprocess.Popen(slimebot("sweep", "run", str(sweep_file), "--results", str(results), *options),
+                            cwd=ROOT, **popen)
+
+
+def assert_all_done_once(results: Path, sweep: str = "tiny", attempts: int | None = None) -> dict[str, dict]:
+    """Every job done, with every step in its log exactly once."""
+    jobs = status(results)
+    for job_id, job in jobs.items():
+        assert job["state"] == "done", (job_id, job)
+        assert attempts is None or job["attempts"] == attempts, (job_id, job)
+        assert_logged_once(results / sweep / job_id)
+    return jobs
+
+
 def status(results: Path) -> dict[str, dict]:
     out = subprocess.run(slimebot("sweep", "status", "--results", str(results), "--json"),
                          capture_output=True, text=True, check=True, cwd=ROOT).stdout
@@ -116,11 +133,10 @@ def test_smoke_sweep_end_to_end_with_two_workers_then_figures(tmp_path):
     results = tmp_path / "runs"
     done = run_sweep(ROOT / "sweeps" / "smoke.toml", results, "--workers", "2", timeout=400)
     assert done.returncode == 0, done.stderr
-    jobs = status(results)
-    assert len(jobs) >= 6 and {j["state"] for j in jobs.values()} == {"done"}
-    for job_id, job in jobs.items():
-        assert job["steps_done"] == job["steps_total"] > 0 and job["depth"] is not None and job["attempts"] == 1
-        assert_logged_once(results / "smoke" / job_id)
+    jobs = assert_all_done_once(results, "smoke", attempts=1)
+    assert len(jobs) >= 6
+    for job in jobs.values():
+        assert job["steps_done"] == job["steps_total"] > 0 and job["depth"] is not None
     # Running it again resumes: everything is done, nothing runs again.
     again = run_sweep(ROOT / "sweeps" / "smoke.toml", results, "--workers", "2")
     assert again.returncode == 0 and {j["attempts"] for j in status(results).values()} == {1}
@@ -134,28 +150,22 @@ def test_smoke_sweep_end_to_end_with_two_workers_then_figures(tmp_path):
 def test_a_sigkilled_worker_s_job_resumes_from_its_checkpoint(tmp_path):
     results = tmp_path / "runs"
     sweep = tiny_sweep(tmp_path, [0, 1], total_steps=20_480)
-    launcher = subprocess.Popen(slimebot("sweep", "run", str(sweep), "--results", str(results), "--quiet",
-                                         "--workers", "2", "--lease-seconds", "5"), cwd=ROOT,
-                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    launcher = start_sweep(sweep, results, "--quiet", "--workers", "2", "--lease-seconds", "5")
     job_id, owner = wait_for(lambda: running_job(results / "tiny" / "queue.sqlite", 6_000), what="a job past 6k steps")
     os.kill(owner_pid(owner), signal.SIGKILL)
     out, err = launcher.communicate(timeout=240)
     assert launcher.returncode == 0, err
-    jobs = status(results)
-    assert {j["state"] for j in jobs.values()} == {"done"}
+    jobs = assert_all_done_once(results)
     assert jobs[job_id]["attempts"] == 2
     with JobQueue(results / "tiny" / "queue.sqlite") as queue:
         assert "killed by SIGKILL" in queue.job(job_id).error
-    for job in jobs:
-        assert_logged_once(results / "tiny" / job)
 
 
 def test_a_sigkilled_launcher_s_workers_stop_and_a_rerun_completes(tmp_path):
     results = tmp_path / "runs"
     sweep = tiny_sweep(tmp_path, [0, 1], total_steps=16_384)
     db = results / "tiny" / "queue.sqlite"
-    launcher = subprocess.Popen(slimebot("sweep", "run", str(sweep), "--results", str(results), "--quiet",
-                                         "--workers", "2"), cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    launcher = start_sweep(sweep, results, "--quiet", "--workers", "2", stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     _, owner = wait_for(lambda: running_job(db, 6_000), what="a job past 6k steps")
     workers = psutil.Process(launcher.pid).children()
     launcher.kill()
@@ -168,20 +178,16 @@ def test_a_sigkilled_launcher_s_workers_stop_and_a_rerun_completes(tmp_path):
         assert all(row.attempts == 0 for row in queue.jobs() if row.state == "pending")
     rerun = run_sweep(sweep, results, "--workers", "2")
     assert rerun.returncode == 0, rerun.stderr
-    for job_id, job in status(results).items():
-        assert job["state"] == "done"
-        assert_logged_once(results / "tiny" / job_id)
+    assert_all_done_once(results)
 
 
 def test_two_launchers_at_once_never_run_a_job_twice(tmp_path):
     results = tmp_path / "runs"
     sweep = tiny_sweep(tmp_path, [0, 1, 2, 3])
-    launchers = [subprocess.Popen(slimebot("sweep", "run", str(sweep), "--results", str(results), "--workers", "1"),
-                                  cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for _ in range(2)]
+    launchers = [start_sweep(sweep, results, "--workers", "1") for _ in range(2)]
     outputs = [launcher.communicate(timeout=240) for launcher in launchers]
     assert [launcher.returncode for launcher in launchers] == [0, 0], outputs
-    jobs = status(results)
-    assert {j["state"] for j in jobs.values()} == {"done"} and {j["attempts"] for j in jobs.values()} == {1}
+    jobs = assert_all_done_once(results, attempts=1)
     # Both launchers print every job's start, with the worker that runs it: one worker per job.
     workers: dict[str, set[str]] = {}
     for out, _ in outputs:
@@ -190,8 +196,6 @@ def test_two_launchers_at_once_never_run_a_job_twice(tmp_path):
                 job_id, worker = line.split("] ", 1)[1].split(":", 1)[0], line.rsplit(" on ", 1)[1]
                 workers.setdefault(job_id, set()).add(worker)
     assert set(workers) == set(jobs) and all(len(w) == 1 for w in workers.values()), workers
-    for job_id in jobs:
-        assert_logged_once(results / "tiny" / job_id)
 
 
 def test_a_changed_grid_is_refused_unless_allowed(tmp_path):
@@ -254,9 +258,7 @@ def job_processes() -> list[psutil.Process]:
 def test_dask_backend_survives_a_lost_worker(tmp_path, dask_cluster):
     results = tmp_path / "runs"
     sweep = tiny_sweep(tmp_path, [0, 1], total_steps=20_480)
-    launcher = subprocess.Popen(slimebot("sweep", "run", str(sweep), "--results", str(results), "--quiet",
-                                         "--dask", dask_cluster), cwd=ROOT,
-                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    launcher = start_sweep(sweep, results, "--quiet", "--dask", dask_cluster)
     job_id, _ = wait_for(lambda: running_job(results / "tiny" / "queue.sqlite", 6_000), what="a job past 6k steps")
     victims = [p for p in job_processes() if p.is_running()]
     assert victims, "no job process found on the Dask workers"
@@ -266,10 +268,7 @@ def test_dask_backend_survives_a_lost_worker(tmp_path, dask_cluster):
     assert not victims[0].is_running() or victims[0].status() == psutil.STATUS_ZOMBIE
     out, err = launcher.communicate(timeout=300)
     assert launcher.returncode == 0, err
-    jobs = status(results)
-    assert {j["state"] for j in jobs.values()} == {"done"}
-    for job in jobs:
-        assert_logged_once(results / "tiny" / job)
+    assert_all_done_once(results)
 
 
 @pytest.mark.parametrize("backend", [["--workers", "2"], ["--dask", "local"]], ids=["local", "dask-local"])
@@ -277,8 +276,7 @@ def test_ctrl_c_checkpoints_running_jobs_and_a_rerun_resumes(tmp_path, backend):
     results = tmp_path / "runs"
     sweep = tiny_sweep(tmp_path, [0, 1], total_steps=16_384)
     db = results / "tiny" / "queue.sqlite"
-    launcher = subprocess.Popen(slimebot("sweep", "run", str(sweep), "--results", str(results), "--quiet", *backend),
-                                cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    launcher = start_sweep(sweep, results, "--quiet", *backend, start_new_session=True)
     wait_for(lambda: running_job(db, 6_000), what="a job past 6k steps")
     os.killpg(launcher.pid, signal.SIGINT)  # what Ctrl-C in a terminal does: SIGINT to the whole process group
     out, err = launcher.communicate(timeout=120)
@@ -291,18 +289,14 @@ def test_ctrl_c_checkpoints_running_jobs_and_a_rerun_resumes(tmp_path, backend):
         assert list((results / "tiny" / row.id / "checkpoints").glob(f"*{row.steps_done}*"))
     rerun = run_sweep(sweep, results, *backend)
     assert rerun.returncode == 0, rerun.stderr
-    for job_id, job in status(results).items():
-        assert job["state"] == "done" and job["attempts"] == 1
-        assert_logged_once(results / "tiny" / job_id)
+    assert_all_done_once(results, attempts=1)
 
 
 def test_cancel_stops_a_running_job_and_retry_finishes_it(tmp_path):
     results = tmp_path / "runs"
     sweep = tiny_sweep(tmp_path, [0, 1], total_steps=16_384)
     db = results / "tiny" / "queue.sqlite"
-    launcher = subprocess.Popen(slimebot("sweep", "run", str(sweep), "--results", str(results), "--quiet",
-                                         "--workers", "1", "--lease-seconds", "4"), cwd=ROOT,
-                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    launcher = start_sweep(sweep, results, "--quiet", "--workers", "1", "--lease-seconds", "4")
     job_id, _ = wait_for(lambda: running_job(db, 4_000), what="a job past 4k steps")
     cancel = subprocess.run(slimebot("sweep", "cancel", "--results", str(results), job_id),
                             capture_output=True, text=True, cwd=ROOT)
@@ -315,5 +309,4 @@ def test_cancel_stops_a_running_job_and_retry_finishes_it(tmp_path):
     retry = subprocess.run(slimebot("sweep", "retry", "--results", str(results)), capture_output=True, text=True, cwd=ROOT)
     assert retry.returncode == 0 and job_id in retry.stdout
     assert run_sweep(sweep, results, "--workers", "1").returncode == 0
-    assert {j["state"] for j in status(results).values()} == {"done"}
-    assert_logged_once(results / "tiny" / job_id)
+    assert_all_done_once(results)
