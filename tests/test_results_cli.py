@@ -30,7 +30,8 @@ def test_figures_command_writes_every_supported_figure_and_a_report(tmp_path, ca
     damaged = sweep / "delta500-eta1-seed1" / "log" / "segment-00002.mcap"
     damaged.write_bytes(b"\x00" * 64 + damaged.read_bytes()[64:])
     out = tmp_path / "figs"
-    assert main(["figures", "--results", str(tmp_path / "results"), "--sweep", "mixed", "--out", str(out), "--workers", "1"]) == 0
+    # two workers: decoding and drawing both run in worker processes
+    assert main(["figures", "--results", str(tmp_path / "results"), "--sweep", "mixed", "--out", str(out), "--workers", "2"]) == 0
     printed = capsys.readouterr().out
     assert "warning:" in printed and "segment-00002.mcap is unreadable" in printed
 
