@@ -91,7 +91,7 @@ def make_figures(sweep_dir: Path, out_dir: Path, options: FigureOptions = Figure
     sweep = load_sweep(sweep_dir, workers=workers, cache_dir=cache_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     for problem in sweep.problems:
-        log(f"warning: {problem}")
+        print(f"warning: {problem}", file=sys.stderr)
     report = SweepReport(sweep, settings={"length": options.length, "rolling window": f"{options.window} episodes",
                                           "eq. 6.4 threshold": f"{threshold:g}"})
     items = build_figures(sweep, options)

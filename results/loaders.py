@@ -81,11 +81,14 @@ class Sweep:
     configs: dict[str, dict[str, Any]]          # job_id -> nested config
     problems: list[str]
     spans: dict[str, dict[str, tuple[int, int]]] = field(default_factory=dict, repr=False)  # topic -> job -> rows
+    loaded: tuple[str, ...] = FIGURE_TOPICS     # the topics read (others were skipped)
 
     def topic(self, topic: str) -> pd.DataFrame:
         """The messages of ``topic`` from every job (an empty frame if none were logged)."""
         if topic not in TOPIC_FIELDS:
             raise ValueError(f"unknown topic {topic!r}; topics: {', '.join(TOPIC_FIELDS)}")
+        if topic not in self.loaded:
+            raise ValueError(f"topic {topic} was not read; load_sweep(..., topics=[..., {topic!r}]) reads it")
         if topic in self.tables:
             return self.tables[topic]
         return pd.DataFrame(columns=["job_id", "segment", "log_time_ns", *self.grid_keys, *TOPIC_FIELDS[topic]])
@@ -475,7 +478,7 @@ def assemble_sweep(sweep_dir: Path, logs: list[JobLog], topics: list[str]) -> Sw
         payload = pd.concat([log.tables.pop(topic) for log, _ in parts], ignore_index=True)
         tables[topic] = pd.concat([pd.DataFrame(grid), payload], axis=1)
     problems = [p for log in logs for p in log.problems]
-    return Sweep(Path(sweep_dir).name, Path(sweep_dir), jobs, tables, keys, configs, problems, spans)
+    return Sweep(Path(sweep_dir).name, Path(sweep_dir), jobs, tables, keys, configs, problems, spans, tuple(topics))
 
 
 def _repeated_category(values: list, counts: np.ndarray) -> pd.Categorical:

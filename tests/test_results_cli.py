@@ -32,8 +32,8 @@ def test_figures_command_writes_every_supported_figure_and_a_report(tmp_path, ca
     out = tmp_path / "figs"
     # two workers: decoding and drawing both run in worker processes
     assert main(["figures", "--results", str(tmp_path / "results"), "--sweep", "mixed", "--out", str(out), "--workers", "2"]) == 0
-    printed = capsys.readouterr().out
-    assert "warning:" in printed and "segment-00002.mcap is unreadable" in printed
+    warned = capsys.readouterr().err
+    assert "warning:" in warned and "segment-00002.mcap is unreadable" in warned
 
     for stem in ("fig-8.07", "fig-8.08", "fig-8.09", "fig-B.01", "fig-8.19", "fig-8.20"):
         assert (out / f"{stem}.png").stat().st_size > 5000 and (out / f"{stem}.pdf").stat().st_size > 1000

@@ -20,7 +20,7 @@ def test_topics_become_tidy_frames_with_grid_columns(tmp_path):
     _incremental_job(sweep, 500, 1, 0, [100] * 25, evals=[(1000, 0.0, 520.0), (2000, 1.0, 480.0)],
                      increments=[(1000, 0.0, 1.0)], reward=np.arange(25))
     _incremental_job(sweep, 800, 4, 1, [200] * 10)
-    data = load_sweep(sweep, workers=1)
+    data = load_sweep(sweep, workers=1, topics=[EPISODE, EVAL, INCREMENT, "/selfplay/champion", "/ppo/update"])
 
     assert data.grid_keys[:3] == ["curriculum.delta", "env.eta", "seed"]
     episodes = data.episodes
@@ -39,8 +39,10 @@ def test_topics_become_tidy_frames_with_grid_columns(tmp_path):
     assert jobs.loc["delta500-eta1-seed0", "steps_done"] == 2500
     assert jobs["finished"].all() and jobs["experiment"].eq(INCREMENTAL).all()
     assert data.problems == []
-    # a topic nothing logged is an empty frame with the right columns
+    # a topic nothing logged is an empty frame with the right columns; one not read is an error
     assert len(data.updates) == 0 and "agent" in data.updates.columns
+    with pytest.raises(ValueError, match="was not read"):
+        load_sweep(sweep, workers=1).updates
 
 
 def test_team_lists_become_one_column_per_teammate(tmp_path):
