@@ -77,11 +77,11 @@ def seed_band(curves: list[Curve], grid: np.ndarray) -> Band:
 
 
 def values_at(curve: Curve, steps: np.ndarray) -> np.ndarray:
-    """The curve's value at given steps (latest point at or before each; the first point before it)."""
+    """The curve's value at given steps, as its drawn line passes there (linear between points;
+    the first or last value outside them): where a red diamond sits on the line."""
     if len(curve) == 0:
         return np.full(len(steps), np.nan)
-    index = np.clip(np.searchsorted(curve.x, steps, side="right") - 1, 0, len(curve) - 1)
-    return curve.y[index].astype(float)
+    return np.interp(np.asarray(steps, dtype=float), curve.x.astype(float), curve.y.astype(float))
 
 
 def thin(curve: Curve, points: int = 2 * GRID_POINTS) -> Curve:
@@ -89,7 +89,8 @@ def thin(curve: Curve, points: int = 2 * GRID_POINTS) -> Curve:
     if len(curve) <= points:
         return curve
     grid = np.linspace(curve.x[0], curve.x[-1], points)
-    return Curve(grid, values_at(curve, grid))
+    index = np.searchsorted(curve.x, grid, side="right") - 1     # the latest value at each drawn step
+    return Curve(grid, curve.y[np.clip(index, 0, None)].astype(float))
 
 
 # ----------------------------------------------------------------------------- per job

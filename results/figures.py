@@ -106,6 +106,8 @@ class Runs:
         rows = self.sweep.job_topic(INCREMENT, job_id)
         full = full_depth(self.sweep.configs[job_id])
         start = float(self.value(job_id, INIT_DEPTH) or 0.0)
+        if not len(self.sweep.job_topic(EPISODE, job_id)) and not len(rows):
+            return "nothing logged yet (no closed segment)"
         if start >= full:
             return f"depth {full:g} from the start"
         if len(rows) and rows["new_depth"].max() >= full:
@@ -194,7 +196,7 @@ def increment_markers(runs: Runs, job: str) -> list[Markers]:
     if not len(steps):
         return []
     _, curve = runs.length_curves(job)[0]
-    return [Markers("depth increment", steps.astype(float), values_at(curve, steps))]
+    return [Markers("depth increment", steps.astype(float), values_at(thin(curve), steps))]   # on the drawn line
 
 
 def delta_line(delta) -> list[tuple[float, str]]:

@@ -79,6 +79,9 @@ def _draw_curves(ax: plt.Axes, panel: Panel) -> None:
                 label=markers.label, zorder=5)
     for y, label in panel.hlines:
         ax.axhline(y, color="grey", ls=":", lw=1.0, label=label)
+    if not any(len(series.x) for series in panel.series):
+        ax.set_xticks([])
+        ax.text(0.5, 0.5, "no data yet", transform=ax.transAxes, ha="center", va="center", color="grey")
     ax.set_title(panel.title, fontsize=9.5)
     ax.set_xlabel(panel.xlabel, fontsize=9)
     ax.set_ylabel(panel.ylabel, fontsize=9)

@@ -21,7 +21,7 @@ def test_rolling_mean_grid_and_band_arithmetic():
     assert np.array_equal(on_grid(curve, grid), [np.nan, 1.0, 2.0, 6.0, np.nan], equal_nan=True)
     band = seed_band([Curve(np.array([10]), np.array([2.0])), Curve(np.array([10]), np.array([4.0]))], np.array([10]))
     assert band.mean.tolist() == [3.0] and band.std.tolist() == [pytest.approx(np.sqrt(2.0))] and band.n.tolist() == [2]
-    assert values_at(curve, np.array([25, 5])).tolist() == [2.0, 1.0]
+    assert values_at(curve, np.array([25, 5, 50])).tolist() == [3.0, 1.0, 6.0]   # on the drawn line
     with pytest.raises(ValueError, match="window"):
         rolling_mean(np.array([1]), np.array([1.0]), window=0)
 
