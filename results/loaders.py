@@ -31,16 +31,20 @@ import json
 import os
 import pickle
 import struct
-import tomllib
 import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable
 
+import lz4.frame
 import numpy as np
 import pandas as pd
-import lz4.frame
 import zstandard
+
+try:
+    import tomllib
+except ModuleNotFoundError:  # Python 3.10
+    import tomli as tomllib
 
 from results.experiments import experiment_of, flatten_config, grid_keys
 from results.parallel import pool_map
