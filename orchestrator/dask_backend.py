@@ -109,6 +109,7 @@ class _Session:
         self.beat = 0
         self.stop_all = False
         self.stop_jobs: set[str] = set()
+        self.warned_no_workers = False
 
     def run(self, on_tick) -> bool:
         self.client.subscribe_topic(self.topic, self.events.put)
@@ -183,6 +184,9 @@ class _Session:
 
     def _submit(self) -> None:
         capacity = sum(self.client.nthreads().values())
+        if capacity == 0 and not self.warned_no_workers:
+            print("the Dask cluster has no workers yet; waiting for some to join", file=sys.stderr)
+            self.warned_no_workers = True
         while len(self.futures) < capacity:
             job = self.queue.claim(self.owner, self.backend.lease_s, self.backend.max_attempts)
             if job is None:

@@ -22,7 +22,7 @@ import signal
 import sys
 from pathlib import Path
 
-from orchestrator.worker import ProgressReporter, limit_threads, resolve_job_function, terminate_with_parent
+from orchestrator.worker import ProgressReporter, StopFlag, limit_threads, resolve_job_function, terminate_with_parent
 
 
 def main() -> int:
@@ -34,10 +34,14 @@ def main() -> int:
     def send(message: dict) -> None:
         progress_pipe.write(json.dumps(message) + "\n")
 
+    stop = StopFlag()  # a SIGTERM while the trainer loads: do not start the job
     function = resolve_job_function(spec["job_function"])
-    reporter = ProgressReporter(lambda progress: send({"progress": progress}))
-    outcome = function(spec["config"], Path(spec["out_dir"]), spec["job_id"], reporter)
-    reporter.flush()
+    if stop.set:
+        outcome = "interrupted"
+    else:
+        reporter = ProgressReporter(lambda progress: send({"progress": progress}))
+        outcome = function(spec["config"], Path(spec["out_dir"]), spec["job_id"], reporter)
+        reporter.flush()
     send({"outcome": outcome})
     progress_pipe.close()
     return 0

@@ -120,17 +120,11 @@ class JobQueue:
 
     def __init__(self, path: Path | str, create: bool = False):
         self.path = Path(path)
-        if not create and not self.path.exists():
+        if create and not self.path.exists():
+            _create_atomically(self.path)
+        if not self.path.exists():
             raise FileNotFoundError(f"no job queue at {self.path} (run 'slimebot sweep run' first)")
-        # isolation_level=None: we issue BEGIN IMMEDIATE ourselves, so that every
-        # read-then-write takes the write lock first and no two claims interleave.
-        self._db = sqlite3.connect(self.path, timeout=60.0, isolation_level=None)
-        self._db.row_factory = sqlite3.Row
-        self._db.execute("PRAGMA journal_mode=WAL")
-        self._db.execute("PRAGMA synchronous=NORMAL")  # durable at checkpoints of the WAL; fine for a queue
-        self._db.execute("PRAGMA busy_timeout=60000")
-        if create:
-            self._db.executescript(_SCHEMA)
+        self._db = _connect(self.path)
 
     def close(self) -> None:
         self._db.close()
@@ -393,6 +387,36 @@ class JobQueue:
                         "UPDATE jobs SET state = ?, finished = ?, lease_expires = NULL WHERE id = ?",
                         (to_state, time.time(), job_id))
         return ids
+
+
+def _connect(path: Path) -> sqlite3.Connection:
+    # isolation_level=None: we issue BEGIN IMMEDIATE ourselves, so that every
+    # read-then-write takes the write lock first and no two claims interleave.
+    db = sqlite3.connect(path, timeout=60.0, isolation_level=None)
+    db.row_factory = sqlite3.Row
+    db.execute("PRAGMA journal_mode=WAL")
+    db.execute("PRAGMA synchronous=NORMAL")  # a crash may lose the last WAL commits, never corrupt
+    db.execute("PRAGMA busy_timeout=60000")
+    return db
+
+
+def _create_atomically(path: Path) -> None:
+    """Make the queue's file with its tables under a temporary name, then link it into
+    place, so that nobody ever opens a queue without tables; if another launcher linked
+    its own first, theirs is kept."""
+    temporary = path.with_name(f"{path.name}.new-{os.getpid()}-{uuid.uuid4().hex[:6]}")
+    db = _connect(temporary)
+    db.executescript(_SCHEMA)
+    db.close()  # the last connection: the WAL is folded into the file and removed
+    try:
+        os.link(temporary, path)
+    except FileExistsError:
+        pass
+    except OSError:  # a filesystem without hard links: a rename, complete if not exclusive
+        if not path.exists():
+            os.replace(temporary, path)
+    finally:
+        temporary.unlink(missing_ok=True)
 
 
 class _Transaction:

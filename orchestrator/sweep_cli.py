@@ -74,7 +74,7 @@ def main(args: argparse.Namespace) -> int:
 def run(args: argparse.Namespace) -> int:
     backend = _make_backend(args)
     sweep = load_sweep(args.sweep_file)  # every job validated before anything is written
-    sweep_dir = args.results / sweep.name
+    sweep_dir = args.results.resolve() / sweep.name  # absolute: Dask workers elsewhere see the same path
     db_path = sweep_dir / QUEUE_FILENAME
     added = _prepare_queue(sweep, sweep_dir, db_path, args.allow_changes)
 

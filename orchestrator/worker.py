@@ -7,7 +7,8 @@ child process of the Dask worker).
 A *job function* is called as ``fn(config, out_dir, job_id, on_progress)`` with the job's
 config dict (``JobConfig.to_dict()``) and returns ``"done"`` or ``"interrupted"`` (it got
 SIGTERM or SIGINT, checkpointed and stopped). Any exception is a failed attempt. The one
-used in practice is :func:`run_agents_job`; tests may name another as ``"module:name"``.
+used in practice is :func:`orchestrator.training.run_training_job`; tests may name another
+as ``"module:name"``.
 """
 
 from __future__ import annotations
@@ -25,25 +26,10 @@ from typing import Any, Callable
 
 from orchestrator.queue import JobQueue, JobRow, new_owner_id
 
-DEFAULT_JOB_FUNCTION = "orchestrator.worker:run_agents_job"
+DEFAULT_JOB_FUNCTION = "orchestrator.training:run_training_job"
 PROGRESS_INTERVAL_S = 1.0  # how often a job's progress is written to the queue, at most
 
 JobFunction = Callable[[dict, Path, str, Callable[[dict], None]], str]
-
-
-def run_agents_job(config: dict[str, Any], out_dir: Path, job_id: str, on_progress: Callable[[dict], None]) -> str:
-    """Run or resume one training job with ``agents.job.run_job``."""
-    from agents.config import JobConfig
-    from agents.job import JobInterrupted, run_job
-
-    job_config = JobConfig.from_dict(config, source=f"job {job_id} (from the sweep queue)")
-    try:
-        run_job(job_config, Path(out_dir), job_id=job_id, on_progress=on_progress)
-    except JobInterrupted as stop:
-        # The job checkpointed where it stopped: that is where it will resume.
-        on_progress({"steps_done": stop.steps_done, "checkpoint_step": stop.steps_done})
-        return "interrupted"
-    return "done"
 
 
 def resolve_job_function(name: str) -> JobFunction:
@@ -159,7 +145,7 @@ def run_claimed_job(queue: JobQueue, job: JobRow, sweep_dir: Path, owner: str, l
     return "interrupted"
 
 
-class _StopFlag:
+class StopFlag:
     """Set by SIGTERM/SIGINT between jobs (during a job, the job function handles them)."""
 
     def __init__(self):
@@ -182,13 +168,16 @@ def worker_loop(db_path: str, sweep_dir: str, token: str, lease_s: float, max_at
     os.setpgrp()  # Ctrl-C reaches the launcher only; it tells us to stop, once
     parent_pid = os.getppid()
     terminate_with_parent()
-    stop = _StopFlag()
+    stop = StopFlag()
     function = resolve_job_function(job_function)
     queue = JobQueue(db_path)
     try:
         while not stop.set:
             job = queue.claim(owner, lease_s, max_attempts)
             if job is None:
+                return
+            if stop.set:  # told to stop while claiming
+                queue.release(job.id, owner)
                 return
             outcome = run_claimed_job(queue, job, Path(sweep_dir), owner, lease_s, max_attempts, function, parent_pid)
             if outcome == "interrupted":
