@@ -161,7 +161,7 @@ def test_a_sigkilled_worker_s_job_resumes_from_its_checkpoint(tmp_path):
         assert "killed by SIGKILL" in queue.job(job_id).error
 
 
-def test_a_sigkilled_launcher_s_workers_stop_and_a_rerun_completes(tmp_path):
+def test_a_sigkilled_launcher_or_a_crash_then_a_rerun_completes(tmp_path):
     results = tmp_path / "runs"
     sweep = tiny_sweep(tmp_path, [0, 1], total_steps=16_384)
     db = results / "tiny" / "queue.sqlite"
@@ -176,9 +176,21 @@ def test_a_sigkilled_launcher_s_workers_stop_and_a_rerun_completes(tmp_path):
     with JobQueue(db) as queue:
         assert queue.counts()["running"] == 0
         assert all(row.attempts == 0 for row in queue.jobs() if row.state == "pending")
-    rerun = run_sweep(sweep, results, "--workers", "2")
+    # Again, and this time the whole machine "crashes": launcher and workers SIGKILLed at
+    # once, leaving leases nobody renews. The next run takes the jobs back when they run out.
+    launcher = start_sweep(sweep, results, "--quiet", "--workers", "2", "--lease-seconds", "3",
+                           stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    _, owner = wait_for(lambda: running_job(db, 10_000), what="a job past 10k steps")
+    everyone = [psutil.Process(launcher.pid), *psutil.Process(launcher.pid).children()]
+    for process in everyone:
+        process.kill()
+    psutil.wait_procs(everyone, timeout=30)
+    with JobQueue(db) as queue:
+        assert queue.counts()["running"] >= 1  # held by the dead
+    rerun = run_sweep(sweep, results, "--workers", "2", "--lease-seconds", "3")
     assert rerun.returncode == 0, rerun.stderr
-    assert_all_done_once(results)
+    jobs = assert_all_done_once(results)
+    assert max(job["attempts"] for job in jobs.values()) == 2  # the lost attempt counts
 
 
 def test_two_launchers_at_once_never_run_a_job_twice(tmp_path):
