@@ -3,7 +3,8 @@
 1. Worker scaling: the same identical training jobs (the real trainer, 1v1, one per seed)
    run with 1 and with 2 local worker processes; the aggregate rate is all their steps
    over the wall-clock time from launch to the last job done (worker start-up included).
-   Target: 2 workers at least 1.8 times 1 worker on 2 cores.
+   Target: 2 workers at least 1.8 times 1 worker on 2 cores. The CPU time the workers got
+   is shown too: on a machine shared with other work, it says how many cores they had.
 2. Queue overhead: what the queue adds to a job, measured on a real queue file: one
    claim, heartbeat start and stop, completion (from :func:`run_claimed_job` with a job
    that does nothing), plus a minute's worth of progress writes (one a second) and lease
@@ -15,6 +16,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import shutil
 import tempfile
 import time
@@ -54,16 +56,20 @@ def measure_scaling(workers: int, steps: int, jobs: int, folder: Path) -> dict:
     db = sweep_dir / "queue.sqlite"
     with JobQueue(db, create=True) as queue:
         queue.add_jobs((job.id, job.config) for job in sweep.jobs)
+    cpu_before = resource.getrusage(resource.RUSAGE_CHILDREN)
     started = time.perf_counter()
     LocalBackend(workers=workers).run(db, sweep_dir)
     wall = time.perf_counter() - started
+    cpu_after = resource.getrusage(resource.RUSAGE_CHILDREN)  # the reaped workers' CPU time
+    cpu_s = (cpu_after.ru_utime + cpu_after.ru_stime) - (cpu_before.ru_utime + cpu_before.ru_stime)
     with JobQueue(db) as queue:
         rows = queue.jobs()
     if any(row.state != "done" for row in rows):
         raise RuntimeError(f"bench jobs did not finish: {[(r.id, r.state, r.error) for r in rows]}")
     per_job = [row.steps_per_s for row in rows if row.steps_per_s]
-    return {"workers": workers, "jobs": jobs, "steps": steps * jobs, "wall_s": wall,
-            "steps_per_s": steps * jobs / wall, "mean_job_steps_per_s": sum(per_job) / len(per_job) if per_job else None}
+    return {"workers": workers, "jobs": jobs, "steps": steps * jobs, "wall_s": wall, "cpu_s": cpu_s,
+            "cores_used": cpu_s / wall, "steps_per_s": steps * jobs / wall,
+            "mean_job_steps_per_s": sum(per_job) / len(per_job) if per_job else None}
 
 
 def _no_work(config, out_dir, job_id, on_progress) -> str:
@@ -118,8 +124,10 @@ def main(args: argparse.Namespace) -> int:
     for run in (one, two):
         rate = run["mean_job_steps_per_s"]
         print(f"  {run['workers']} worker(s): {run['jobs']} jobs x {args.steps:,} steps in {run['wall_s']:.1f} s = "
-              f"{run['steps_per_s']:,.0f} steps/s aggregate (each job {rate:,.0f} steps/s while running)")
-    print(f"  speedup 2 vs 1 workers: {figures['scaling']['speedup']:.2f}x (target >= 1.8x)")
+              f"{run['steps_per_s']:,.0f} steps/s aggregate (each job {rate:,.0f} steps/s while running; "
+              f"the workers got {run['cores_used']:.2f} cores)")
+    print(f"  speedup 2 vs 1 workers: {figures['scaling']['speedup']:.2f}x (target >= 1.8x; on a shared machine "
+          "'cores used' below 2 means other work took the rest)")
     print(f"  queue overhead: {overhead['per_job_s'] * 1e3:.2f} ms per job (claim, heartbeat, completion) + "
           f"{overhead['per_write_s'] * 1e3:.2f} ms per progress write or renewal; a one-minute job: "
           f"{overhead['minute_job_overhead_s'] * 1e3:.1f} ms = {overhead['minute_job_overhead_percent']:.3f}% (target < 1%)")
