@@ -63,7 +63,9 @@ class DaskBackend:
     local_workers: int | None = None  # --dask local: worker processes (default: the cores)
 
     def describe(self) -> str:
-        return "a local Dask cluster" if self.address == "local" else f"the Dask cluster at {self.address}"
+        if self.address == "local":
+            return f"a local Dask cluster of {self.local_workers or os.cpu_count()} workers"
+        return f"the Dask cluster at {self.address}"
 
     def run(self, db_path: Path, sweep_dir: Path, on_tick: Callable[[JobQueue], None] | None = None) -> bool:
         """Run until every job is finished; ``True`` if interrupted (Ctrl-C / SIGTERM)."""

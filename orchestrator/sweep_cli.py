@@ -35,12 +35,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     run = commands.add_parser("run", help="run (or resume) every job of a sweep file")
     run.add_argument("sweep_file", type=Path, metavar="SWEEP.toml")
     run.add_argument("--results", type=Path, required=True, help="results folder; the sweep goes to DIR/<sweep name>/")
-    where = run.add_mutually_exclusive_group()
-    where.add_argument("--workers", type=int, default=None,
-                       help=f"local worker processes (default: the number of cores, {os.cpu_count()})")
-    where.add_argument("--dask", metavar="ADDRESS", default=None,
-                       help="run on a Dask cluster: a scheduler address (tcp://HOST:PORT) whose workers share "
-                            "the results folder, or 'local' for a LocalCluster on this machine")
+    run.add_argument("--workers", type=int, default=None,
+                     help=f"local worker processes, or the workers of --dask local (default: the number of "
+                          f"cores, {os.cpu_count()})")
+    run.add_argument("--dask", metavar="ADDRESS", default=None,
+                     help="run on a Dask cluster: a scheduler address (tcp://HOST:PORT) whose workers share "
+                          "the results folder, or 'local' for a LocalCluster on this machine")
     run.add_argument("--max-attempts", type=int, default=3, help="attempts per job before it is failed (default 3)")
     run.add_argument("--lease-seconds", type=float, default=60.0,
                      help="how long a silent worker keeps its job before another may take it (default 60)")
@@ -103,16 +103,20 @@ def _make_backend(args: argparse.Namespace):
         raise ValueError(f"--max-attempts must be at least 1, got {args.max_attempts}")
     if args.lease_seconds <= 0:
         raise ValueError(f"--lease-seconds must be positive, got {args.lease_seconds}")
+    workers = (os.cpu_count() or 1) if args.workers is None else args.workers
+    if workers < 1:
+        raise ValueError(f"--workers must be at least 1, got {workers}")
     if args.dask is not None:
         from orchestrator.dask_backend import DaskBackend, check_address
 
         check_address(args.dask)
-        return DaskBackend(args.dask, lease_s=args.lease_seconds, max_attempts=args.max_attempts)
+        if args.dask != "local" and args.workers is not None:
+            raise ValueError(f"--workers sizes this machine's workers; the cluster at {args.dask} has its own "
+                             "(start more 'dask worker' processes instead)")
+        return DaskBackend(args.dask, lease_s=args.lease_seconds, max_attempts=args.max_attempts,
+                           local_workers=workers)
     from orchestrator.local import LocalBackend
 
-    workers = (os.cpu_count() or 1) if args.workers is None else args.workers
-    if workers < 1:
-        raise ValueError(f"--workers must be at least 1, got {workers}")
     return LocalBackend(workers=workers, lease_s=args.lease_seconds, max_attempts=args.max_attempts)
 
 

@@ -100,6 +100,9 @@ def test_bad_options_and_missing_folders(tmp_path, capsys):
     assert "--workers must be at least 1" in capsys.readouterr().err
     assert slimebot(["sweep", "run", str(path), "--results", str(tmp_path / "r"), "--dask", "localhost"]) == 2
     assert "tcp://HOST:8786" in capsys.readouterr().err
+    assert slimebot(["sweep", "run", str(path), "--results", str(tmp_path / "r"), "--dask", "tcp://127.0.0.1:1",
+                     "--workers", "2"]) == 2
+    assert "has its own" in capsys.readouterr().err
     assert slimebot(["sweep", "run", str(tmp_path / "nope.toml"), "--results", str(tmp_path / "r")]) == 2
     assert "nope.toml does not exist" in capsys.readouterr().err
     assert slimebot(["sweep", "status", "--results", str(tmp_path / "r")]) == 2
