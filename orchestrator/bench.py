@@ -3,8 +3,9 @@
 1. Worker scaling: the same identical training jobs (the real trainer, 1v1, one per seed)
    run with 1 and with 2 local worker processes; the aggregate rate is all their steps
    over the wall-clock time from launch to the last job done (worker start-up included).
-   Target: 2 workers at least 1.8 times 1 worker on 2 cores. The CPU time the workers got
-   is shown too: on a machine shared with other work, it says how many cores they had.
+   Target: 2 workers at least 1.8 times 1 worker on 2 cores. Also shown: the sum of the
+   jobs' own rates while they run side by side (start-up left out), and the CPU time the
+   workers got (on a machine shared with other work, how many cores they really had).
 2. Queue overhead: what the queue adds to a job, measured on a real queue file: one
    claim, heartbeat start and stop, completion (from :func:`run_claimed_job` with a job
    that does nothing), plus a minute's worth of progress writes (one a second) and lease
@@ -67,9 +68,12 @@ def measure_scaling(workers: int, steps: int, jobs: int, folder: Path) -> dict:
     if any(row.state != "done" for row in rows):
         raise RuntimeError(f"bench jobs did not finish: {[(r.id, r.state, r.error) for r in rows]}")
     per_job = [row.steps_per_s for row in rows if row.steps_per_s]
+    mean_job_rate = sum(per_job) / len(per_job) if per_job else 0.0
     return {"workers": workers, "jobs": jobs, "steps": steps * jobs, "wall_s": wall, "cpu_s": cpu_s,
             "cores_used": cpu_s / wall, "steps_per_s": steps * jobs / wall,
-            "mean_job_steps_per_s": sum(per_job) / len(per_job) if per_job else None}
+            "mean_job_steps_per_s": mean_job_rate,
+            # the jobs' own rates (the trainer's, from its start) summed over the jobs that run at once
+            "steady_steps_per_s": mean_job_rate * min(workers, jobs)}
 
 
 def _no_work(config, out_dir, job_id, on_progress) -> str:
@@ -114,7 +118,7 @@ def main(args: argparse.Namespace) -> int:
         "cores": os.cpu_count(),
         "load_average_1min": os.getloadavg()[0],
         "scaling": {"1_worker": one, "2_workers": two, "speedup": two["steps_per_s"] / one["steps_per_s"],
-                    "target_speedup": 1.8},
+                    "steady_speedup": two["steady_steps_per_s"] / one["steady_steps_per_s"], "target_speedup": 1.8},
         "queue_overhead": {**overhead, "target_percent": 1.0},
     }
     if args.json:
@@ -126,8 +130,9 @@ def main(args: argparse.Namespace) -> int:
         print(f"  {run['workers']} worker(s): {run['jobs']} jobs x {args.steps:,} steps in {run['wall_s']:.1f} s = "
               f"{run['steps_per_s']:,.0f} steps/s aggregate (each job {rate:,.0f} steps/s while running; "
               f"the workers got {run['cores_used']:.2f} cores)")
-    print(f"  speedup 2 vs 1 workers: {figures['scaling']['speedup']:.2f}x (target >= 1.8x; on a shared machine "
-          "'cores used' below 2 means other work took the rest)")
+    print(f"  speedup 2 vs 1 workers: {figures['scaling']['speedup']:.2f}x wall-clock, start-up included; "
+          f"{figures['scaling']['steady_speedup']:.2f}x in the jobs' own rates (target >= 1.8x; on a shared "
+          "machine, 'cores' below the workers' number means other work took the rest)")
     print(f"  queue overhead: {overhead['per_job_s'] * 1e3:.2f} ms per job (claim, heartbeat, completion) + "
           f"{overhead['per_write_s'] * 1e3:.2f} ms per progress write or renewal; a one-minute job: "
           f"{overhead['minute_job_overhead_s'] * 1e3:.1f} ms = {overhead['minute_job_overhead_percent']:.3f}% (target < 1%)")

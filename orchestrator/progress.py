@@ -43,10 +43,11 @@ class LiveProgress:
         self.stream.flush()
 
     def close(self, queue: JobQueue) -> None:
-        """The last picture: the changes since the last tick and the totals, kept on screen."""
-        self._last_draw = float("-inf")
+        """The last changes; the live block is erased (a final table follows)."""
+        self._last_draw = time.monotonic()
         self(queue)
-        self._drawn_lines = 0
+        self._clear()
+        self.stream.flush()
 
     @staticmethod
     def _change_line(s: dict) -> str:
