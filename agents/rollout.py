@@ -32,7 +32,8 @@ class GameStream:
 
     @classmethod
     def start(cls, core: SlimeVolleyCore) -> "GameStream":
-        obs = core.reset().astype(np.float32)
+        """A new core's games are already served (their first episode begins): play on from there."""
+        obs = core.observations().astype(np.float32)
         return cls(core, obs, np.ones(core.n_games, dtype=np.float32))
 
     def get_state(self) -> dict:
