@@ -235,8 +235,10 @@ def run_task(config: dict, out_dir: str, job_id: str, control_name: str, topic: 
 
         reader = threading.Thread(target=forward_progress, daemon=True)
         reader.start()
-        _supervise(process, control, job_id, lease_s)
+        told_to_stop = _supervise(process, control, job_id, lease_s)
         reader.join()
+        if told_to_stop and process.returncode == -signal.SIGTERM:
+            return "interrupted"  # stopped before it could checkpoint: it resumes from the last one
         if process.returncode != 0 or not outcome:
             stderr.seek(0)
             tail = stderr.read().decode(errors="replace")[-3000:]
@@ -245,8 +247,9 @@ def run_task(config: dict, out_dir: str, job_id: str, control_name: str, topic: 
     return outcome[0]
 
 
-def _supervise(process: subprocess.Popen, control, job_id: str, lease_s: float) -> None:
-    """Wait for the job's process; SIGTERM it (once) when the launcher asks or is gone."""
+def _supervise(process: subprocess.Popen, control, job_id: str, lease_s: float) -> bool:
+    """Wait for the job's process; SIGTERM it (once) when the launcher asks or is gone.
+    Returns whether it was told to stop."""
     last_beat, last_change = None, time.monotonic()
     told = False
     while process.poll() is None:
@@ -263,3 +266,4 @@ def _supervise(process: subprocess.Popen, control, job_id: str, lease_s: float) 
             told = True
         time.sleep(TICK_S)
     process.wait()
+    return told

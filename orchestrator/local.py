@@ -47,7 +47,7 @@ class LocalBackend:
     max_attempts: int = 3
     job_function: str = DEFAULT_JOB_FUNCTION
     _processes: dict[str, multiprocessing.Process] = field(default_factory=dict, init=False)
-    _killed_by_us: bool = field(default=False, init=False)  # after a second Ctrl-C
+    _stopping: bool = field(default=False, init=False)  # the workers were told to stop
 
     def describe(self) -> str:
         return f"{self.workers} local worker process{'es' if self.workers > 1 else ''}"
@@ -107,13 +107,13 @@ class LocalBackend:
             del self._processes[owner]
             if process.exitcode != 0:
                 error = f"worker process {process.pid} died ({describe_exit(process.exitcode)}) while running this job"
-                if process.exitcode == -signal.SIGKILL and self._killed_by_us:
+                if self._stopping:  # we stopped it (the job resumes from its last checkpoint)
                     queue.release_owner(owner, error, self.max_attempts, count_attempt=False)
                 else:
                     queue.release_owner(owner, error, self.max_attempts)
 
     def _signal_workers(self, signum: int) -> None:
-        self._killed_by_us = signum == signal.SIGKILL
+        self._stopping = True
         for process in self._processes.values():
             if process.is_alive():
                 process.kill() if signum == signal.SIGKILL else process.terminate()
