@@ -112,6 +112,7 @@ class _Session:
         self.stop_all = False
         self.stop_jobs: set[str] = set()
         self.warned_no_workers = False
+        self.last_renewal = float("-inf")
 
     def run(self, on_tick) -> bool:
         self.client.subscribe_topic(self.topic, self.events.put)
@@ -161,13 +162,16 @@ class _Session:
             message = event[1] if isinstance(event, tuple) else event
             if message.get("job_id") in self.futures:
                 self.queue.report_progress(message["job_id"], self.owner, message["progress"])
+        renew = time.monotonic() - self.last_renewal >= self.backend.lease_s / 4
         for job_id, future in list(self.futures.items()):
             if future.done():
                 self._settle(job_id, future)
                 del self.futures[job_id]
                 self.stop_jobs.discard(job_id)
-            elif self.queue.renew(job_id, self.owner, self.backend.lease_s) != "running":
+            elif renew and self.queue.renew(job_id, self.owner, self.backend.lease_s) != "running":
                 self.stop_jobs.add(job_id)  # cancelled (or taken back): its task stops it
+        if renew:
+            self.last_renewal = time.monotonic()
 
     def _settle(self, job_id: str, future) -> None:
         if future.status == "finished":

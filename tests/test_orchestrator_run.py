@@ -235,11 +235,12 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-@pytest.fixture
-def dask_cluster(tmp_path):
+@pytest.fixture(scope="module")
+def dask_cluster(tmp_path_factory):
+    """A scheduler and two single-thread workers (each with its nanny), shared by the tests."""
     port = free_port()
     address = f"tcp://127.0.0.1:{port}"
-    logs = open(tmp_path / "dask.log", "w")
+    logs = open(tmp_path_factory.mktemp("dask") / "dask.log", "w")
     scheduler = subprocess.Popen(["dask", "scheduler", "--host", "127.0.0.1", "--port", str(port),
                                   "--no-dashboard"], stdout=logs, stderr=logs, cwd=ROOT)
     workers = subprocess.Popen(["dask", "worker", address, "--host", "127.0.0.1", "--nworkers", "2", "--nthreads", "1",
@@ -321,4 +322,20 @@ def test_cancel_stops_a_running_job_and_retry_finishes_it(tmp_path):
     retry = subprocess.run(slimebot("sweep", "retry", "--results", str(results)), capture_output=True, text=True, cwd=ROOT)
     assert retry.returncode == 0 and job_id in retry.stdout
     assert run_sweep(sweep, results, "--workers", "1").returncode == 0
+    assert_all_done_once(results)
+
+
+def test_dask_tasks_stop_when_their_launcher_is_lost_and_a_new_launcher_resumes(tmp_path, dask_cluster):
+    results = tmp_path / "runs"
+    sweep = tiny_sweep(tmp_path, [0], total_steps=20_480)
+    db = results / "tiny" / "queue.sqlite"
+    launcher = start_sweep(sweep, results, "--quiet", "--dask", dask_cluster, "--lease-seconds", "4")
+    wait_for(lambda: running_job(db, 4_000), what="a job past 4k steps")
+    job = wait_for(lambda: [p for p in job_processes() if p.is_running()], what="the job's process")[0]
+    launcher.kill()  # the task keeps running on the cluster, but hears nothing from its launcher
+    launcher.communicate()
+    psutil.wait_procs([job], timeout=30)  # after half a lease it stops the job, which checkpoints
+    assert not job.is_running() or job.status() == psutil.STATUS_ZOMBIE
+    rerun = run_sweep(sweep, results, "--dask", dask_cluster, "--lease-seconds", "4")  # waits out the old lease
+    assert rerun.returncode == 0, rerun.stderr
     assert_all_done_once(results)
