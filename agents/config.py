@@ -24,6 +24,17 @@ A job file::
     training = true
     action_space = "multibinary"
     # n_games = 16            # games stepped together; default: the preset's
+    reward = "common"         # 2v2: "common" | "shaped"
+    region_axis = "auto"      # 2v2 regions: "x" (front/back), "z" (left/right); auto: x
+                              # when the depth stays 0 (stuck at 0), else z
+
+    [env.shaping]             # 2v2 shaped reward (envs.core.ShapingConfig), thesis 2D defaults
+    own_region_bonus = 0.001
+    teammate_region_penalty = 0.01
+    collision_penalty = 0.05
+    landing_penalty = 2.0
+    other_landing_penalty = 0.0
+    point_reward = 1.0
 
     [curriculum]              # Algorithm 6.3 and the evaluation that drives it
     delta = 1500.0
@@ -83,8 +94,10 @@ PRESETS: dict[str, dict[str, Any]] = {
     "parallel": {"n_games": 16, "n_steps": 256, "batch_size": 64, "n_epochs": 4},
     # Wall-clock first: 64 games x 128 steps = 8192 samples per rollout, 16 minibatches of
     # 512, 4 epochs: 64 gradient steps per rollout instead of 256 per 4096 samples, and
-    # a forward pass per step that serves 64 games. Still learns depth 0 (see the README).
-    "fast": {"n_games": 64, "n_steps": 128, "batch_size": 512, "n_epochs": 4},
+    # a forward pass per step that serves 64 games. Eight times fewer gradient steps per
+    # sample, so a learning rate of 1e-3 instead of 3e-4: at 3e-4 it stays at random play
+    # for 4M steps; at 1e-3 it learns depth 0 (see the README's learning checks).
+    "fast": {"n_games": 64, "n_steps": 128, "batch_size": 512, "n_epochs": 4, "learning_rate": 1e-3},
 }
 
 # PPO keywords a job may set. The job itself owns the environment, seeding, device and
@@ -212,7 +225,13 @@ class JobConfig:
         return d
 
     def with_overrides(self, overrides: dict[str, Any], source: str = "<overrides>") -> "JobConfig":
-        """A copy with dotted keys (``"curriculum.delta"``) replaced, validated again."""
+        """A copy with dotted keys (``"curriculum.delta"``) replaced, validated again.
+
+        The copy starts from the resolved config: defaults that follow the mode or the
+        preset are already explicit, so overriding ``mode`` or ``ppo.preset`` here does not
+        change them. To vary those, apply the keys to the raw TOML dict before
+        :meth:`from_dict`.
+        """
         d = self.to_dict()
         for dotted, value in overrides.items():
             *tables, key = dotted.split(".")
