@@ -322,7 +322,7 @@ class Job:
         return self.counters.steps_done
 
     def _check_same_job(self, saved: dict[str, Any], path: Path) -> None:
-        now = self.config.to_dict()
+        saved, now = _dotted(saved), _dotted(self.config.to_dict())
         differ = sorted(k for k in set(saved) | set(now) if k not in RESUMABLE_CHANGES and saved.get(k) != now.get(k))
         if differ:
             raise ValueError(f"{self.out_dir} holds a checkpoint ({path.name}) of another job config "
@@ -346,3 +346,13 @@ class Job:
         torch.set_rng_state(state["rng"]["torch"])
         self.rng.bit_generator.state = state["rng"]["opponent"]
 
+
+def _dotted(d: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+    """``{"env": {"eta": 1}}`` -> ``{"env.eta": 1}`` (the keys a sweep grid names)."""
+    flat: dict[str, Any] = {}
+    for key, value in d.items():
+        if isinstance(value, dict) and value:
+            flat.update(_dotted(value, f"{prefix}{key}."))
+        else:
+            flat[prefix + key] = value
+    return flat

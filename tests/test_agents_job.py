@@ -122,7 +122,7 @@ def test_checkpoint_write_is_atomic_and_verified(tmp_path):
 def test_resume_with_another_config_is_refused(tmp_path):
     out = tmp_path / "job"
     run_job(small_job(total_steps=2_048), out)
-    with pytest.raises(ValueError, match=r"holds a checkpoint .* of another job config \(differs in curriculum\)"):
+    with pytest.raises(ValueError, match=r"holds a checkpoint .* of another job config \(differs in curriculum\.delta\)"):
         run_job(small_job(total_steps=2_048, **{"curriculum.delta": 900.0}), out)
     # a longer budget is a resumable change: the job goes on from where it stopped
     result = run_job(small_job(total_steps=4_096), out)
