@@ -15,7 +15,6 @@ from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
-import torch
 
 from agents.learners import Learner, Opponent, learner_buttons
 from envs.core import GameConfig, SlimeVolleyCore
@@ -73,10 +72,8 @@ def evaluate(learners: Sequence[Learner], opponent: Opponent, game_config: GameC
 
     obs = core.reset()
     while not finished.all():
-        with torch.inference_mode():
-            for learner in learners:
-                actions = learner.ppo.policy.get_distribution(torch.as_tensor(obs[:, learner.seat])).get_actions()
-                buttons[:, learner.seat] = learner_buttons(actions.numpy(), action_space_name)
+        for learner in learners:
+            buttons[:, learner.seat] = learner_buttons(learner.sample(obs[:, learner.seat]), action_space_name)
         buttons[:, opponent_seats] = opponent.buttons(obs[:, opponent_seats])
         obs, _, _, ended = core.step(buttons)
         first = ~finished[ended.index]

@@ -13,7 +13,6 @@ champion, then the champion's frozen policies, each one forward pass over all ga
 
 from __future__ import annotations
 
-import copy
 from dataclasses import dataclass, field
 from typing import Any, Sequence
 
@@ -25,6 +24,7 @@ from stable_baselines3.common.logger import KVWriter, Logger
 from stable_baselines3.common.policies import ActorCriticPolicy
 
 from agents.config import JobConfig
+from agents.fast_policy import sampler
 from envs.actions import N_BUTTONS, N_DISCRETE, random_buttons, to_buttons
 from results.records import AGENT_NAMES
 
@@ -86,6 +86,9 @@ class Learner:
     ppo: PPO
     capture: _CaptureFormat = field(repr=False)
 
+    def __post_init__(self) -> None:
+        self.sampler = sampler(self.ppo.policy)  # policy(obs), minus SB3's per-call overhead
+
     @property
     def policy(self) -> ActorCriticPolicy:
         return self.ppo.policy
@@ -93,8 +96,13 @@ class Learner:
     def act(self, obs: np.ndarray) -> tuple[np.ndarray, torch.Tensor, torch.Tensor]:
         """Sample actions for all games: (actions as stored in the buffer, values, log-probs)."""
         with torch.inference_mode():
-            actions, values, log_probs = self.ppo.policy(torch.as_tensor(obs))
+            actions, values, log_probs = self.sampler.forward(torch.as_tensor(obs))
         return actions.numpy(), values, log_probs
+
+    def sample(self, obs: np.ndarray) -> np.ndarray:
+        """Sample actions for all games (the actor alone: evaluation)."""
+        with torch.inference_mode():
+            return self.sampler.sample(torch.as_tensor(obs)).numpy()
 
     def value(self, obs: np.ndarray) -> torch.Tensor:
         with torch.inference_mode():
@@ -157,8 +165,15 @@ def make_learners(config: JobConfig, obs_dim: int) -> list[Learner]:
 
 
 def frozen_copy(policy: ActorCriticPolicy) -> ActorCriticPolicy:
-    """An inference-only copy of a policy (a champion): no gradients, no optimizer."""
-    frozen = copy.deepcopy(policy)
+    """An inference-only copy of a policy (a champion): no gradients, no optimizer.
+
+    Built as SB3's ``load`` builds a policy, from its constructor parameters, under a
+    forked torch generator so that the throw-away initial weights draw nothing from the
+    job's random stream; then the weights are copied in.
+    """
+    with torch.random.fork_rng(devices=[]):
+        frozen = type(policy)(**policy._get_constructor_parameters())
+    frozen.load_state_dict(policy.state_dict())
     frozen.optimizer = None
     frozen.set_training_mode(False)
     for p in frozen.parameters():
@@ -177,7 +192,16 @@ class Opponent:
     def __init__(self, action_space_name: str, rng: np.random.Generator, policies: Sequence[ActorCriticPolicy] | None = None):
         self.action_space_name = action_space_name
         self.rng = rng
-        self.policies = list(policies) if policies is not None else None
+        self.policies = policies
+
+    @property
+    def policies(self) -> list[ActorCriticPolicy] | None:
+        return self._policies
+
+    @policies.setter
+    def policies(self, policies: Sequence[ActorCriticPolicy] | None) -> None:
+        self._policies = list(policies) if policies is not None else None
+        self._samplers = [sampler(p) for p in self._policies] if policies is not None else None
 
     @property
     def is_random(self) -> bool:
@@ -185,12 +209,12 @@ class Opponent:
 
     def buttons(self, obs: np.ndarray) -> np.ndarray:
         """Buttons [N, seats, 5] from the opposing seats' observations [N, seats, obs_dim]."""
-        if self.policies is None:
+        if self._samplers is None:
             return random_buttons(self.rng, obs.shape[:2])
         out = np.empty((*obs.shape[:2], N_BUTTONS), dtype=np.int8)
         with torch.inference_mode():
-            for k, policy in enumerate(self.policies):
-                actions = policy.get_distribution(torch.as_tensor(obs[:, k])).get_actions()
+            for k, policy in enumerate(self._samplers):
+                actions = policy.sample(torch.as_tensor(obs[:, k]))
                 out[:, k] = to_buttons(actions.numpy().astype(np.int64), self.action_space_name)
         return out
 
