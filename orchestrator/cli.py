@@ -34,8 +34,11 @@ BENCHES: dict[str, tuple[str, str]] = {
 }
 
 
-class UsageError(Exception):
-    """Bad input from the user: printed as one clear line, exit code 2."""
+class UsageError(ValueError):
+    """Bad input from the user: printed as one clear line, exit code 2.
+
+    A ``ValueError``, so that it is caught as one even when this module runs as
+    ``python -m orchestrator.cli`` (where it is ``__main__.UsageError``)."""
 
 
 def _command_parser(prog: str, module_name: str, help_text: str) -> tuple[argparse.ArgumentParser, object]:
