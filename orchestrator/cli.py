@@ -78,7 +78,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(rest)
     try:
         return int(module.main(args) or 0)
-    except (UsageError, ValueError, FileNotFoundError) as err:
+    except (ValueError, FileNotFoundError) as err:  # UsageError is a ValueError
         # Bad input: one line naming the problem, not a traceback.
         print(f"{prog}: error: {err}", file=sys.stderr)
         return 2
