@@ -22,6 +22,8 @@ from typing import Any
 
 import torch
 
+from results.records import fsync_dir
+
 MAGIC = b"SLIMEBOT-CHECKPOINT 1"
 SUFFIX = ".pt"
 KEEP = 3  # checkpoints kept on disk: the newest and two to fall back on
@@ -65,14 +67,6 @@ def write_atomic(path: Path, data: bytes) -> None:
         os.fsync(f.fileno())
     os.replace(tmp, path)
     fsync_dir(path.parent)
-
-
-def fsync_dir(directory: Path) -> None:
-    fd = os.open(directory, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
 
 
 def load_checkpoint(path: Path) -> dict[str, Any]:

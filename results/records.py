@@ -176,7 +176,7 @@ class RunLog:
         self._file.close()
         part = Path(str(segment_path(self.log_dir, self.next_segment)) + PART_SUFFIX)
         os.replace(part, segment_path(self.log_dir, self.next_segment))
-        _fsync_dir(self.log_dir)
+        fsync_dir(self.log_dir)
         self._writer, self._file = None, None
         self.next_segment += 1
         return self.next_segment - 1
@@ -189,7 +189,8 @@ class RunLog:
         self._writer, self._file = None, None
 
 
-def _fsync_dir(path: Path) -> None:
+def fsync_dir(path: Path) -> None:
+    """Make a rename inside ``path`` durable (the directory entry itself is synced)."""
     fd = os.open(path, os.O_RDONLY)
     try:
         os.fsync(fd)
