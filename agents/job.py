@@ -180,6 +180,7 @@ class Job:
         if not c.finished:
             self._start_step, self._started = c.steps_done, time.monotonic()
             next_checkpoint = (c.steps_done // config.checkpoint_every + 1) * config.checkpoint_every
+            last_checkpoint = resumed_from or 0  # the step the newest checkpoint on disk holds
             while True:
                 if c.steps_done >= c.next_eval_step:
                     self._evaluate()
@@ -188,11 +189,12 @@ class Job:
                 self._rollout_and_update()
                 if self.stop_requested or c.steps_done >= next_checkpoint:
                     path = self._checkpoint()
+                    last_checkpoint = c.steps_done
                     next_checkpoint = (c.steps_done // config.checkpoint_every + 1) * config.checkpoint_every
                     if self.stop_requested:
                         raise JobInterrupted(self.stop_requested, c.steps_done, path)
                 if on_progress is not None:
-                    on_progress(self.progress(next_checkpoint))
+                    on_progress(self.progress(last_checkpoint))
             self._finish()
             if on_progress is not None:
                 on_progress(self.progress(c.steps_done))
