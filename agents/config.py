@@ -57,12 +57,17 @@ from __future__ import annotations
 
 import difflib
 import math
-import tomllib
+import sys
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
 from envs.core import ShapingConfig
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
 
 MODES = ("1v1", "2v2")
 ACTION_SPACES = ("multibinary", "discrete")
@@ -121,6 +126,16 @@ PPO_KEYWORDS: dict[str, tuple[type, ...]] = {
     "policy_kwargs": (dict,),
 }
 ACTIVATIONS = ("tanh", "relu", "elu", "leaky_relu", "gelu", "silu")
+
+
+def read_toml(path: Path, kind: str) -> dict[str, Any]:
+    """A TOML file's table; a missing file or bad TOML is an error naming the file."""
+    if not path.is_file():
+        raise FileNotFoundError(f"{kind} {path} does not exist")
+    try:
+        return tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as err:
+        raise ValueError(f"{path}: not valid TOML: {err}") from err
 
 
 @dataclass(frozen=True)
@@ -204,12 +219,7 @@ class JobConfig:
     @classmethod
     def load(cls, path: Path | str) -> "JobConfig":
         path = Path(path)
-        if not path.is_file():
-            raise FileNotFoundError(f"job file {path} does not exist")
-        try:
-            data = tomllib.loads(path.read_text())
-        except tomllib.TOMLDecodeError as err:
-            raise ValueError(f"{path}: not valid TOML: {err}") from err
+        data = read_toml(path, "job file")
         data.setdefault("name", path.stem)
         return cls.from_dict(data, source=str(path))
 

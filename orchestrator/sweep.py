@@ -36,15 +36,9 @@ import hashlib
 import itertools
 import json
 import re
-import sys
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
 
 SWEEP_TABLES = {"sweep", "base", "grid", "jobs"}
 SWEEP_KEYS = {"name", "description"}
@@ -76,14 +70,10 @@ class Sweep:
 def load_sweep(path: Path | str) -> Sweep:
     """Read, expand and validate a sweep file. Raises ``ValueError`` naming the file and
     the key, ``FileNotFoundError`` if there is no such file."""
+    from agents.config import read_toml
+
     path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"sweep file {path} does not exist")
-    try:
-        data = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as err:
-        raise ValueError(f"{path}: not valid TOML: {err}") from err
-    return parse_sweep(data, source=path)
+    return parse_sweep(read_toml(path, "sweep file"), source=path)
 
 
 def parse_sweep(data: dict[str, Any], source: Path | str) -> Sweep:
