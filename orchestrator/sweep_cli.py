@@ -93,7 +93,7 @@ def run(args: argparse.Namespace) -> int:
         statuses = [job_status(row) for row in queue.jobs()]
     print(format_table(statuses, title=f"sweep {sweep.name} ({sweep_dir})"))
     if interrupted:
-        print(f"interrupted: running jobs were checkpointed; run the same command again to resume", file=sys.stderr)
+        print("interrupted: running jobs were checkpointed; run the same command again to resume", file=sys.stderr)
         return EXIT_INTERRUPTED
     return EXIT_FAILED if totals(statuses)["failed"] else 0
 

@@ -78,7 +78,7 @@ def eq64_tables(sweep: Sweep, options: FigureOptions, threshold: float) -> list[
             cells = times.groupby(["delta", "eta"]).ngroups
             heat_stem = f"fig-eq6.4{tag}{runs.suffix}"
             heat = (heatmap_figure(times, threshold, heat_stem, f"Eq. 6.4 as a heatmap: steps to full depth over (delta, eta){runs.facet}")
-                    if cells > 1 else Skipped(heat_stem, "", f"one (delta, eta) cell only; the table has it"))
+                    if cells > 1 else Skipped(heat_stem, "", "one (delta, eta) cell only; the table has it"))
             out.append((table, heat, times))
     return out
 

@@ -280,7 +280,7 @@ def _delta_figures(runs: Runs, delta, etas: list) -> list[FigureData | Skipped]:
         out += [Skipped(thesis_stem(f"B.{3 * THESIS_DELTAS.index(delta) + i + 1}") + runs.suffix,
                          f"B.{3 * THESIS_DELTAS.index(delta) + i + 1}", reason) for i in range(len(THESIS_ETAS))]
         return out
-    label = f"Fig. {panels_number}: " if thesis else f"In the form of Fig. 8.8: "
+    label = f"Fig. {panels_number}: " if thesis else "In the form of Fig. 8.8: "
     panels = [Panel(f"({chr(97 + i)}) eta = {fmt(eta)} ({len(jobs)} seed{'s' if len(jobs) > 1 else ''})",
                     length_label(runs.options), series=length_series(runs, jobs, "episode length", "tab:blue"),
                     hlines=delta_line(delta))
@@ -288,7 +288,7 @@ def _delta_figures(runs: Runs, delta, etas: list) -> list[FigureData | Skipped]:
     all_jobs = [j for jobs in by_eta.values() for j in jobs]
     out.append(FigureData(panels_stem, panels_number,
                           f"{label}incremental training, delta = {fmt(delta)}, one panel per eta{runs.facet}",
-                          f"Mean episode length over the seeds of each eta, with a band of one standard deviation.",
+                          "Mean episode length over the seeds of each eta, with a band of one standard deviation.",
                           panels, all_jobs, columns=min(3, len(panels))))
     series = [s for i, (eta, jobs) in enumerate(by_eta.items())
               for s in length_series(runs, jobs, f"eta = {fmt(eta)}", f"C{i}", band=False)]

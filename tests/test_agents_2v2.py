@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import subprocess
-import sys
 from collections import Counter
 from pathlib import Path
 
@@ -12,13 +10,12 @@ import torch
 from stable_baselines3 import PPO
 
 from agents.config import JobConfig
-from agents.job import Job, run_job
+from agents.job import Job
 from agents.rollout import collect_rollout
 from results.records import TOPIC_FIELDS, read_log_dir
 from test_agents_job import PEAK_MEMORY_LIMIT_KB, train_measuring_memory
 
 REPO = Path(__file__).resolve().parents[1]
-PEAK_MEMORY_LIMIT_KB = 1024 * 1024  # a job's peak resident memory stays under 1 GB
 SMOKE_2V2 = REPO / "sweeps" / "jobs" / "smoke-2v2.toml"
 
 

@@ -15,7 +15,6 @@ from stable_baselines3 import PPO
 
 from agents.checkpoint import list_checkpoints
 from agents.config import JobConfig
-from agents.job import JobInterrupted, run_job
 from results.records import read_log_dir
 
 JOB_1V1 = {
