@@ -45,6 +45,11 @@ seed = {seeds}
 """
 
 
+# Jobs that a test stops on purpose run this long: the stop takes a second or two to reach
+# a job (a lease renewal, a Dask control record), in which a 16k-step job can finish.
+STOPPED_JOB_STEPS = 49_152
+
+
 def tiny_sweep(tmp_path: Path, seeds: list[int], total_steps: int = 12_288, name: str = "tiny.toml") -> Path:
     path = tmp_path / name
     path.write_text(TINY.format(total_steps=total_steps, seeds=seeds))
@@ -287,7 +292,7 @@ def test_dask_backend_survives_a_lost_worker(tmp_path, dask_cluster):
 @pytest.mark.parametrize("backend", [["--workers", "2"], ["--dask", "local"]], ids=["local", "dask-local"])
 def test_ctrl_c_checkpoints_running_jobs_and_a_rerun_resumes(tmp_path, backend):
     results = tmp_path / "runs"
-    sweep = tiny_sweep(tmp_path, [0, 1], total_steps=16_384)
+    sweep = tiny_sweep(tmp_path, [0, 1], total_steps=STOPPED_JOB_STEPS)
     db = results / "tiny" / "queue.sqlite"
     launcher = start_sweep(sweep, results, "--quiet", *backend, start_new_session=True)
     wait_for(lambda: running_job(db, 6_000), what="a job past 6k steps")
@@ -297,7 +302,7 @@ def test_ctrl_c_checkpoints_running_jobs_and_a_rerun_resumes(tmp_path, backend):
     with JobQueue(db) as queue:
         rows = queue.jobs()
     interrupted = [row for row in rows if row.state == "pending" and row.steps_done]
-    assert interrupted and all(row.attempts == 0 and row.lease_owner is None for row in interrupted)
+    assert interrupted and all(row.attempts == 0 and row.lease_owner is None for row in interrupted), rows
     for row in interrupted:  # each stopped at a checkpoint of its own
         assert list((results / "tiny" / row.id / "checkpoints").glob(f"*{row.steps_done}*"))
     rerun = run_sweep(sweep, results, *backend)
@@ -307,7 +312,7 @@ def test_ctrl_c_checkpoints_running_jobs_and_a_rerun_resumes(tmp_path, backend):
 
 def test_cancel_stops_a_running_job_and_retry_finishes_it(tmp_path):
     results = tmp_path / "runs"
-    sweep = tiny_sweep(tmp_path, [0, 1], total_steps=16_384)
+    sweep = tiny_sweep(tmp_path, [0, 1], total_steps=STOPPED_JOB_STEPS)
     db = results / "tiny" / "queue.sqlite"
     launcher = start_sweep(sweep, results, "--quiet", "--workers", "1", "--lease-seconds", "4")
     job_id, _ = wait_for(lambda: running_job(db, 4_000), what="a job past 4k steps")
