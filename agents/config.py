@@ -47,6 +47,7 @@ A job file::
     [ppo]
     preset = "thesis"         # "thesis" | "parallel" | "fast"
     # any stable-baselines3 PPO keyword overrides the preset, e.g. batch_size = 128
+    normalize_advantage_over = "minibatch"  # "minibatch" (SB3, PPO2) | "rollout" (PPO1)
 
     [turn_based]              # 2v2 only: one teammate frozen while the other trains
     enabled = false
@@ -126,6 +127,9 @@ PPO_KEYWORDS: dict[str, tuple[type, ...]] = {
     "policy_kwargs": (dict,),
 }
 ACTIVATIONS = ("tanh", "relu", "elu", "leaky_relu", "gelu", "silu")
+# Where advantages are normalized (to zero mean, unit std): in each minibatch, as SB3 and
+# PPO2 do, or once over the whole rollout, as PPO1 (the reference trainer) does.
+ADVANTAGE_SCOPES = ("minibatch", "rollout")
 
 
 def read_toml(path: Path, kind: str) -> dict[str, Any]:
@@ -178,6 +182,9 @@ class PPOSettings:
 
     preset: str = "thesis"
     kwargs: dict[str, Any] = field(default_factory=dict)
+    # "rollout": the learner turns SB3's per-minibatch normalization off and normalizes
+    # each rollout's advantages itself (agents.learners.Learner.train); see ADVANTAGE_SCOPES.
+    normalize_advantage_over: str = "minibatch"
 
     @property
     def rollout_steps(self) -> int:
@@ -231,7 +238,8 @@ class JobConfig:
     def to_dict(self) -> dict[str, Any]:
         """The resolved config as plain TOML-able values (the inverse of :meth:`from_dict`)."""
         d = asdict(self)
-        d["ppo"] = {"preset": self.ppo.preset, **self.ppo.kwargs}
+        d["ppo"] = {"preset": self.ppo.preset, "normalize_advantage_over": self.ppo.normalize_advantage_over,
+                    **self.ppo.kwargs}
         return d
 
     def with_overrides(self, overrides: dict[str, Any], source: str = "<overrides>") -> "JobConfig":
@@ -386,7 +394,7 @@ class _Validator:
 
     def ppo(self, d: dict[str, Any], mode: str) -> PPOSettings:
         p = "ppo."
-        self.check_keys(d, ["preset", *PPO_KEYWORDS], p)
+        self.check_keys(d, ["preset", "normalize_advantage_over", *PPO_KEYWORDS], p)
         preset = self.value(d, "preset", p, "thesis", str, choices=tuple(PRESETS))
         base = {k: v for k, v in PRESETS[preset].items() if k != "n_games"}
         kwargs: dict[str, Any] = {**RECIPE, **MODE_RECIPE[mode], **base}
@@ -404,12 +412,16 @@ class _Validator:
                 kwargs[key] = self.value(d, key, p, None, float, low=0.0)
             else:
                 kwargs[key] = self.value(d, key, p, None, kind)
-        if kwargs["batch_size"] < 2 and kwargs.get("normalize_advantage", True):
-            raise self.fail("ppo.batch_size", "must be at least 2 when advantages are normalized")
+        scope = self.value(d, "normalize_advantage_over", p, "minibatch", str, choices=ADVANTAGE_SCOPES)
+        if kwargs["batch_size"] < 2 and kwargs.get("normalize_advantage", True) and scope == "minibatch":
+            raise self.fail("ppo.batch_size", "must be at least 2 when advantages are normalized per minibatch")
         for key in ("gamma", "gae_lambda"):
             if not 0.0 <= kwargs[key] <= 1.0:
                 raise self.fail(p + key, f"= {kwargs[key]!r} is out of range [0, 1]")
-        return PPOSettings(preset=preset, kwargs=kwargs)
+        if scope == "rollout" and not kwargs.get("normalize_advantage", True):
+            raise self.fail(p + "normalize_advantage_over", "= 'rollout' normalizes advantages, "
+                            "but ppo.normalize_advantage is false")
+        return PPOSettings(preset=preset, kwargs=kwargs, normalize_advantage_over=scope)
 
     def policy_kwargs(self, d: dict[str, Any]) -> dict[str, Any]:
         p = "ppo.policy_kwargs."

@@ -85,6 +85,7 @@ class Learner:
     seat: int
     ppo: PPO
     capture: _CaptureFormat = field(repr=False)
+    normalize_advantage_over_rollout: bool = False  # PPO1's normalization (ppo.normalize_advantage_over)
 
     def __post_init__(self) -> None:
         self.sampler = sampler(self.ppo.policy)  # policy(obs), minus SB3's per-call overhead
@@ -112,6 +113,11 @@ class Learner:
         """One PPO update on the filled buffer; returns the SB3 logger's values."""
         self.ppo.num_timesteps = steps_done
         self.ppo._current_progress_remaining = max(0.0, 1.0 - steps_done / total_steps)
+        if self.normalize_advantage_over_rollout:
+            # Once over the whole rollout, as PPO1 does, after the returns (advantages +
+            # values) were taken; SB3's own per-minibatch step is off for this learner.
+            buffer = self.ppo.rollout_buffer
+            buffer.advantages = (buffer.advantages - buffer.advantages.mean()) / (buffer.advantages.std() + 1e-8)
         self.ppo.train()
         self.ppo.logger.record("time/total_timesteps", steps_done)
         self.ppo.logger.dump(step=steps_done)
@@ -147,11 +153,14 @@ def make_learners(config: JobConfig, obs_dim: int) -> list[Learner]:
     come from them, so the two teammates start different.
     """
     learners = []
+    over_rollout = config.ppo.normalize_advantage_over == "rollout"
+    kwargs = {k: v for k, v in config.ppo.kwargs.items() if k != "policy_kwargs"}
+    if over_rollout:
+        kwargs["normalize_advantage"] = False  # the learner normalizes the whole rollout instead
     for seat, name in enumerate(AGENT_NAMES[config.mode]):
         ppo = PPO(
             "MlpPolicy", None, policy_kwargs=_policy_kwargs(config.ppo.kwargs.get("policy_kwargs", {})),
-            device="cpu", seed=None, _init_setup_model=False,
-            **{k: v for k, v in config.ppo.kwargs.items() if k != "policy_kwargs"},
+            device="cpu", seed=None, _init_setup_model=False, **kwargs,
         )
         # What PPO would take from an env; then the model is built as PPO.load builds it.
         ppo.observation_space = observation_space(obs_dim)
@@ -160,7 +169,8 @@ def make_learners(config: JobConfig, obs_dim: int) -> list[Learner]:
         ppo._setup_model()
         capture = _CaptureFormat()
         ppo.set_logger(Logger(folder=None, output_formats=[capture]))
-        learners.append(Learner(name=name, seat=seat, ppo=ppo, capture=capture))
+        learners.append(Learner(name=name, seat=seat, ppo=ppo, capture=capture,
+                                normalize_advantage_over_rollout=over_rollout))
     return learners
 
 

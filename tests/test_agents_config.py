@@ -73,6 +73,9 @@ def test_load_names_the_file(tmp_path):
     ({"ppo": {"batch_size": 8192}}, r"key 'ppo.batch_size' = 8192 exceeds the rollout's 4096 samples"),
     ({"env": {"shaping": {"bonus": 1}}}, r"key 'env.shaping.bonus' is unknown"),
     ({"env": 3}, r"key 'env' must be a table"),
+    ({"ppo": {"normalize_advantage_over": "batch"}}, r"key 'ppo.normalize_advantage_over' = 'batch' is not allowed"),
+    ({"ppo": {"normalize_advantage_over": "rollout", "normalize_advantage": False}},
+     r"key 'ppo.normalize_advantage_over' = 'rollout' normalizes advantages, but ppo.normalize_advantage is false"),
 ])
 def test_bad_input_is_a_clear_error(d, message):
     with pytest.raises(ValueError, match=message):
@@ -89,3 +92,30 @@ def test_cli_rejects_bad_job_before_any_work(tmp_path):
     assert "typo.toml: key 'curriculum.delat' is unknown; did you mean 'delta'?" in proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1
     assert not out.exists()
+
+
+def test_rollout_advantage_normalization_is_ppo1_s():
+    """``normalize_advantage_over = "rollout"``: SB3's per-minibatch step is off, and the
+    update sees the whole rollout's advantages at zero mean and unit std (returns untouched)."""
+    import numpy as np
+
+    from agents.learners import make_learners
+
+    ppo = {"preset": "parallel", "n_steps": 8, "batch_size": 32, "n_epochs": 1, "normalize_advantage_over": "rollout"}
+    config = JobConfig.from_dict({"name": "t", "ppo": ppo})
+    assert JobConfig.from_dict(config.to_dict()) == config
+    (learner,) = make_learners(config, obs_dim=18)
+    assert learner.ppo.normalize_advantage is False
+    buffer = learner.ppo.rollout_buffer
+    rng = np.random.default_rng(0)
+    buffer.advantages = rng.normal(3.0, 5.0, size=buffer.advantages.shape).astype(np.float32)
+    buffer.returns = rng.normal(size=buffer.returns.shape).astype(np.float32)
+    returns = buffer.returns.copy()
+    buffer.full = True
+    seen = {}
+    learner.ppo.train = lambda: seen.update(advantages=buffer.advantages.copy(), returns=buffer.returns.copy())
+    learner.train(steps_done=128, total_steps=1024)
+    assert abs(seen["advantages"].mean()) < 1e-6 and abs(seen["advantages"].std() - 1.0) < 1e-4
+    assert np.array_equal(seen["returns"], returns)
+    default = make_learners(JobConfig.from_dict({"name": "t", "ppo": {**ppo, "normalize_advantage_over": "minibatch"}}), 18)[0]
+    assert default.ppo.normalize_advantage is True and not default.normalize_advantage_over_rollout
