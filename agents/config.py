@@ -93,11 +93,17 @@ RECIPE: dict[str, Any] = {
 # 2v2: each teammate's PPO adds exploration (experiments.md, "Training recipe").
 MODE_RECIPE: dict[str, dict[str, Any]] = {"1v1": {}, "2v2": {"ent_coef": 0.01, "vf_coef": 0.5, "max_grad_norm": 0.5}}
 
+# The thesis's trainer ran stable-baselines PPO2, whose defaults clip the value function
+# like the policy (cliprange_vf = cliprange = 0.2) and halve the squared error before its
+# vf_coef (0.5): in SB3's terms, clip_range_vf 0.2 and vf_coef 0.25. Without it, depth 0
+# did not learn in 4 of 4 seeds at the recipe's update (docs/learning-checks.md).
+PPO2_VALUE_LOSS: dict[str, Any] = {"clip_range_vf": 0.2, "vf_coef": 0.25}
+
 PRESETS: dict[str, dict[str, Any]] = {
     # The reference trainer exactly: one game, 4096-step rollouts, 64 minibatches of 64, 4 epochs.
-    "thesis": {"n_games": 1, "n_steps": 4096, "batch_size": 64, "n_epochs": 4},
+    "thesis": {"n_games": 1, "n_steps": 4096, "batch_size": 64, "n_epochs": 4, **PPO2_VALUE_LOSS},
     # The same update (4096 samples, minibatches of 64, 4 epochs) from 16 games at once.
-    "parallel": {"n_games": 16, "n_steps": 256, "batch_size": 64, "n_epochs": 4},
+    "parallel": {"n_games": 16, "n_steps": 256, "batch_size": 64, "n_epochs": 4, **PPO2_VALUE_LOSS},
     # Wall-clock first: 64 games x 128 steps = 8192 samples per rollout, 16 minibatches of
     # 512, 4 epochs: 64 gradient steps per rollout instead of 256 per 4096 samples, and
     # a forward pass per step that serves 64 games. Eight times fewer gradient steps per

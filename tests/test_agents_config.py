@@ -14,14 +14,18 @@ def test_presets_set_the_documented_update():
     thesis = JobConfig.from_dict({"name": "t", "ppo": {"preset": "thesis"}})
     assert (thesis.env.n_games, thesis.ppo.kwargs["n_steps"], thesis.ppo.kwargs["batch_size"], thesis.ppo.kwargs["n_epochs"]) == (1, 4096, 64, 4)
     assert thesis.ppo.kwargs["learning_rate"] == 3e-4 and thesis.ppo.kwargs["ent_coef"] == 0.0
+    assert thesis.ppo.kwargs["clip_range_vf"] == 0.2 and thesis.ppo.kwargs["vf_coef"] == 0.25
     parallel = JobConfig.from_dict({"name": "p", "ppo": {"preset": "parallel"}})
     assert parallel.steps_per_rollout == 4096 and parallel.env.n_games == 16
     assert set(PRESETS) == {"thesis", "parallel", "fast"}
 
 
 def test_mode_defaults_2v2_recipe():
-    c = JobConfig.from_dict({"name": "t", "mode": "2v2"})
+    c = JobConfig.from_dict({"name": "t", "mode": "2v2", "ppo": {"preset": "fast"}})
     assert c.ppo.kwargs["ent_coef"] == 0.01 and c.ppo.kwargs["vf_coef"] == 0.5 and c.ppo.kwargs["max_grad_norm"] == 0.5
+    # thesis and parallel: PPO2's value loss (its vf_coef 0.5 on half the squared error), clipped
+    thesis = JobConfig.from_dict({"name": "t", "mode": "2v2"})
+    assert (thesis.ppo.kwargs["vf_coef"], thesis.ppo.kwargs["clip_range_vf"], thesis.ppo.kwargs["ent_coef"]) == (0.25, 0.2, 0.01)
     assert c.curriculum.eval_episodes == 30 and c.selfplay.champion_threshold == 0.0
     one = JobConfig.from_dict({"name": "t"})
     assert one.curriculum.eval_episodes == 100 and one.selfplay.champion_threshold == 0.5
