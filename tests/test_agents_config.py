@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -123,3 +124,10 @@ def test_rollout_advantage_normalization_is_ppo1_s():
     assert np.array_equal(seen["returns"], returns)
     default = make_learners(JobConfig.from_dict({"name": "t", "ppo": {**ppo, "normalize_advantage_over": "minibatch"}}), 18)[0]
     assert default.ppo.normalize_advantage is True and not default.normalize_advantage_over_rollout
+
+
+@pytest.mark.parametrize("job_file", sorted((Path(__file__).resolve().parent.parent / "sweeps" / "jobs").glob("*.toml")),
+                         ids=lambda p: p.stem)
+def test_shipped_job_files_are_valid(job_file):
+    config = JobConfig.load(job_file)
+    assert config.name == job_file.stem and JobConfig.from_dict(config.to_dict()) == config
