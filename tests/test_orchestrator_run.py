@@ -289,12 +289,19 @@ def test_dask_backend_survives_a_lost_worker(tmp_path, dask_cluster):
     assert_all_done_once(results)
 
 
+def default_sigint() -> None:
+    """The launcher as a terminal starts it: SIGINT at its default. A test run in the
+    background of a non-interactive shell inherits SIGINT ignored, as would a launcher
+    started that way (nohup ... &), which Ctrl-C then rightly does not stop."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 @pytest.mark.parametrize("backend", [["--workers", "2"], ["--dask", "local"]], ids=["local", "dask-local"])
 def test_ctrl_c_checkpoints_running_jobs_and_a_rerun_resumes(tmp_path, backend):
     results = tmp_path / "runs"
     sweep = tiny_sweep(tmp_path, [0, 1], total_steps=STOPPED_JOB_STEPS)
     db = results / "tiny" / "queue.sqlite"
-    launcher = start_sweep(sweep, results, "--quiet", *backend, start_new_session=True)
+    launcher = start_sweep(sweep, results, "--quiet", *backend, start_new_session=True, preexec_fn=default_sigint)
     wait_for(lambda: running_job(db, 6_000), what="a job past 6k steps")
     os.killpg(launcher.pid, signal.SIGINT)  # what Ctrl-C in a terminal does: SIGINT to the whole process group
     out, err = launcher.communicate(timeout=120)
