@@ -95,8 +95,8 @@ MODE_RECIPE: dict[str, dict[str, Any]] = {"1v1": {}, "2v2": {"ent_coef": 0.01, "
 
 # The thesis's trainer ran stable-baselines PPO2, whose defaults clip the value function
 # like the policy (cliprange_vf = cliprange = 0.2) and halve the squared error before its
-# vf_coef (0.5): in SB3's terms, clip_range_vf 0.2 and vf_coef 0.25. Without it, depth 0
-# did not learn in 4 of 4 seeds at the recipe's update (docs/learning-checks.md).
+# vf_coef (0.5): in SB3's terms, clip_range_vf 0.2 and vf_coef 0.25. With it, 2 of 5 seeds
+# learned depth 0 at the recipe's update; without it, 0 of 4 (docs/learning-checks.md).
 PPO2_VALUE_LOSS: dict[str, Any] = {"clip_range_vf": 0.2, "vf_coef": 0.25}
 
 PRESETS: dict[str, dict[str, Any]] = {
