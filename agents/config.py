@@ -134,7 +134,7 @@ PPO_KEYWORDS: dict[str, tuple[type, ...]] = {
 }
 ACTIVATIONS = ("tanh", "relu", "elu", "leaky_relu", "gelu", "silu")
 # Where advantages are normalized (to zero mean, unit std): in each minibatch, as SB3 and
-# PPO2 do, or once over the whole rollout, as PPO1 (the reference trainer) does.
+# PPO2 do, or once over the whole rollout, as PPO1 (an earlier script of the thesis) does.
 ADVANTAGE_SCOPES = ("minibatch", "rollout")
 
 
