@@ -95,8 +95,10 @@ MODE_RECIPE: dict[str, dict[str, Any]] = {"1v1": {}, "2v2": {"ent_coef": 0.01, "
 
 # The thesis's trainer ran stable-baselines PPO2, whose defaults clip the value function
 # like the policy (cliprange_vf = cliprange = 0.2) and halve the squared error before its
-# vf_coef (0.5): in SB3's terms, clip_range_vf 0.2 and vf_coef 0.25. With it, 2 of 5 seeds
-# learned depth 0 at the recipe's update; without it, 0 of 4 (docs/learning-checks.md).
+# vf_coef (0.5): in SB3's terms, clip_range_vf 0.2 and vf_coef 0.25 (PPO2 takes the larger of
+# the clipped and unclipped errors; SB3 clips the prediction, a difference that measured as
+# noise). Kept for fidelity: how often depth 0 is learned at the recipe is the seed's luck
+# either way (2 of 10 seeds with it, 0 of 4 without: docs/learning-checks.md).
 PPO2_VALUE_LOSS: dict[str, Any] = {"clip_range_vf": 0.2, "vf_coef": 0.25}
 
 PRESETS: dict[str, dict[str, Any]] = {
