@@ -127,6 +127,10 @@ def _stop_on_signals(job: "Job"):
     finally:
         for s, h in previous.items():
             signal.signal(s, h)
+    # The job finished although a stop was asked for (the signal came during its last
+    # rollout): the request is for the caller too (a worker must not claim another job).
+    if job.stop_requested is not None:
+        signal.raise_signal(signal.Signals[job.stop_requested])
 
 
 def package_versions() -> dict[str, str]:

@@ -18,14 +18,14 @@ from typing import Any, Sequence
 
 import numpy as np
 import torch
-from gymnasium import spaces
 from stable_baselines3 import PPO
 from stable_baselines3.common.logger import KVWriter, Logger
 from stable_baselines3.common.policies import ActorCriticPolicy
 
 from agents.config import JobConfig
 from agents.fast_policy import sampler
-from envs.actions import N_BUTTONS, N_DISCRETE, random_buttons, to_buttons
+from envs.actions import N_BUTTONS, random_buttons, to_buttons
+from envs.spaces import action_space, observation_space
 from results.records import AGENT_NAMES
 
 # Argument validation of torch.distributions costs more than the sampling itself at these
@@ -53,14 +53,6 @@ def _plain(v: Any) -> Any:
     if isinstance(v, torch.Tensor):
         return v.item() if v.ndim == 0 else v.tolist()
     return v
-
-
-def observation_space(obs_dim: int) -> spaces.Box:
-    return spaces.Box(-np.inf, np.inf, shape=(obs_dim,), dtype=np.float32)
-
-
-def action_space(name: str) -> spaces.Space:
-    return spaces.Discrete(N_DISCRETE) if name == "discrete" else spaces.MultiBinary(N_BUTTONS)
 
 
 def _policy_kwargs(raw: dict[str, Any]) -> dict[str, Any]:
@@ -162,7 +154,9 @@ def make_learners(config: JobConfig, obs_dim: int) -> list[Learner]:
             "MlpPolicy", None, policy_kwargs=_policy_kwargs(config.ppo.kwargs.get("policy_kwargs", {})),
             device="cpu", seed=None, _init_setup_model=False, **kwargs,
         )
-        # What PPO would take from an env; then the model is built as PPO.load builds it.
+        # What PPO would take from an env, the envs' own spaces: PPO.load(..., env=) compares
+        # them, so a saved model loads with gym.make(ENV_ID) or SlimeVolleyVecEnv. Then the
+        # model is built as PPO.load builds it.
         ppo.observation_space = observation_space(obs_dim)
         ppo.action_space = action_space(config.env.action_space)
         ppo.n_envs = config.env.n_games

@@ -2,7 +2,8 @@
 
 One entry point, many commands; each command lives in the package that owns it and is
 imported only when asked for, so ``slimebot figures`` never imports torch and
-``slimebot --help`` is instant.
+``slimebot --help`` is instant. ``slimebot help [COMMAND ...]`` is ``slimebot [COMMAND
+...] --help``; ``slimebot --version`` prints the installed package's version.
 
 A command module exposes two functions:
 
@@ -14,7 +15,10 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import importlib.metadata
 import sys
+
+HELP_FLAGS = ("-h", "--help")
 
 # command -> (module, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
@@ -49,22 +53,49 @@ def _command_parser(prog: str, module_name: str, help_text: str) -> tuple[argpar
 
 
 def _top_usage() -> str:
-    lines = ["usage: slimebot COMMAND [options]", "", "commands:"]
+    lines = ["usage: slimebot COMMAND [options]", "       slimebot help [COMMAND]", "       slimebot --version",
+             "", "commands:"]
     lines += [f"  {name:<10} {text}" for name, (_, text) in COMMANDS.items()]
-    lines += ["  bench      measure speed: " + ", ".join(BENCHES), "", "Run 'slimebot COMMAND --help' for a command's options."]
+    lines += ["  bench      measure speed: " + ", ".join(BENCHES), "  help       this list, or a command's options",
+              "", "Run 'slimebot help COMMAND' or 'slimebot COMMAND --help' for a command's options."]
     return "\n".join(lines)
+
+
+def _bench_usage() -> str:
+    targets = "\n".join(f"  {name:<10} {text}" for name, (_, text) in BENCHES.items())
+    return (f"usage: slimebot bench TARGET [--json]\n\ntargets:\n{targets}\n\n"
+            "Run 'slimebot bench TARGET --help' for a target's options.")
+
+
+def version() -> str:
+    """The installed package's version (its metadata: what pip installed, not a copy in the code)."""
+    try:
+        return importlib.metadata.version("slimebot")
+    except importlib.metadata.PackageNotFoundError:  # run from a checkout that was never installed
+        return "unknown (not installed; pip install -e .)"
 
 
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
-    if not argv or argv[0] in ("-h", "--help"):
+    if not argv or argv[0] in HELP_FLAGS:
         print(_top_usage())
         return 0 if argv else 2
+    if argv[0] == "--version":
+        print(f"slimebot {version()}")
+        return 0
     command, rest = argv[0], argv[1:]
+    if command == "help":
+        # `help X Y` is `X Y --help`: one place knows each command's help
+        return main([*rest, "--help"])
     if command == "bench":
-        if not rest or rest[0] not in BENCHES:
-            targets = "\n".join(f"  {name:<10} {text}" for name, (_, text) in BENCHES.items())
-            print(f"usage: slimebot bench TARGET [--json]\n\ntargets:\n{targets}", file=sys.stderr)
+        # bench is a family of commands: its own --help lists them (argparse never sees it)
+        target = rest[0] if rest else None
+        if target in HELP_FLAGS:
+            print(_bench_usage())
+            return 0
+        if target not in BENCHES:
+            unknown = f"slimebot bench: unknown target {target!r}\n\n" if target else ""
+            print(unknown + _bench_usage(), file=sys.stderr)
             return 2
         module_name, help_text = BENCHES[rest[0]]
         prog, rest = f"slimebot bench {rest[0]}", rest[1:]
@@ -72,7 +103,7 @@ def main(argv: list[str] | None = None) -> int:
         module_name, help_text = COMMANDS[command]
         prog = f"slimebot {command}"
     else:
-        print(f"slimebot: unknown command {command!r}; choose one of: {', '.join([*COMMANDS, 'bench'])}", file=sys.stderr)
+        print(f"slimebot: unknown command {command!r}; choose one of: {', '.join([*COMMANDS, 'bench', 'help'])}", file=sys.stderr)
         return 2
     parser, module = _command_parser(prog, module_name, help_text)
     args = parser.parse_args(rest)

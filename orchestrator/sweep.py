@@ -67,7 +67,7 @@ class Sweep:
         return [job.id for job in self.jobs]
 
 
-def load_sweep(path: Path | str) -> Sweep:
+def read_sweep_file(path: Path | str) -> Sweep:
     """Read, expand and validate a sweep file. Raises ``ValueError`` naming the file and
     the key, ``FileNotFoundError`` if there is no such file."""
     from agents.config import read_toml

@@ -23,7 +23,7 @@ from pathlib import Path
 
 from orchestrator.queue import QUEUE_FILENAME, JobQueue
 from orchestrator.status import find_sweeps, format_table, job_status, totals
-from orchestrator.sweep import Sweep, load_sweep
+from orchestrator.sweep import Sweep, read_sweep_file
 
 EXIT_INTERRUPTED = 130
 EXIT_FAILED = 1
@@ -73,7 +73,7 @@ def main(args: argparse.Namespace) -> int:
 
 def run(args: argparse.Namespace) -> int:
     backend = _make_backend(args)
-    sweep = load_sweep(args.sweep_file)  # every job validated before anything is written
+    sweep = read_sweep_file(args.sweep_file)  # every job validated before anything is written
     sweep_dir = args.results.resolve() / sweep.name  # absolute: Dask workers elsewhere see the same path
     db_path = sweep_dir / QUEUE_FILENAME
     added = _prepare_queue(sweep, sweep_dir, db_path, args.allow_changes)

@@ -8,6 +8,7 @@ under ``--out`` and ``--out/report.md`` links their reports.
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from pathlib import Path
 from typing import Protocol
@@ -15,16 +16,19 @@ from typing import Protocol
 import pandas as pd
 
 from results import replay_section
+from results.claims import VERDICTS, check_claims, claims_json
 from results.experiments import INCREMENTAL, TEAM_3D
 from results.figure_data import FigureData, Skipped
 from results.figures import LENGTH_SOURCES, FigureOptions, build_figures, experiment_runs
 from results.loaders import Sweep, find_sweeps, load_sweep
 from results.plotting import FORMATS, save_all
 from results.report import REPORT_NAME, MadeFigure, ReportSection, SweepReport, TableResult, write_report
+from results.survival import km_markdown, km_table, survival_figure
 from results.table import DEFAULT_THRESHOLD, heatmap_figure, job_times, summarize, table_markdown
 
 
 CACHE_DIR = ".decoded-segments"
+CLAIMS_JSON = "claims.json"
 
 
 class SectionProvider(Protocol):
@@ -64,7 +68,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         provider.add_arguments(parser)
 
 
-def eq64_tables(sweep: Sweep, options: FigureOptions, threshold: float) -> list[tuple[TableResult | None, FigureData | Skipped, pd.DataFrame]]:
+def eq64_tables(sweep: Sweep, options: FigureOptions, threshold: float) -> list[tuple[TableResult, FigureData | Skipped, pd.DataFrame]]:
     """For every incremental experiment (and facet): the table, its heatmap and the per-job times."""
     out = []
     for experiment in (INCREMENTAL, TEAM_3D):
@@ -80,6 +84,22 @@ def eq64_tables(sweep: Sweep, options: FigureOptions, threshold: float) -> list[
             heat = (heatmap_figure(times, threshold, heat_stem, f"Eq. 6.4 as a heatmap: steps to full depth over (delta, eta){runs.facet}")
                     if cells > 1 else Skipped(heat_stem, "", "one (delta, eta) cell only; the table has it"))
             out.append((table, heat, times))
+    return out
+
+
+def km_tables(sweep: Sweep, options: FigureOptions) -> list[tuple[TableResult, FigureData, pd.DataFrame]]:
+    """For every incremental experiment (and facet): the Kaplan-Meier table of the time to full
+    depth, its survival curves and the table's rows."""
+    out = []
+    for experiment in (INCREMENTAL, TEAM_3D):
+        for runs in experiment_runs(sweep, experiment, options):
+            tag = "" if experiment == INCREMENTAL else f"-{experiment}"
+            times = job_times(runs)
+            title = f"Kaplan-Meier median steps to full depth of the {experiment} jobs, per (delta, eta){runs.facet}"
+            table = TableResult(f"table-km{tag}{runs.suffix}", title, km_markdown(times), [], times["job_id"].tolist())
+            curves = survival_figure(times, f"fig-km{tag}{runs.suffix}",
+                                     f"Share of seeds not yet at full depth against steps (Kaplan-Meier){runs.facet}")
+            out.append((table, curves, km_table(times)))
     return out
 
 
@@ -105,6 +125,17 @@ def make_figures(sweep_dir: Path, out_dir: Path, options: FigureOptions = Figure
         report.tables.append(table)
         items.append(heat)
         log(f"table  {table.stem}.md, .csv")
+    for table, curves, rows in km_tables(sweep, options):
+        csv = out_dir / f"{table.stem}.csv"
+        rows.to_csv(csv, index=False)
+        (out_dir / f"{table.stem}.md").write_text(f"# {table.title}\n\n{table.markdown}\n")
+        table.files = [out_dir / f"{table.stem}.md", csv]
+        report.tables.append(table)
+        items.append(curves)
+        log(f"table  {table.stem}.md, .csv")
+    report.claims = check_claims(sweep)
+    (out_dir / CLAIMS_JSON).write_text(json.dumps(claims_json(report.claims), indent=1) + "\n")
+    log(f"claims {CLAIMS_JSON}: " + ", ".join(f"{sum(c.verdict == v for c in report.claims)} {v}" for v in VERDICTS))
     items.sort(key=lambda item: item.stem)   # the thesis's order: 8.x, B.x, then the rest
     report.skipped = [item for item in items if isinstance(item, Skipped)]
     figures = [item for item in items if isinstance(item, FigureData)]

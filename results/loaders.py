@@ -17,7 +17,8 @@ its last closed segment: the open ``.part`` file is never touched) and returns a
   fields. Nested objects are flattened with dots (``values.train/loss``, ``wall.fps``);
   lists that run over the learning agents become one column per agent
   (``reward.learner``; ``contacts.teammate-1``, ``contacts.teammate-2``); any other list
-  (an evaluation's ``lengths``) stays a list in an object column.
+  (an evaluation's ``lengths``) stays a list in an object column. The fields the topic's
+  schema declares integers (``step``, ``episode``, ``length``, ...) are int64 columns.
 
 A damaged job never stops the others: an unreadable or missing segment, or an unreadable
 ``job.toml``, is reported in ``sweep.problems`` (one line naming the file) and in the job's
@@ -58,6 +59,9 @@ EPISODE, EVAL, INCREMENT, CHAMPION, UPDATE = (
     "/train/episode", "/eval", "/curriculum/increment", "/selfplay/champion", "/ppo/update")
 # what the figures and the table read; /ppo/update is the bulk of a log and plots nothing
 FIGURE_TOPICS = (EPISODE, EVAL, INCREMENT, CHAMPION)
+# topic -> the fields its schema declares integers (step, episode, length, ...): int64 columns
+INT_FIELDS = {topic: [name for name, schema in fields.items() if schema.get("type") == "integer"]
+              for topic, fields in TOPIC_FIELDS.items()}
 
 
 @dataclass
@@ -95,7 +99,8 @@ class Sweep:
             raise ValueError(f"topic {topic} was not read; load_sweep(..., topics=[..., {topic!r}]) reads it")
         if topic in self.tables:
             return self.tables[topic]
-        return pd.DataFrame(columns=["job_id", "segment", "log_time_ns", *self.grid_keys, *TOPIC_FIELDS[topic]])
+        empty = pd.DataFrame(columns=["job_id", "segment", "log_time_ns", *self.grid_keys, *TOPIC_FIELDS[topic]])
+        return empty.astype({name: np.int64 for name in ["log_time_ns", *INT_FIELDS[topic]]})
 
     def job_topic(self, topic: str, job_id: str) -> pd.DataFrame:
         """One job's rows of ``topic``, in step order (an empty frame if it logged none)."""
@@ -385,7 +390,7 @@ def load_job(job_dir: Path | str, topics: Iterable[str] = FIGURE_TOPICS, cache_d
             continue
         columns = {"segment": np.concatenate([np.full(len(c["log_time_ns"]), n, dtype=np.int32) for n, c in pieces])}
         columns.update(_concat_columns([c for _, c in pieces]))
-        table = pd.DataFrame(columns)
+        table = _integer_fields(pd.DataFrame(columns), topic)
         if "step" in table and not table["step"].is_monotonic_increasing:
             table = table.sort_values("step", kind="stable", ignore_index=True)
         tables[topic] = table
@@ -409,6 +414,9 @@ def _config_from_segments(job_dir: Path, segments: list[Path], problems: list[st
 
 def _concat_columns(pieces: list[dict[str, np.ndarray]]) -> dict[str, np.ndarray]:
     """Join per-segment columns; a column some segments lack is NaN (or None) there."""
+    # A segment that logged none of the topic's messages has no columns to add; its NaN
+    # "gaps" of length 0 would still turn every integer column into floats.
+    pieces = [piece for piece in pieces if len(piece["log_time_ns"])] or pieces[:1]
     names = list(dict.fromkeys(name for piece in pieces for name in piece))
     out = {}
     for name in names:
@@ -422,6 +430,20 @@ def _concat_columns(pieces: list[dict[str, np.ndarray]]) -> dict[str, np.ndarray
                 arrays.append(gap if any(p.get(name, np.zeros(0)).dtype == object for p in pieces) else np.full(n, np.nan))
         out[name] = np.concatenate(arrays) if len(arrays) > 1 else arrays[0]
     return out
+
+
+def _integer_fields(table: pd.DataFrame, topic: str) -> pd.DataFrame:
+    """The topic's integer fields (:data:`INT_FIELDS`) as int64 columns.
+
+    JSON keeps no integer type of its own, and a column with a gap (a message that logged
+    null) is NaN there: such a column stays float, every other one becomes int64.
+    """
+    for name in INT_FIELDS[topic]:
+        column = table.get(name)
+        whole = column is not None and column.dtype.kind == "f" and bool(np.isfinite(column).all())
+        if whole and (column == np.round(column)).all():
+            table[name] = column.astype(np.int64)
+    return table
 
 
 def _has_final_model(job_dir: Path) -> bool:
@@ -445,6 +467,10 @@ def load_sweep(sweep_dir: Path | str, topics: Iterable[str] = FIGURE_TOPICS, wor
         raise FileNotFoundError(f"sweep folder {sweep_dir} does not exist")
     dirs = job_dirs(sweep_dir)
     if not dirs:
+        sweeps = _sweep_dirs(sweep_dir)
+        if sweeps:  # the results folder above the sweeps, an easy slip
+            raise FileNotFoundError(f"{sweep_dir} is a results folder holding sweeps {', '.join(p.name for p in sweeps)}; "
+                                    f"pass one of them, e.g. {sweeps[0]}")
         raise FileNotFoundError(f"sweep folder {sweep_dir} holds no job folders (<job-id>/job.toml or <job-id>/log/)")
     topics = list(topics)
     for topic in topics:

@@ -13,6 +13,8 @@ from pathlib import Path
 
 import pandas as pd
 
+from results.budget import projection_markdown
+from results.claims import NOT_ENOUGH, ClaimResult, claims_markdown
 from results.figure_data import FigureData, Skipped
 from results.loaders import Sweep
 
@@ -51,6 +53,7 @@ class SweepReport:
     tables: list[TableResult] = field(default_factory=list)
     extra_sections: list[ReportSection] = field(default_factory=list)
     settings: dict[str, str] = field(default_factory=dict)
+    claims: list[ClaimResult] = field(default_factory=list)
 
 
 def _jobs_text(jobs: list[str]) -> str:
@@ -69,6 +72,12 @@ def _job_table(jobs: pd.DataFrame, grid_keys: list[str]) -> str:
     return "\n".join(lines)
 
 
+def undecided_lines(claims: list[ClaimResult]) -> list[str]:
+    """One line per claim these logs cannot decide, with what it lacks."""
+    lines = [f"- {c.section} `{c.id}`: {c.reason}" for c in claims if c.verdict == NOT_ENOUGH]
+    return lines or ["Every claim was decided."]
+
+
 def render(report: SweepReport) -> str:
     sweep = report.sweep
     out = [f"# Figures of sweep `{sweep.name}`", "",
@@ -85,6 +94,13 @@ def render(report: SweepReport) -> str:
         out += ["## Problems in the logs", "", *[f"- {p}" for p in sweep.problems], "",
                 "Every other job, and whatever of these jobs could be read, is still plotted.", ""]
 
+    if report.claims:
+        out += ["## The thesis's claims, checked against these logs", "",
+                "Each finding of chapter 8 as a test the logs decide (`claims.json` holds the same, with the numbers "
+                "behind each). Jobs not started yet are not counted.", "", claims_markdown(report.claims), ""]
+        out += ["## What this budget cannot decide", "", *undecided_lines(report.claims), "",
+                "What the thesis's full program would take at the rates these jobs ran:", "",
+                projection_markdown(sweep), ""]
     out += ["## Contents", ""]
     for made in report.figures:
         label = f"Fig. {made.data.number}" if made.data.number else made.data.title.split(":")[0]
@@ -93,6 +109,9 @@ def render(report: SweepReport) -> str:
         out.append(f"- [{table.stem}](#{table.stem.lower().replace('.', '')}): table, {len(table.jobs)} job(s)")
     if report.skipped:
         out.append(f"- [skipped figures](#skipped-figures): {len(report.skipped)}")
+    if report.claims:
+        out.append("- [the thesis's claims](#the-thesiss-claims-checked-against-these-logs), and "
+                   "[what this budget cannot decide](#what-this-budget-cannot-decide)")
     out.append("")
 
     for made in report.figures:

@@ -2,15 +2,15 @@
 
 from __future__ import annotations
 
-import numpy as np
 import pytest
 import torch
 from gymnasium import spaces
 from stable_baselines3.common.policies import ActorCriticPolicy
 
 from agents.fast_policy import FastSampler, sampler, supports
+from envs.spaces import observation_space
 
-OBS = spaces.Box(-np.inf, np.inf, shape=(30,), dtype=np.float32)
+OBS = observation_space(30)  # the learners' (2v2) space
 
 
 @pytest.mark.parametrize("policy_kwargs", [{}, {"net_arch": {"pi": [32, 16], "vf": [8]}, "activation_fn": torch.nn.ReLU}])

@@ -137,3 +137,26 @@ def train_measuring_memory(job_file: Path, out: Path, *extra: str) -> tuple[subp
                           capture_output=True, text=True, timeout=120)
     peak = [int(line.split()[1]) for line in proc.stderr.splitlines() if line.startswith("peak-rss-kb")]
     return proc, peak[0] if peak else -1
+
+
+def test_stop_asked_during_the_last_rollout_reaches_the_caller(tmp_path):
+    """A SIGTERM that comes while the job's last rollout runs: the job still finishes (its
+    work is done), and the caller's own handler then gets the signal, so a worker stops
+    instead of claiming another job."""
+    import os
+    import signal
+
+    received = []
+    previous = signal.signal(signal.SIGTERM, lambda signum, frame: received.append(signum))
+    config = small_job()
+
+    def on_progress(progress):
+        if progress["steps_done"] >= config.total_steps and not received:
+            os.kill(os.getpid(), signal.SIGTERM)   # after the last rollout, before the job returns
+
+    try:
+        result = run_job(config, tmp_path / "job", on_progress=on_progress)
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+    assert result.steps_done >= config.total_steps and (tmp_path / "job" / "final" / "learner.zip").is_file()
+    assert received == [signal.SIGTERM]

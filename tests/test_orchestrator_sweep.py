@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from orchestrator.cli import main as slimebot
-from orchestrator.sweep import load_sweep
+from orchestrator.sweep import read_sweep_file
 
 SWEEPS = Path(__file__).resolve().parent.parent / "sweeps"
 
@@ -37,15 +37,15 @@ def write(tmp_path: Path, text: str, name: str = "sweep.toml") -> Path:
 
 
 def test_grid_and_explicit_jobs_expand_with_stable_readable_ids(tmp_path):
-    sweep = load_sweep(write(tmp_path, GOOD))
+    sweep = read_sweep_file(write(tmp_path, GOOD))
     ids = sweep.job_ids
     assert [i.rsplit("-", 1)[0] for i in ids] == [
         "delta500-eta1-seed3", "delta500-eta4-seed3", "delta1500-eta1-seed3", "delta1500-eta4-seed3", "long"]
-    assert load_sweep(write(tmp_path, GOOD, "again.toml")).job_ids == ids  # same file, same ids
+    assert read_sweep_file(write(tmp_path, GOOD, "again.toml")).job_ids == ids  # same file, same ids
     first = sweep.jobs[3].config
     assert (first["curriculum"]["delta"], first["env"]["eta"], first["seed"], first["name"]) == (1500.0, 4.0, 3, ids[3])
     assert sweep.jobs[4].config["total_steps"] == 8192 and sweep.jobs[4].config["curriculum"]["delta"] == 1500.0
-    changed = load_sweep(write(tmp_path, GOOD.replace("total_steps = 4096", "total_steps = 2048"), "changed.toml"))
+    changed = read_sweep_file(write(tmp_path, GOOD.replace("total_steps = 4096", "total_steps = 2048"), "changed.toml"))
     assert set(changed.job_ids[:4]).isdisjoint(ids)  # any change of a job's config is a new job
     assert changed.job_ids[4] == ids[4]  # "long" sets its own total_steps: unchanged
 
@@ -53,7 +53,7 @@ def test_grid_and_explicit_jobs_expand_with_stable_readable_ids(tmp_path):
 @pytest.mark.parametrize("name, jobs", [("thesis-stationary", 5), ("thesis-incremental", 120), ("thesis-team-2d", 2),
                                         ("thesis-team-3d", 2), ("smoke", None), ("demo", None)])
 def test_shipped_sweeps_are_valid(name, jobs):
-    sweep = load_sweep(SWEEPS / f"{name}.toml")
+    sweep = read_sweep_file(SWEEPS / f"{name}.toml")
     assert sweep.name == name
     if jobs is not None:
         assert len(sweep.jobs) == jobs

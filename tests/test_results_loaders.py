@@ -1,12 +1,13 @@
 """Loading a sweep's MCAP logs (written through RunLog) into DataFrames."""
 
+import re
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from results.experiments import INCREMENTAL, STATIONARY, TEAM_2D, TEAM_3D, experiment_of, facet_keys, flatten_config
-from results.loaders import EPISODE, EVAL, INCREMENT, find_sweeps, load_sweep
+from results.loaders import CHAMPION, EPISODE, EVAL, INCREMENT, INT_FIELDS, UPDATE, find_sweeps, load_sweep
 from results.synthetic import job_config, scripted_run, write_job
 
 
@@ -57,6 +58,20 @@ def test_team_lists_become_one_column_per_teammate(tmp_path):
     assert data.jobs["experiment"].tolist() == [TEAM_2D]
 
 
+def test_integer_fields_are_int64_even_where_a_segment_logged_none(tmp_path):
+    # evaluations, increments and champions in the first of three segments only: the
+    # later ones have those channels but no messages; /ppo/update has none at all
+    _incremental_job(tmp_path / "sw", 500, 1, 0, [100] * 25, evals=[(1000, 0.0, 520.0)],
+                     increments=[(1000, 0.0, 1.0)], champions=[(1000, 1, 0.5)])
+    data = load_sweep(tmp_path / "sw", workers=1, topics=[EPISODE, EVAL, INCREMENT, CHAMPION, UPDATE])
+    assert INT_FIELDS[EPISODE] == ["step", "episode", "length"]
+    for topic in (EPISODE, EVAL, INCREMENT, CHAMPION, UPDATE):
+        table = data.topic(topic)
+        assert len(table) or topic == UPDATE
+        assert {name: str(table[name].dtype) for name in INT_FIELDS[topic]} == {name: "int64" for name in INT_FIELDS[topic]}
+    assert data.evals["n_episodes"].tolist() == [4] and data.champions["generation"].tolist() == [1]
+
+
 def test_running_job_is_read_up_to_its_last_closed_segment(tmp_path):
     config = job_config(total_steps=10_000, checkpoint_every=1000)
     job = write_job(tmp_path / "sw" / "running", config, scripted_run([250] * 10), close_last=False)
@@ -104,6 +119,10 @@ def test_sweep_discovery_and_clear_errors(tmp_path):
         find_sweeps(tmp_path, "c")
     with pytest.raises(FileNotFoundError, match="does not exist"):
         find_sweeps(tmp_path / "nowhere")
+    # the results folder for a sweep folder: the error names the sweeps in it
+    expected = f"{tmp_path} is a results folder holding sweeps a, b; pass one of them, e.g. {tmp_path / 'a'}"
+    with pytest.raises(FileNotFoundError, match=re.escape(expected)):
+        load_sweep(tmp_path, workers=1)
     (tmp_path / "empty").mkdir()
     with pytest.raises(FileNotFoundError, match="holds no sweep"):
         find_sweeps(tmp_path / "empty")

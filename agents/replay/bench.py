@@ -20,18 +20,15 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
 import torch
-from gymnasium import spaces
 from stable_baselines3.common.policies import ActorCriticPolicy
 
 from agents.replay.models import Side
 from agents.replay.play import play
 from agents.replay.scene import write_scene
-from envs.actions import N_BUTTONS
+from envs.core import GameConfig
+from envs.spaces import action_space, observation_space
 from results.render import FrameDrawer, ffmpeg_executable, write_video
-
-OBS_DIM = {"1v1": 18, "2v2": 30}
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -40,8 +37,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def policy_side(mode: str, name: str) -> Side:
-    obs_space = spaces.Box(-np.inf, np.inf, shape=(OBS_DIM[mode],), dtype=np.float32)
-    policy = ActorCriticPolicy(obs_space, spaces.MultiBinary(N_BUTTONS), lr_schedule=lambda _: 3e-4)
+    policy = ActorCriticPolicy(observation_space(GameConfig(mode=mode).obs_dim), action_space("multibinary"),
+                               lr_schedule=lambda _: 3e-4)
     policy.set_training_mode(False)
     return Side(name=name, policies=[policy], mode=mode, action_space="multibinary")
 

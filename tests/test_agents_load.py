@@ -1,0 +1,61 @@
+"""A job's saved models load with the project's envs and go on training, as SB3 users expect.
+
+``PPO.load(path, env=...)`` refuses an env whose spaces differ from the model's, so the
+learners must be built with the envs' own spaces (:mod:`envs.spaces`).
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import pytest
+from stable_baselines3 import PPO
+
+from agents.job import run_job
+from envs import ENV_ID
+from envs.vec_env import SlimeVolleyVecEnv
+from results.records import AGENT_NAMES
+from test_agents_job import small_job
+
+MORE_STEPS = 256  # a few hundred steps of training after the load
+
+# (mode, action space): the 1v1 learner in both encodings, and a 2v2 teammate
+CASES = [("1v1", "multibinary"), ("1v1", "discrete"), ("2v2", "multibinary")]
+
+
+@pytest.fixture(scope="module", params=CASES, ids=["-".join(c) for c in CASES])
+def trained(request, tmp_path_factory) -> tuple[str, str, list]:
+    """(mode, action space, the job's final model files) of a tiny job: two PPO updates.
+
+    The 2v2 job keeps small_job's PPO settings (``with_overrides`` does not redo the
+    mode's defaults): what is tested here is the spaces, 30 numbers per teammate.
+    """
+    mode, action_space = request.param
+    config = small_job(mode=mode, total_steps=2_048, **{"env.action_space": action_space})
+    out = tmp_path_factory.mktemp(f"job-{mode}-{action_space}")
+    run_job(config, out)
+    return mode, action_space, [out / "final" / f"{name}.zip" for name in AGENT_NAMES[mode]]
+
+
+def _load_and_learn(path, env) -> PPO:
+    model = PPO.load(path, env=env, device="cpu", n_steps=64, batch_size=64)
+    steps_before = model.num_timesteps
+    model.learn(MORE_STEPS, reset_num_timesteps=False)
+    assert model.num_timesteps >= steps_before + MORE_STEPS
+    return model
+
+
+def test_final_models_load_with_the_vec_env_and_keep_learning(trained):
+    mode, action_space, files = trained
+    for path in files:
+        env = SlimeVolleyVecEnv(2, mode, action_space=action_space, seed=3)
+        model = _load_and_learn(path, env)
+        assert model.observation_space == env.observation_space and model.action_space == env.action_space
+
+
+def test_final_1v1_model_loads_with_the_gymnasium_env_and_keeps_learning(trained):
+    mode, action_space, files = trained
+    if mode != "1v1":
+        pytest.skip("the gymnasium env is 1v1")
+    env = gym.make(ENV_ID, action_space=action_space)
+    model = _load_and_learn(files[0], env)
+    assert model.observation_space == env.observation_space

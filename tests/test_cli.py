@@ -1,0 +1,67 @@
+"""The ``slimebot`` command line as a user runs it: ``--version``, ``help`` and ``--help`` everywhere."""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import importlib.metadata
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from orchestrator.cli import BENCHES, COMMANDS
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def slimebot(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "orchestrator.cli", *args], cwd=REPO,
+                          capture_output=True, text=True, timeout=120)
+
+
+def _subcommands(module_name: str) -> list[str]:
+    """The subcommands a command module declares (``sweep``: run, status, ...), if any."""
+    parser = argparse.ArgumentParser()
+    importlib.import_module(module_name).add_arguments(parser)
+    return [name for action in parser._actions if isinstance(action, argparse._SubParsersAction)
+            for name in action.choices]
+
+
+# every command, bench target and subcommand, as the words before --help
+EVERY_COMMAND = [[], ["bench"], *([name] for name in COMMANDS), *(["bench", name] for name in BENCHES),
+                 *([name, sub] for name, (module, _) in COMMANDS.items() for sub in _subcommands(module))]
+
+
+def test_version_is_the_installed_package_version():
+    proc = slimebot("--version")
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout == f"slimebot {importlib.metadata.version('slimebot')}\n"
+
+
+@pytest.mark.parametrize("words", EVERY_COMMAND, ids=lambda words: " ".join(words) or "slimebot")
+def test_help_exits_0_on_every_command_and_subcommand(words):
+    proc = slimebot(*words, "--help")
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.startswith(f"usage: {' '.join(['slimebot', *words])}" if words else "usage: slimebot"), proc.stdout
+
+
+def test_help_lists_the_commands():
+    proc = slimebot("help")
+    assert proc.returncode == 0, proc.stderr
+    assert all(f"  {name} " in proc.stdout for name in [*COMMANDS, "bench", "help"]), proc.stdout
+
+
+@pytest.mark.parametrize("words", [["train"], ["bench"], ["sweep", "run"]], ids=" ".join)
+def test_help_command_prints_that_commands_help(words):
+    proc = slimebot("help", *words)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout == slimebot(*words, "--help").stdout
+
+
+def test_unknown_commands_and_targets_are_usage_errors():
+    for words, message in ((["help", "nope"], "unknown command 'nope'"), (["bench", "nope"], "unknown target 'nope'"),
+                           (["bench"], "usage: slimebot bench TARGET")):
+        proc = slimebot(*words)
+        assert proc.returncode == 2 and message in proc.stderr, (words, proc.stderr)
