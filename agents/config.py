@@ -22,7 +22,7 @@ A job file::
     stuck = false
     eta = 1.0
     training = true
-    action_space = "multibinary"
+    action_space = "discrete"  # the thesis's 18 actions; "multibinary": its trainer's MultiBinary(5)
     # n_games = 16            # games stepped together; default: the preset's
     reward = "common"         # 2v2: "common" | "shaped"
     region_axis = "auto"      # 2v2 regions: "x" (front/back), "z" (left/right); auto: x
@@ -63,6 +63,7 @@ from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
+from envs.actions import ACTION_SPACES
 from envs.core import ShapingConfig
 
 if sys.version_info >= (3, 11):
@@ -71,7 +72,10 @@ else:  # pragma: no cover
     import tomli as tomllib
 
 MODES = ("1v1", "2v2")
-ACTION_SPACES = ("multibinary", "discrete")
+# The thesis's action space (section 7.4.1, Table 7.1: the five buttons combined without
+# contradiction, 18 actions), not its trainer's MultiBinary(5): with 18 actions depth 0 is
+# learned in far more seeds (docs/learning-checks.md).
+DEFAULT_ACTION_SPACE = "discrete"
 REWARDS = ("common", "shaped")
 REGION_AXES = ("auto", "x", "z")
 MAX_DEPTH = 24.0
@@ -157,7 +161,7 @@ class EnvSettings:
     stuck: bool = False
     eta: float = 1.0
     training: bool = True
-    action_space: str = "multibinary"
+    action_space: str = DEFAULT_ACTION_SPACE
     n_games: int = 1
     reward: str = "common"  # 2v2 only: "common" | "shaped"
     region_axis: str = "auto"  # 2v2 shaping: "x" (front/back), "z" (left/right), or auto
@@ -360,7 +364,7 @@ class _Validator:
             stuck=self.value(d, "stuck", p, False, bool),
             eta=self.value(d, "eta", p, 1.0, float, low=0.0, high=MAX_DEPTH, low_open=True),
             training=self.value(d, "training", p, True, bool),
-            action_space=self.value(d, "action_space", p, "multibinary", str, choices=ACTION_SPACES),
+            action_space=self.value(d, "action_space", p, DEFAULT_ACTION_SPACE, str, choices=ACTION_SPACES),
             n_games=self.value(d, "n_games", p, PRESETS[preset]["n_games"], int, low=1, high=4096),
             reward=self.value(d, "reward", p, "common", str, choices=REWARDS),
             region_axis=self.value(d, "region_axis", p, "auto", str, choices=REGION_AXES),
