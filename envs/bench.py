@@ -7,10 +7,16 @@ the measurement runs in a child process started with one thread for every numpy
 backend (OMP/MKL/OPENBLAS) and pinned to one CPU. Each figure is the median of a few
 repeats, each repeat stepping for at least ``--seconds``.
 
+Beside the core, the gymnasium vector env of ``SlimebotVolley-v0`` at N = 64 and 256, the
+way a gymnasium user gets it: ``make_vec`` with ``vectorization_mode="vector_entry_point"``
+(one batched core, :mod:`envs.gym_vector_env`) and with ``"sync"`` (gymnasium's
+``SyncVectorEnv`` looping over N one-game envs), the agent's random buttons drawn each
+step, the opponent's inside the env.
+
 ``--json`` prints one JSON object: ``{"env_steps_per_s": {"1": ..., "64": ..., "256":
-..., "1024": ...}, "2v2": {...}, "cpu": ..., "load_avg_1min": ..., ...}``;
-``env_steps_per_s`` is 1v1. The load average is there because other processes on the
-machine lower the figures.
+..., "1024": ...}, "2v2": {...}, "gymnasium": {"vector_entry_point": {"64": ..., "256":
+...}, "sync": {...}}, "cpu": ..., "load_avg_1min": ..., ...}``; ``env_steps_per_s`` is
+1v1. The load average is there because other processes on the machine lower the figures.
 """
 
 from __future__ import annotations
@@ -24,6 +30,8 @@ import sys
 import time
 
 SIZES = (1, 64, 256, 1024)
+GYMNASIUM_SIZES = (64, 256)
+GYMNASIUM_MODES = ("vector_entry_point", "sync")
 TARGET = 1_000_000  # game steps/s at N = 256, 1v1
 THREAD_VARS = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS", "NUMEXPR_NUM_THREADS",
                "VECLIB_MAXIMUM_THREADS")
@@ -58,6 +66,24 @@ def _run_child(repeats: int, seconds: float) -> dict:
     return json.loads(done.stdout)
 
 
+def _median_rate(step, n_games: int, repeats: int, seconds: float) -> float:
+    """Median game steps per second of ``step()``, which steps ``n_games`` games once."""
+    for _ in range(20):  # warm-up: caches, first allocations
+        step()
+    rates = []
+    for _ in range(repeats):
+        steps, start = 0, time.perf_counter()
+        while True:
+            for _ in range(10):
+                step()
+            steps += 10
+            elapsed = time.perf_counter() - start
+            if elapsed >= seconds:
+                break
+        rates.append(n_games * steps / elapsed)
+    return statistics.median(rates)
+
+
 def _measure(mode: str, n_games: int, repeats: int, seconds: float) -> float:
     """Median game steps per second of ``n_games`` games, random buttons drawn each step."""
     import numpy as np
@@ -68,20 +94,23 @@ def _measure(mode: str, n_games: int, repeats: int, seconds: float) -> float:
     core = SlimeVolleyCore(n_games, GameConfig(mode=mode), seed=0)
     rng = np.random.default_rng(0)
     shape = (n_games, core.n_players)
-    for _ in range(20):  # warm-up: caches, first allocations
-        core.step(random_buttons(rng, shape))
-    rates = []
-    for _ in range(repeats):
-        steps, start = 0, time.perf_counter()
-        while True:
-            for _ in range(10):
-                core.step(random_buttons(rng, shape))
-            steps += 10
-            elapsed = time.perf_counter() - start
-            if elapsed >= seconds:
-                break
-        rates.append(n_games * steps / elapsed)
-    return statistics.median(rates)
+    return _median_rate(lambda: core.step(random_buttons(rng, shape)), n_games, repeats, seconds)
+
+
+def _measure_gymnasium(vectorization: str, n_games: int, repeats: int, seconds: float) -> float:
+    """Median game steps per second of ``make_vec("SlimebotVolley-v0")`` in a vectorization mode."""
+    import gymnasium
+    import numpy as np
+
+    import envs
+    from envs.actions import random_buttons
+
+    env = gymnasium.make_vec(envs.ENV_ID, num_envs=n_games, vectorization_mode=vectorization)
+    env.reset(seed=0)
+    rng = np.random.default_rng(0)
+    rate = _median_rate(lambda: env.step(random_buttons(rng, (n_games,))), n_games, repeats, seconds)
+    env.close()
+    return rate
 
 
 def _child(repeats: int, seconds: float) -> dict:
@@ -91,9 +120,11 @@ def _child(repeats: int, seconds: float) -> dict:
         os.sched_setaffinity(0, {cpu})
     load_before = os.getloadavg()[0]
     figures = {mode: {str(n): round(_measure(mode, n, repeats, seconds)) for n in SIZES} for mode in ("1v1", "2v2")}
+    gymnasium = {v: {str(n): round(_measure_gymnasium(v, n, repeats, seconds)) for n in GYMNASIUM_SIZES}
+                 for v in GYMNASIUM_MODES}
     # other processes on the machine slow the measurement down: say how busy it was
     load = round(max(load_before, os.getloadavg()[0]), 2)
-    return {"env_steps_per_s": figures["1v1"], "2v2": figures["2v2"], "cpu": cpu,
+    return {"env_steps_per_s": figures["1v1"], "2v2": figures["2v2"], "gymnasium": gymnasium, "cpu": cpu,
             "repeats": repeats, "seconds_per_repeat": seconds, "load_avg_1min": load, "cpus": os.cpu_count()}
 
 
@@ -110,7 +141,12 @@ def _table(result: dict) -> str:
         lines.append(f"{n:>6} {result['env_steps_per_s'][str(n)]:>12,} {result['2v2'][str(n)]:>12,}")
     at_256 = result["env_steps_per_s"]["256"]
     verdict = "met" if at_256 >= TARGET else f"not met ({at_256 / TARGET:.0%} of it)"
-    lines += ["", f"target: {TARGET:,} game steps/s at N = 256 (1v1): {verdict}"]
+    lines += ["", f"target: {TARGET:,} game steps/s at N = 256 (1v1): {verdict}", "",
+              'gymnasium: make_vec("SlimebotVolley-v0", num_envs=N), 1v1, the agent\'s random buttons drawn each step',
+              f"{'games':>6} {'vector_entry_point':>20} {'sync':>12}"]
+    gym_figures = result["gymnasium"]
+    for n in GYMNASIUM_SIZES:
+        lines.append(f"{n:>6} {gym_figures['vector_entry_point'][str(n)]:>20,} {gym_figures['sync'][str(n)]:>12,}")
     return "\n".join(lines)
 
 

@@ -1,7 +1,7 @@
 """The Slimebot Volleyball game, N games at once, in numpy.
 
 The physics is the hand-written one of slimevolleygym lifted to 3D, as the thesis's
-Slimebot Volleyball does (``shared/spec/environment.md``): x is the court's length (net at
+Slimebot Volleyball does (``docs/environment.md``): x is the court's length (net at
 x = 0), y is up, z is the depth, which the curriculum grows from 0 to 24. Every array
 holds all games; a step has no Python loop over games. The only loops are over the 2 or 4
 players, because the ball bounces off them one after the other, and even those touch only
@@ -37,7 +37,7 @@ from envs.actions import BACKWARD, FORWARD, JUMP, LEFT, N_BUTTONS, RIGHT
 from envs.curriculum import DepthCurriculum
 from envs.rng import stream_keys, uniforms
 
-# --- Constants of the game (spec: environment.md) ---------------------------------------
+# --- Constants of the game (docs/environment.md) ---------------------------------------
 COURT_HALF_LENGTH = 24.0  # x in [-24, 24]
 COURT_HEIGHT = 48.0
 DT = 1.0 / 30.0
@@ -588,6 +588,21 @@ class SlimeVolleyCore:
         obs[games] = self.observations(games)
         return stats
 
+
+def bodies_from_observation(obs: np.ndarray, mode: str) -> tuple[np.ndarray, np.ndarray]:
+    """Positions of the players [P, 3] and the ball [3] from seat 0's observation.
+
+    Seat 0 sees (1v1) itself, the ball, the opponent, or (2v2) itself, its teammate, the
+    ball, the two opponents: 6 numbers each (position, velocity), divided by 10, the
+    opponents' x multiplied by -1 (:meth:`SlimeVolleyCore.observations`). The state an
+    episode ended in is known only from its final observation, since the core resets the
+    game inside ``step``: the replays and the gymnasium env's pictures draw it from here.
+    """
+    view = np.asarray(obs, dtype=np.float64).reshape(-1, 6)[:, :3] * OBS_SCALE
+    ball_row = 1 if mode == "1v1" else 2
+    players = np.delete(view, ball_row, axis=0)
+    players[len(players) // 2:, 0] *= -1.0  # the opposing team's x, mirrored back
+    return players, view[ball_row]
 
 def _unit(d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Unit vectors and lengths of the rows of ``d``; a zero row points straight up."""

@@ -8,20 +8,43 @@ its observation batch ``[1, 18]`` to actions ``[1, 5]`` (buttons) or ``[1]``
 ``terminated``: a side lost all its lives; ``truncated``: the time limit (3000 steps)
 came first. The last step's ``info`` carries the episode's numbers
 (:func:`envs.spaces.episode_info`). ``reset(seed=s)`` seeds the game as game 0 of a core
-seeded ``s``.
+seeded ``s``; ``reset()`` after an episode's end takes the episode the core started by
+itself, so the env plays exactly as that game of a batched core does.
+
+``render_mode="rgb_array"``: ``render()`` returns the picture ``slimebot replay`` draws
+(:mod:`envs.render`) as uint8 [height, width, 3], so ``gymnasium.wrappers.RecordVideo`` records
+episodes; ``"human"`` shows it in a window (where a display exists; else a clear error).
+Many games at once: :mod:`envs.gym_vector_env`, the ``vector_entry_point`` of the same id.
 """
 
 from __future__ import annotations
 
-from typing import Any
+import os
+import sys
+from typing import TYPE_CHECKING, Any
 
 import gymnasium as gym
 import numpy as np
 
 from envs.actions import N_BUTTONS, check_action_space, random_buttons
+from envs.core import DT
 from envs.spaces import DepthControl
 from envs.spaces import action_space as make_action_space
 from envs.spaces import Opponent, actions_to_buttons, episode_info, make_core, observation_space, opponent_buttons, truncated
+
+if TYPE_CHECKING:
+    from envs.render import GameFrames, Window
+
+RENDER_MODES = ["human", "rgb_array"]
+NO_WINDOW_HINT = ("use render_mode='rgb_array' instead (gymnasium.wrappers.RecordVideo writes its frames to a "
+                  "video), or `slimebot replay` for a trained model")
+
+
+def display_available() -> bool:
+    """Whether a window can open here: on Linux an X11 or Wayland display must be set; elsewhere one is assumed."""
+    if not sys.platform.startswith("linux"):
+        return True
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
 
 
 class SlimebotVolleyEnv(DepthControl, gym.Env):
@@ -35,9 +58,12 @@ class SlimebotVolleyEnv(DepthControl, gym.Env):
         action_space: "multibinary" (``MultiBinary(5)``) or "discrete" (``Discrete(18)``).
         opponent: the left seat's policy; default random buttons.
         max_steps: the time limit.
+        render_mode: None, "rgb_array" or "human".
     """
 
-    metadata = {"render_modes": []}
+    # Every mode, for gym.make (it reads the class's metadata): "human" without a display then
+    # reaches the clear error below instead of gymnasium's pygame HumanRendering fallback.
+    metadata = {"render_modes": RENDER_MODES, "render_fps": round(1 / DT)}
 
     def __init__(
         self,
@@ -51,8 +77,15 @@ class SlimebotVolleyEnv(DepthControl, gym.Env):
         max_steps: int = 3000,
         render_mode: str | None = None,
     ):
-        if render_mode is not None:
-            raise ValueError(f"render_mode must be None (this env does not render; see slimebot replay), got {render_mode!r}")
+        if render_mode == "human" and not display_available():
+            raise RuntimeError(f"render_mode='human' needs a display, and none is set (DISPLAY, WAYLAND_DISPLAY); "
+                               f"{NO_WINDOW_HINT}")
+        if render_mode is not None and render_mode not in RENDER_MODES:
+            raise ValueError(f"render_mode must be None or one of {RENDER_MODES}, got {render_mode!r}")
+        # The instance declares only the modes that work here, so that gymnasium's check_env
+        # (which makes every declared mode) passes on a machine without a display.
+        self.metadata = {**self.metadata,
+                         "render_modes": [m for m in RENDER_MODES if m != "human" or display_available()]}
         self.core = make_core(1, "1v1", init_depth=init_depth, eta=eta, incremental=incremental,
                               stuck=stuck, training=training, max_steps=max_steps)
         self.encoding = check_action_space(action_space)
@@ -61,6 +94,14 @@ class SlimebotVolleyEnv(DepthControl, gym.Env):
         self.action_space = make_action_space(action_space)
         self.render_mode = render_mode
         self._obs = self.core.observations()
+        self._fresh = False  # the core has just started a new episode by itself
+        self._frames: GameFrames | None = None  # the states the pictures need, kept only when rendering
+        self._window: Window | None = None
+        if render_mode is not None:
+            from envs import render  # PIL (and matplotlib for a window) only for an env that renders
+
+            self._frames = render.GameFrames("1v1", self.core.config.lives,
+                                             ("agent", "random buttons" if opponent is None else "opponent"))
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict]:
         first = self._np_random is None
@@ -69,8 +110,15 @@ class SlimebotVolleyEnv(DepthControl, gym.Env):
             # never seeded: gymnasium picks a random seed for np_random; derive the game's from it
             game_seed = seed if seed is not None else int(self.np_random.integers(2**62))
             self._obs = self.core.reset(seed=game_seed)
-        else:
+        elif not self._fresh:
             self._obs = self.core.reset()
+        # else the core started the next episode when the last one ended (inside step): resetting
+        # again would skip a serve, and the game would no longer play as game 0 of a batched core
+        self._fresh = False
+        if self._frames is not None:
+            self._frames.reset(self.core)
+            if self.render_mode == "human":
+                self.render()
         return self._obs[0, 0].copy(), {}
 
     def step(self, action) -> tuple[np.ndarray, float, bool, bool, dict]:
@@ -82,7 +130,34 @@ class SlimebotVolleyEnv(DepthControl, gym.Env):
             buttons[0, 1] = opponent_buttons(self.opponent, self._obs[:, 1])[0]
         obs, reward, done, ended = self.core.step(buttons)
         self._obs = obs
+        self._fresh = bool(done[0])
+        if self._frames is not None:
+            self._frames.step(self.core, done, ended)
+            if self.render_mode == "human":
+                self.render()
         if not done[0]:
             return obs[0, 0].copy(), float(reward[0, 0]), False, False, {}
         cut = bool(truncated(ended)[0])
         return ended.final_obs[0, 0].copy(), float(reward[0, 0]), not cut, cut, episode_info(ended, 0, 0)
+
+    def render(self) -> np.ndarray | None:
+        """The current state's picture ("rgb_array"), or show it in a window ("human": returns None)."""
+        if self._frames is None:
+            gym.logger.warn("render() called on an env made without a render_mode: "
+                            'gym.make("SlimebotVolley-v0", render_mode="rgb_array")')
+            return None
+        picture = self._frames.picture(self.core.depth)
+        if self.render_mode == "rgb_array":
+            return picture
+        if self._window is None:
+            from envs.render import Window
+
+            self._window = Window(NO_WINDOW_HINT)
+        self._window.show(picture)
+        return None
+
+    def close(self) -> None:
+        if self._window is not None:
+            self._window.close()
+            self._window = None
+        super().close()

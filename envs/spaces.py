@@ -1,8 +1,10 @@
-"""What the three adapters (SB3 ``VecEnv``, gymnasium ``Env``, PettingZoo ``ParallelEnv``) share.
+"""What the adapters (SB3 ``VecEnv``, gymnasium ``Env`` and ``VectorEnv``, PettingZoo ``ParallelEnv``) share.
 
 Building a core from the adapters' keyword arguments, the depth, the gymnasium spaces of a seat,
-checking a batch of actions in either encoding, and the ``info`` of an ended episode.
-Only numpy and gymnasium here: importing this never imports torch.
+checking a batch of actions in either encoding, the ``info`` of an ended episode (one
+episode's dict, or gymnasium's vector form), and :class:`LearnerSeats`: the learner's
+seats of one batched core as sub-environments, the other seats played by an opponent
+(the two vector adapters). Only numpy and gymnasium here: importing this never imports torch.
 """
 
 from __future__ import annotations
@@ -13,7 +15,7 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
-from envs.actions import N_BUTTONS, N_DISCRETE, check_action_space, discrete_to_buttons
+from envs.actions import N_BUTTONS, N_DISCRETE, check_action_space, discrete_to_buttons, random_buttons
 from envs.core import EpisodeStats, GameConfig, ShapingConfig, SlimeVolleyCore
 from envs.curriculum import DepthCurriculum
 
@@ -107,21 +109,49 @@ def actions_to_buttons(actions: Any, encoding: str, count: int, what: str = "act
     return a.astype(np.int8)
 
 
+def episode_arrays(ended: EpisodeStats, rows: np.ndarray, seats: np.ndarray) -> dict[str, np.ndarray]:
+    """The numbers of ended episodes ``rows`` (rows of ``ended``), each seen by its seat in ``seats``.
+
+    One row per (episode, seat) pair; per-player fields are [k, P] over every seat of the
+    game (seat order of the core). The fields of :func:`episode_info`.
+    """
+    return {
+        "seat": np.asarray(seats, dtype=np.int64),
+        "length": ended.length[rows],
+        "reward": ended.reward[rows],  # summed training reward per player
+        "score": ended.score[rows],  # lives taken minus lives lost, per player
+        "contacts": ended.contacts[rows],
+        "region_steps": ended.region_steps[rows],  # 2v2; zeros in 1v1
+        "depth": np.full(len(rows), float(ended.depth)),
+        "lives": ended.lives[rows],  # left at the end: right side, left side
+    }
+
+
 def episode_info(ended: EpisodeStats, j: int, seat: int) -> dict[str, Any]:
     """The ``info`` of ended episode ``j`` (a row of ``ended``) as seen by ``seat``.
 
     Per-player lists run over every seat of the game (seat order of the core).
     """
-    return {
-        "seat": seat,
-        "length": int(ended.length[j]),
-        "reward": ended.reward[j].tolist(),  # summed training reward per player
-        "score": ended.score[j].tolist(),  # lives taken minus lives lost, per player
-        "contacts": ended.contacts[j].tolist(),
-        "region_steps": ended.region_steps[j].tolist(),  # 2v2; zeros in 1v1
-        "depth": float(ended.depth),
-        "lives": ended.lives[j].tolist(),  # left at the end: right side, left side
-    }
+    arrays = episode_arrays(ended, np.array([j]), np.array([seat]))
+    return {key: value[0].tolist() for key, value in arrays.items()}  # plain ints, floats and lists
+
+
+def vector_info(rows: dict[str, np.ndarray], envs: np.ndarray, num_envs: int) -> dict[str, np.ndarray]:
+    """Values of some sub-environments in gymnasium's vector ``infos`` form.
+
+    ``rows[key][i]`` belongs to sub-environment ``envs[i]``. Each key becomes an array over
+    all ``num_envs`` sub-environments (zeros where absent), and ``"_" + key`` its bool mask
+    (what ``gymnasium.vector.VectorEnv._add_info`` builds one env at a time).
+    """
+    mask = np.zeros(num_envs, dtype=bool)
+    mask[envs] = True
+    info: dict[str, np.ndarray] = {}
+    for key, values in rows.items():
+        values = np.asarray(values)
+        full = np.zeros((num_envs, *values.shape[1:]), dtype=values.dtype)
+        full[envs] = values
+        info[key], info["_" + key] = full, mask.copy()
+    return info
 
 
 def truncated(ended: EpisodeStats) -> np.ndarray:
@@ -137,3 +167,79 @@ def opponent_buttons(opponent: Opponent, obs: np.ndarray) -> np.ndarray:
     actions = np.asarray(opponent(obs))
     encoding = "multibinary" if actions.ndim == 2 and actions.shape[1] == N_BUTTONS else "discrete"
     return actions_to_buttons(actions, encoding, len(obs), what="opponent actions")
+
+
+class RandomButtons:
+    """The reference random policy as a batched opponent: each button pressed with p = 1/2."""
+
+    def __init__(self, seed: int | None = None):
+        self.rng = np.random.default_rng(seed)
+
+    def seed(self, seed: int | None) -> None:
+        self.rng = np.random.default_rng(seed)
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        return random_buttons(self.rng, (len(obs),))
+
+
+class LearnerSeats(DepthControl):
+    """The learner's seats of one batched core as sub-environments; ``opponent`` plays the others.
+
+    What the SB3 ``VecEnv`` (:mod:`envs.vec_env`) and the gymnasium ``VectorEnv``
+    (:mod:`envs.gym_vector_env`) share. The learner's team is the right side, the first
+    half of the seats: 1v1: sub-env ``i`` is seat 0 of game ``i``; 2v2: sub-env ``2 * g + k``
+    is seat ``k`` (teammate ``k + 1``) of game ``g``. The opponent gets the other seats'
+    observations of every game at once ([M, obs_dim], game-major): one call per step.
+    Call :meth:`_set_up_seats` from the adapter's constructor.
+    """
+
+    core: SlimeVolleyCore
+    encoding: str
+    team_size: int
+    opponent: Opponent
+    _obs: np.ndarray  # every seat's last observation [N, P, obs_dim]: what the opponent answers
+
+    def _set_up_seats(self, core: SlimeVolleyCore, action_space: str, opponent: Opponent) -> None:
+        self.core = core
+        self.encoding = check_action_space(action_space)
+        self.team_size = core.n_players // 2
+        self.opponent = opponent
+        self._obs = core.observations()
+
+    @property
+    def n_seats(self) -> int:
+        """How many sub-environments: the learner's seats of every game."""
+        return self.core.n_games * self.team_size
+
+    def _reset_seats(self, seed: int | None) -> np.ndarray:
+        """New episodes in every game; with a seed, game ``i`` gets ``seed + i`` and the default opponent ``seed``."""
+        if seed is not None:
+            self.core.seed(int(seed))
+            if isinstance(self.opponent, RandomButtons):
+                self.opponent.seed(int(seed))
+        self._obs = self.core.reset()
+        return self._learner_view(self._obs)
+
+    def _step_seats(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, EpisodeStats]:
+        """Step every game with the learner's actions (one per sub-env) and the opponent's answer.
+
+        Returns the learner's observations [n_seats, obs_dim], rewards [n_seats], done
+        [n_seats] and the core's :class:`~envs.core.EpisodeStats` (those games are reset).
+        """
+        n, team, dim = self.core.n_games, self.team_size, self.core.obs_dim
+        buttons = np.empty((n, 2 * team, N_BUTTONS), dtype=np.int8)
+        buttons[:, :team] = actions_to_buttons(actions, self.encoding, n * team).reshape(n, team, N_BUTTONS)
+        buttons[:, team:] = opponent_buttons(self.opponent, self._obs[:, team:].reshape(n * team, dim)).reshape(n, team, N_BUTTONS)
+        obs, reward, done, ended = self.core.step(buttons)
+        self._obs = obs
+        return self._learner_view(obs), reward[:, :team].reshape(-1), np.repeat(done, team), ended
+
+    def _learner_view(self, obs: np.ndarray) -> np.ndarray:
+        return obs[:, :self.team_size].reshape(self.n_seats, self.core.obs_dim)
+
+    def _ended_seats(self, ended: EpisodeStats) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Each ended episode once per learner seat: (rows of ``ended``, seats, sub-env indices)."""
+        team = self.team_size
+        rows = np.repeat(np.arange(len(ended)), team)
+        seats = np.tile(np.arange(team), len(ended))
+        return rows, seats, ended.index[rows] * team + seats

@@ -34,28 +34,14 @@ import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvStepReturn
 
-from envs.actions import N_BUTTONS, check_action_space, random_buttons
 from envs.core import ShapingConfig
-from envs.spaces import DepthControl
 from envs.spaces import action_space as make_action_space
-from envs.spaces import Opponent, actions_to_buttons, episode_info, make_core, observation_space, opponent_buttons, truncated
+from envs.spaces import LearnerSeats, Opponent, RandomButtons, episode_info, make_core, observation_space, truncated
+
+__all__ = ["RandomButtons", "SlimeVolleyVecEnv"]
 
 
-
-class RandomButtons:
-    """The reference random policy as a batched opponent: each button pressed with p = 1/2."""
-
-    def __init__(self, seed: int | None = None):
-        self.rng = np.random.default_rng(seed)
-
-    def seed(self, seed: int | None) -> None:
-        self.rng = np.random.default_rng(seed)
-
-    def __call__(self, obs: np.ndarray) -> np.ndarray:
-        return random_buttons(self.rng, (len(obs),))
-
-
-class SlimeVolleyVecEnv(DepthControl, VecEnv):
+class SlimeVolleyVecEnv(LearnerSeats, VecEnv):
     """N games of Slimebot Volleyball as an SB3 ``VecEnv`` of the learner's seats.
 
     Args:
@@ -63,7 +49,7 @@ class SlimeVolleyVecEnv(DepthControl, VecEnv):
         mode: "1v1" or "2v2".
         action_space: the learner's: "multibinary" (``MultiBinary(5)``) or "discrete" (``Discrete(18)``).
         opponent: the batched policy of the other seats, answering in either encoding
-            (told apart by shape); default :class:`RandomButtons`.
+            (told apart by shape); default :class:`~envs.spaces.RandomButtons`.
         seed: game ``i`` gets seed ``seed + i``; the default opponent is seeded with it too.
         init_depth, eta, incremental, stuck: the depth curriculum (:class:`~envs.curriculum.DepthCurriculum`).
         training, reward, regions, shaping, max_steps: the rules (:class:`~envs.core.GameConfig`).
@@ -89,33 +75,23 @@ class SlimeVolleyVecEnv(DepthControl, VecEnv):
         shaping: ShapingConfig | None = None,
         max_steps: int = 3000,
     ):
-        self.core = make_core(n_games, mode, init_depth=init_depth, eta=eta, incremental=incremental,
-                              stuck=stuck, training=training, reward=reward, regions=regions,
-                              shaping=shaping, max_steps=max_steps, seed=seed)
-        self.encoding = check_action_space(action_space)
+        core = make_core(n_games, mode, init_depth=init_depth, eta=eta, incremental=incremental,
+                         stuck=stuck, training=training, reward=reward, regions=regions,
+                         shaping=shaping, max_steps=max_steps, seed=seed)
+        self._set_up_seats(core, action_space, opponent if opponent is not None else RandomButtons(seed))
         self.mode = mode
         self.n_games = self.core.n_games
-        # the learner's team is the right side, the first half of the seats (1v1: 0; 2v2: 0, 1)
-        self.team_size = self.core.n_players // 2
-        self.opponent = opponent if opponent is not None else RandomButtons(seed)
         self._actions: np.ndarray | None = None
-        self._obs = self.core.observations()
         self._started = time.time()  # Monitor's clock: an episode's "t" is the time since then
-        super().__init__(self.n_games * self.team_size,
-                         observation_space(self.core.obs_dim), make_action_space(action_space))
+        super().__init__(self.n_seats, observation_space(self.core.obs_dim), make_action_space(action_space))
 
     # --- VecEnv ---------------------------------------------------------------------
     def reset(self) -> np.ndarray:
         """Start new episodes in every game (seeded by the last :meth:`seed` call, if any)."""
         seed = self._seeds[0]
-        if seed is not None:
-            self.core.seed(int(seed))
-            if isinstance(self.opponent, RandomButtons):
-                self.opponent.seed(int(seed))
         self._reset_seeds()
         self._reset_options()
-        self._obs = self.core.reset()
-        return self._learner_view(self._obs)
+        return self._reset_seats(seed)
 
     def step_async(self, actions: np.ndarray) -> None:
         self._actions = actions
@@ -123,29 +99,19 @@ class SlimeVolleyVecEnv(DepthControl, VecEnv):
     def step_wait(self) -> VecEnvStepReturn:
         if self._actions is None:
             raise ValueError("step_wait needs step_async(actions) first")
-        n, team, dim = self.n_games, self.team_size, self.core.obs_dim
-        buttons = np.empty((n, 2 * team, N_BUTTONS), dtype=np.int8)
-        buttons[:, :team] = actions_to_buttons(self._actions, self.encoding, self.num_envs).reshape(n, team, N_BUTTONS)
-        buttons[:, team:] = opponent_buttons(self.opponent, self._obs[:, team:].reshape(n * team, dim)).reshape(n, team, N_BUTTONS)
-        self._actions = None
-
-        obs, reward, done, ended = self.core.step(buttons)
-        self._obs = obs
+        actions, self._actions = self._actions, None
+        obs, reward, done, ended = self._step_seats(actions)
         infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
         if len(ended):
             elapsed = round(time.time() - self._started, 6)
             cut = truncated(ended)
-            for j, game in enumerate(ended.index):
-                for seat in range(team):  # the learner's seats
-                    info = episode_info(ended, j, seat)
-                    info["terminal_observation"] = ended.final_obs[j, seat]
-                    info["TimeLimit.truncated"] = bool(cut[j])
-                    info["episode"] = {"r": float(ended.reward[j, seat]), "l": int(ended.length[j]), "t": elapsed}
-                    infos[game * team + seat] = info
-        return self._learner_view(obs), reward[:, :team].reshape(-1), np.repeat(done, team), infos
-
-    def _learner_view(self, obs: np.ndarray) -> np.ndarray:
-        return obs[:, :self.team_size].reshape(self.num_envs, self.core.obs_dim)
+            for row, seat, env in zip(*self._ended_seats(ended)):
+                info = episode_info(ended, row, seat)
+                info["terminal_observation"] = ended.final_obs[row, seat]
+                info["TimeLimit.truncated"] = bool(cut[row])
+                info["episode"] = {"r": float(ended.reward[row, seat]), "l": int(ended.length[row]), "t": elapsed}
+                infos[env] = info
+        return obs, reward, done, infos
 
     def seed(self, seed: int | None = None) -> Sequence[int | None]:
         """Seed the next :meth:`reset`: game ``i`` gets ``seed + i`` (SB3's convention)."""

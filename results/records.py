@@ -1,6 +1,6 @@
 """What a training run records: the topics, their schemas, and the MCAP writer and reader.
 
-This module is the one owner of the log format (``shared/spec/logging.md``). Training
+This module is the one owner of the log format (``docs/log-format.md``). Training
 writes through :class:`RunLog`; the sweep status and the figures read through
 :func:`read_log_dir`. Any MCAP tool (Foxglove, the ``mcap`` CLI) can read the files too:
 each topic is a channel of JSON messages described by a JSON Schema.
@@ -35,45 +35,118 @@ from mcap.writer import CompressionType, Writer
 SEGMENT_GLOB = "segment-*.mcap"
 PART_SUFFIX = ".part"
 
-# topic -> (title, required fields with their JSON Schema types)
+# --- the schemas ----------------------------------------------------------------------
+# Every field a topic's messages carry, as JSON Schema, so that MCAP tools (Foxglove's
+# message paths, plots) know them: TOPIC_FIELDS are required in every message (the writer
+# checks them); TOPIC_EXTRA_FIELDS are what the trainer writes besides (older logs may lack
+# them); WALL_FIELDS the wall-clock values under "wall". A message may carry more (the
+# schemas stay open), but the trainer writes nothing undeclared (tests check it).
 _NUM = {"type": "number"}
 _INT = {"type": "integer"}
-_NUM_LIST = {"type": "array", "items": {"type": "number"}}
-_OBJ = {"type": "object"}
+_STR = {"type": "string"}
 
+
+def _list(items: dict, description: str | None = None) -> dict:
+    return {"type": "array", "items": items, **({"description": description} if description else {})}
+
+
+def _object(properties: dict[str, dict], others: dict | bool | None = None, description: str | None = None) -> dict:
+    """An object schema; ``others``: the schema of undeclared keys (True: anything), None: not said."""
+    schema: dict[str, Any] = {"type": "object", "properties": properties}
+    if others is not None:
+        schema["additionalProperties"] = others
+    if description:
+        schema["description"] = description
+    return schema
+
+
+_PER_AGENT = "one entry per learning agent: 1v1 [learner]; 2v2 [teammate-1, teammate-2]"
+_SECTION = {"type": "object", "additionalProperties": True}  # a job.toml table; JobConfig owns its keys
+
+#: ``/job``'s ``config``: the resolved job config (``job.toml``); its tables are open because
+#: ``agents.config.JobConfig`` owns their keys (and ``ppo`` takes any stable-baselines3 keyword).
+_CONFIG = _object({
+    "name": _STR, "mode": {"type": "string", "enum": ["1v1", "2v2"]}, "seed": _INT, "total_steps": _INT,
+    "checkpoint_every": _INT, "torch_threads": _INT,
+    "env": _SECTION, "curriculum": _SECTION, "selfplay": _SECTION, "ppo": _SECTION, "turn_based": _SECTION,
+}, others=True, description="the resolved job config, as job.toml holds it")
+
+#: ``/ppo/update``'s ``values``: the stable-baselines3 logger's, by its key names. Keys
+#: appear only when SB3 records them (``rollout/*`` once an episode has ended,
+#: ``train/clip_range_vf`` with a value clip, ``train/std`` with gSDE); any other is a number.
+SB3_VALUES = _object({
+    "train/approx_kl": _NUM, "train/clip_fraction": _NUM, "train/clip_range": _NUM, "train/clip_range_vf": _NUM,
+    "train/entropy_loss": _NUM, "train/explained_variance": _NUM, "train/learning_rate": _NUM,
+    "train/loss": _NUM, "train/policy_gradient_loss": _NUM, "train/value_loss": _NUM, "train/std": _NUM,
+    "train/n_updates": _INT, "rollout/ep_len_mean": _NUM, "rollout/ep_rew_mean": _NUM,
+    "time/iterations": _INT, "time/total_timesteps": _INT,
+}, others=_NUM, description="the stable-baselines3 logger's values of this update")
+
+# topic -> required fields with their JSON Schemas
 TOPIC_FIELDS: dict[str, dict[str, dict]] = {
     # once per segment: what ran, where
-    "/job": {"job_id": {"type": "string"}, "segment": _INT, "config": _OBJ, "versions": _OBJ},
+    "/job": {"job_id": _STR, "segment": _INT, "config": _CONFIG,
+             "versions": _object({}, others=_STR, description="package -> version")},
     # each finished training episode; lists run over the learning agents
     # (1v1: [learner]; 2v2: [teammate-1, teammate-2])
     "/train/episode": {
         "step": _INT, "episode": _INT, "length": _INT, "depth": _NUM,
-        "reward": _NUM_LIST, "contacts": _NUM_LIST, "region_steps": _NUM_LIST,
+        "reward": _list(_NUM, _PER_AGENT), "contacts": _list(_NUM, _PER_AGENT),
+        "region_steps": _list(_NUM, _PER_AGENT + "; steps in the teammate's region, 0 in 1v1"),
     },
     # each evaluation against the current champion
     "/eval": {
         "step": _INT, "depth": _NUM, "n_episodes": _INT, "mean_length": _NUM,
-        "std_length": _NUM, "mean_score": _NUM, "lengths": _NUM_LIST,
+        "std_length": _NUM, "mean_score": _NUM, "lengths": _list(_INT, "per episode"),
     },
     # each depth increment (Algorithm 6.3)
     "/curriculum/increment": {"step": _INT, "old_depth": _NUM, "new_depth": _NUM, "eval_mean_length": _NUM},
     # each new self-play champion
     "/selfplay/champion": {"step": _INT, "generation": _INT, "score": _NUM},
     # each PPO update of one learning agent; values: the stable-baselines3 logger's
-    "/ppo/update": {"step": _INT, "agent": {"type": "string"}, "values": _OBJ},
+    "/ppo/update": {"step": _INT, "agent": _STR, "values": SB3_VALUES},
+}
+
+# topic -> fields the trainer writes that older logs may lack
+TOPIC_EXTRA_FIELDS: dict[str, dict[str, dict]] = {
+    "/eval": {
+        "scores": _list(_NUM, "per episode: the learners' lives taken minus lives lost"),
+        "mean_contacts": _list(_NUM, "ball contacts per episode, " + _PER_AGENT),
+        "champion_generation": {"type": "integer", "description": "the opponent's generation (0: random buttons)"},
+    },
+}
+
+# topic -> the wall-clock values under "wall" (the only fields a resumed job may write differently)
+WALL_FIELDS: dict[str, dict[str, dict]] = {
+    "/job": {"host": _STR},
+    "/eval": {"seconds": _NUM},
+    "/ppo/update": {"fps": _NUM, "collect_s": _NUM, "train_s": _NUM, "time/fps": _NUM, "time/time_elapsed": _NUM},
+}
+
+TOPIC_DESCRIPTIONS = {
+    "/job": "once per segment: the job's id, config and package versions",
+    "/train/episode": "each finished training episode",
+    "/eval": "each evaluation against the current champion",
+    "/curriculum/increment": "each depth increment (Algorithm 6.3)",
+    "/selfplay/champion": "each new self-play champion",
+    "/ppo/update": "each PPO update of one learning agent",
 }
 
 AGENT_NAMES = {"1v1": ["learner"], "2v2": ["teammate-1", "teammate-2"]}
 
 
 def topic_schema(topic: str) -> dict:
-    """The JSON Schema of a topic's messages (extra fields are allowed)."""
+    """The JSON Schema of a topic's messages: every field the trainer writes (extra fields are allowed)."""
     fields = TOPIC_FIELDS[topic]
+    properties = {**fields, **TOPIC_EXTRA_FIELDS.get(topic, {})}
+    if topic in WALL_FIELDS:
+        properties["wall"] = _object(WALL_FIELDS[topic], description="wall-clock values: differ on a resumed job")
     return {
         "$schema": "https://json-schema.org/draft/2020-12/schema",
         "title": topic,
+        "description": TOPIC_DESCRIPTIONS[topic],
         "type": "object",
-        "properties": {**fields, "wall": _OBJ},
+        "properties": properties,
         "required": list(fields),
     }
 

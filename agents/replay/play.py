@@ -17,23 +17,9 @@ import numpy as np
 import torch
 
 from agents.replay.models import Side
-from envs.core import OBS_SCALE, GameConfig, SlimeVolleyCore
+from envs.core import GameConfig, SlimeVolleyCore, bodies_from_observation
 from envs.curriculum import MAX_DEPTH, DepthCurriculum
 from results.render import Trajectory
-
-
-def bodies_from_observation(obs: np.ndarray, mode: str) -> tuple[np.ndarray, np.ndarray]:
-    """Positions of the players [P, 3] and the ball [3] from seat 0's observation.
-
-    Seat 0 sees (1v1) itself, the ball, the opponent, or (2v2) itself, its teammate, the
-    ball, the two opponents: 6 numbers each (position, velocity), divided by 10, the
-    opponents' x multiplied by -1 (``envs/core.py``: ``observations``).
-    """
-    view = np.asarray(obs, dtype=np.float64).reshape(-1, 6)[:, :3] * OBS_SCALE
-    ball_row = 1 if mode == "1v1" else 2
-    players = np.delete(view, ball_row, axis=0)
-    players[len(players) // 2:, 0] *= -1.0  # the opposing team's x, mirrored back
-    return players, view[ball_row]
 
 
 def play(right: Side, left: Side, mode: str, depth: float, episodes: int = 1, max_steps: int | None = None,
