@@ -94,7 +94,7 @@ RECIPE: dict[str, Any] = {
     "vf_coef": 0.5,
     "max_grad_norm": 0.5,
 }
-# 2v2: each teammate's PPO adds exploration (experiments.md, "Training recipe").
+# 2v2: each teammate's PPO adds exploration (docs/experiments.md, "Training recipe").
 MODE_RECIPE: dict[str, dict[str, Any]] = {"1v1": {}, "2v2": {"ent_coef": 0.01, "vf_coef": 0.5, "max_grad_norm": 0.5}}
 
 # The thesis's trainer ran stable-baselines PPO2, whose defaults clip the value function

@@ -1,7 +1,7 @@
 """One training job: self-play PPO with the depth curriculum, from a config to a folder of logs.
 
 :func:`run_job` runs (or resumes) the job whose folder is ``out_dir``
-(``shared/spec/logging.md``)::
+(``docs/log-format.md``)::
 
     job.toml            the resolved config
     log/                MCAP segments (results.records.RunLog), one closed per checkpoint

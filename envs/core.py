@@ -604,6 +604,7 @@ def bodies_from_observation(obs: np.ndarray, mode: str) -> tuple[np.ndarray, np.
     players[len(players) // 2:, 0] *= -1.0  # the opposing team's x, mirrored back
     return players, view[ball_row]
 
+
 def _unit(d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Unit vectors and lengths of the rows of ``d``; a zero row points straight up."""
     dist = np.sqrt(np.einsum("ij,ij->i", d, d))

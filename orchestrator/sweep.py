@@ -24,7 +24,7 @@ then each explicit job (applied over the base, not crossed with the grid). With 
 the base is the one job. Every job is validated by the job config's own validation
 (``JobConfig.from_dict``); this module adds only the sweep-level checks.
 
-Job ids (``shared/spec/logging.md``) are readable and stable: the grid values, then a hash
+Job ids (``docs/log-format.md``) are readable and stable: the grid values, then a hash
 of the job's config, e.g. ``delta1500-eta4-seed3-1f0c9a2e``. The same grid point always
 maps to the same id (and folder); any change of its config gives a new id.
 """

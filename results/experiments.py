@@ -4,7 +4,7 @@ Nothing here reads the orchestrator's queue: everything comes from the jobs' own
 (``job.toml``, the TOML layout of ``docs/design.md``), so figures can be made from any
 results folder, even one copied away from the machine that ran it.
 
-Experiments (``shared/spec/experiments.md``):
+Experiments (``docs/experiments.md``):
 
 - ``stationary``: 1v1, the depth never changes (``env.stuck = true``).
 - ``incremental``: 1v1, the depth grows by ``env.eta`` when the evaluation reaches
@@ -27,7 +27,7 @@ WELL_KNOWN_KEYS = (DELTA, ETA, SEED, INIT_DEPTH, REWARD, MODE, STUCK)
 # keys that name a job rather than describe it
 IDENTITY_KEYS = ("name",)
 
-MAX_DEPTH = 24.0   # the full game's depth (environment.md)
+MAX_DEPTH = 24.0   # the full game's depth (docs/environment.md)
 
 
 def flatten_config(config: dict[str, Any], prefix: str = "") -> dict[str, Any]:

@@ -1,6 +1,6 @@
 """The thesis's figures (chapter 8, appendix B), each computed as data from a sweep's logs.
 
-:func:`build_figures` returns, for every figure of ``shared/spec/experiments.md``, either
+:func:`build_figures` returns, for every figure of ``docs/experiments.md``, either
 its :class:`~results.figure_data.FigureData` or a :class:`~results.figure_data.Skipped`
 with the reason the logs cannot support it. Jobs are grouped by thesis experiment (from
 their configs, :mod:`results.experiments`); grid values outside the thesis's (a demo

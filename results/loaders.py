@@ -1,6 +1,6 @@
 """Reading a sweep's logs into pandas DataFrames: one row per job, one tidy table per topic.
 
-A sweep is a folder of job folders (``shared/spec/logging.md``)::
+A sweep is a folder of job folders (``docs/log-format.md``)::
 
     <results>/<sweep>/<job-id>/{job.toml, log/segment-00001.mcap, ...}
 

@@ -84,26 +84,19 @@ SB3_VALUES = _object({
 
 # topic -> required fields with their JSON Schemas
 TOPIC_FIELDS: dict[str, dict[str, dict]] = {
-    # once per segment: what ran, where
     "/job": {"job_id": _STR, "segment": _INT, "config": _CONFIG,
              "versions": _object({}, others=_STR, description="package -> version")},
-    # each finished training episode; lists run over the learning agents
-    # (1v1: [learner]; 2v2: [teammate-1, teammate-2])
     "/train/episode": {
         "step": _INT, "episode": _INT, "length": _INT, "depth": _NUM,
         "reward": _list(_NUM, _PER_AGENT), "contacts": _list(_NUM, _PER_AGENT),
         "region_steps": _list(_NUM, _PER_AGENT + "; steps in the teammate's region, 0 in 1v1"),
     },
-    # each evaluation against the current champion
     "/eval": {
         "step": _INT, "depth": _NUM, "n_episodes": _INT, "mean_length": _NUM,
         "std_length": _NUM, "mean_score": _NUM, "lengths": _list(_INT, "per episode"),
     },
-    # each depth increment (Algorithm 6.3)
     "/curriculum/increment": {"step": _INT, "old_depth": _NUM, "new_depth": _NUM, "eval_mean_length": _NUM},
-    # each new self-play champion
     "/selfplay/champion": {"step": _INT, "generation": _INT, "score": _NUM},
-    # each PPO update of one learning agent; values: the stable-baselines3 logger's
     "/ppo/update": {"step": _INT, "agent": _STR, "values": SB3_VALUES},
 }
 
@@ -123,6 +116,7 @@ WALL_FIELDS: dict[str, dict[str, dict]] = {
     "/ppo/update": {"fps": _NUM, "collect_s": _NUM, "train_s": _NUM, "time/fps": _NUM, "time/time_elapsed": _NUM},
 }
 
+# topic -> when it is written (the schema's description)
 TOPIC_DESCRIPTIONS = {
     "/job": "once per segment: the job's id, config and package versions",
     "/train/episode": "each finished training episode",

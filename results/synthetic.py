@@ -61,7 +61,7 @@ def job_config(*, mode: str = "1v1", seed: int = 0, total_steps: int = 20_000_00
 
 
 def job_id_of(config: dict[str, Any]) -> str:
-    """A readable id in the style of logging.md (``delta500-eta4-seed3``)."""
+    """A readable id in the style of ``docs/log-format.md`` (``delta500-eta4-seed3``)."""
     if config["mode"] == "2v2":
         return f"{config['env']['reward']}-depth{config['env']['init_depth']:g}-seed{config['seed']}"
     if config["env"]["stuck"]:

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import subprocess
 import sys
-from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -15,8 +14,6 @@ from gymnasium.vector import AutoresetMode
 import envs
 from envs.gym_vector_env import SlimebotVolleyVectorEnv
 from results.render import count_frames
-
-REPO = Path(__file__).resolve().parents[1]
 
 
 def mirror_opponent(obs: np.ndarray) -> np.ndarray:

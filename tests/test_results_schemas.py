@@ -82,3 +82,11 @@ def test_the_foxglove_layout_plots_declared_fields_against_the_step():
         assert field.split("[")[0] in topic_schema(topic)["properties"], path
     assert {"/eval.mean_length", "/eval.depth"} <= set(paths) and any("contacts" in p for p in paths)
     assert all(panel["xAxisVal"] == "custom" and panel["xAxisPath"]["value"].endswith(".step") for panel in plots.values())
+
+
+def test_the_log_format_page_names_every_topic_and_field():
+    page = (REPO / "docs" / "log-format.md").read_text()
+    for topic in TOPIC_FIELDS:
+        row = next(line for line in page.splitlines() if line.startswith(f"| `{topic}` |"))
+        missing = [field for field in topic_schema(topic)["properties"] if f"`{field}" not in row]
+        assert not missing, f"docs/log-format.md's {topic} row lacks {missing}"

@@ -2,7 +2,7 @@
 
 A path given to ``slimebot replay`` may be:
 
-- a job folder (``job.toml``, ``final/``, ``champions/``; ``shared/spec/logging.md``): its
+- a job folder (``job.toml``, ``final/``, ``champions/``; ``docs/log-format.md``): its
   final models;
 - a folder of models: ``final/`` or ``champions/gen-NNNN/`` (``learner.zip`` for 1v1,
   ``teammate-1.zip`` and ``teammate-2.zip`` for 2v2);

@@ -1,0 +1,99 @@
+"""The README's Python snippets run as written, in seconds; README and docs name only files the repository holds.
+
+Each ```python block runs in a fresh interpreter from the repository's root. A block may be
+marked, on the line before it, with an HTML comment (invisible on GitHub):
+
+- ``<!-- readme-test: skip (why) -->``: not run (it needs a cluster, say), only compiled;
+- ``<!-- readme-test: synthetic-sweep (...) -->``: run from a scratch folder that holds a
+  small synthetic sweep at ``runs/thesis-incremental``, for a block that reads a sweep's logs.
+"""
+
+from __future__ import annotations
+
+import ast
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from results.synthetic import job_config, job_id_of, simulate_incremental_run, write_job
+
+REPO = Path(__file__).resolve().parents[1]
+README = REPO / "README.md"
+SNIPPET_TIMEOUT_S = 120  # "in seconds", with room for a machine busy with other work
+BLOCK = re.compile(r"(?:<!-- readme-test: (?P<mark>[\w-]+)(?P<why>[^>]*)-->\n)?```python\n(?P<code>.*?)```", re.S)
+# a path inside the repository, as the docs write one: a top-level folder, then a name
+REPO_PATH = re.compile(r"(?<![\w./<>-])((?:envs|agents|orchestrator|results|sweeps|tools|tests|docs|shared)/[\w./-]*)")
+
+
+def python_blocks() -> list[tuple[str, str | None, str]]:
+    """(first line, mark, code) of every ```python block of the README."""
+    return [(m["code"].splitlines()[0], m["mark"], m["code"]) for m in BLOCK.finditer(README.read_text())]
+
+
+def synthetic_sweep(root: Path) -> None:
+    """Two short thesis-incremental jobs (delta x eta) under ``root/runs/thesis-incremental``."""
+    for seed, (delta, eta) in enumerate([(500.0, 1.0), (800.0, 4.0)]):
+        config = job_config(delta=delta, eta=eta, seed=seed, total_steps=1_000_000, checkpoint_every=500_000,
+                            name="thesis-incremental")
+        write_job(root / "runs" / "thesis-incremental" / job_id_of(config), config, simulate_incremental_run(config))
+
+
+@pytest.mark.parametrize("first_line, mark, code", python_blocks(), ids=[first for first, _, _ in python_blocks()])
+def test_readme_python_block_runs(first_line, mark, code, tmp_path):
+    compile(code, f"README.md block {first_line!r}", "exec")
+    if mark == "skip":
+        pytest.skip(f"marked readme-test: skip ({first_line})")
+    cwd = REPO
+    if mark == "synthetic-sweep":
+        synthetic_sweep(tmp_path)
+        cwd = tmp_path
+    else:
+        assert mark is None, f"unknown readme-test mark {mark!r}"
+    # one torch thread: on a machine busy with other work, two OpenMP threads that wait for
+    # each other make a second of PPO take half a minute (the jobs run one thread too)
+    env = dict(os.environ, OMP_NUM_THREADS="1", MKL_NUM_THREADS="1")
+    done = subprocess.run([sys.executable, "-c", code], cwd=cwd, env=env, capture_output=True, text=True,
+                          timeout=SNIPPET_TIMEOUT_S)
+    assert done.returncode == 0, f"README block {first_line!r} failed:\n{done.stderr[-3000:]}"
+
+
+def test_readme_has_python_blocks_and_skips_only_with_a_reason():
+    blocks = python_blocks()
+    assert len(blocks) >= 4
+    for m in BLOCK.finditer(README.read_text()):
+        if m["mark"] == "skip":
+            assert m["why"].strip(" ()"), "a skipped block says why"
+
+
+def _doc_texts() -> dict[str, str]:
+    """README, the docs pages and every module docstring: what a reader follows to a file."""
+    texts = {"README.md": README.read_text()}
+    texts.update({str(p.relative_to(REPO)): p.read_text() for p in sorted((REPO / "docs").glob("*.md"))})
+    for path in sorted(REPO.glob("*/**/*.py")):
+        rel = str(path.relative_to(REPO))
+        if rel.split("/")[0] in {"envs", "agents", "orchestrator", "results", "tools", "tests"}:
+            texts[rel] = ast.get_docstring(ast.parse(path.read_text())) or ""
+    return texts
+
+
+def test_docs_refer_only_to_files_the_repository_holds():
+    missing = []
+    for name, text in _doc_texts().items():
+        for m in REPO_PATH.finditer(text):
+            ref = m[1].rstrip(".")  # a path may end a sentence
+            if text[m.end():m.end() + 1] in ("<", "*"):
+                continue  # a pattern (tests/test_<package>_*.py), not a file
+            if ref.startswith("shared/") or not (REPO / ref).exists():  # shared/: the specs beside the checkout
+                missing.append(f"{name}: {ref}")
+    assert not missing, "references to files the repository does not hold:\n" + "\n".join(missing)
+
+
+def test_readme_says_how_to_install_the_cpu_torch_and_open_a_log_in_foxglove():
+    text = README.read_text()
+    assert "PyTorch's CPU wheel index" in text and "--index-url" in text
+    assert "docs/foxglove/training.json" in text and "log/segment-*.mcap" in text
+    assert 'gym.make("envs:SlimebotVolley-v0"' in text and "import envs," not in text
