@@ -1,30 +1,78 @@
 """The Dask backend: a sweep's jobs on a Dask distributed cluster.
 
 ``--dask tcp://HOST:PORT`` connects to a running scheduler whose workers see the results
-folder at the same path (a shared filesystem); ``--dask local`` starts a ``LocalCluster``
-on this machine. Any cluster Dask can reach works, e.g. SLURM or PBS through
-dask-jobqueue (see the README).
+folder at the same path (a shared filesystem); ``--dask-scheduler-file PATH`` reads that
+address from the file ``dask scheduler --scheduler-file PATH`` writes; ``--dask local``
+starts a ``LocalCluster`` on this machine; :func:`orchestrator.run_sweep` takes a
+``Client`` or a cluster object. Any cluster Dask can reach works, e.g. SLURM or PBS
+through dask-jobqueue (see the README).
 
 The SQLite queue stays the one source of truth, and only the launcher opens it (SQLite
-must not be shared over a network filesystem). The launcher claims a job when the cluster
-has a free thread, holds its lease and submits one task per job. The task, on a Dask
-worker, starts the job as a child process (:mod:`orchestrator.job_process`) and forwards
-its progress to the launcher as Dask events, which the launcher writes to the queue.
+must not be shared over a network filesystem). The task of a job, on a Dask worker,
+starts the job as a child process (:mod:`orchestrator.job_process`) and forwards its
+progress to the launcher as Dask events, which the launcher writes to the queue.
+
+The backlog
+-----------
+The launcher submits a task for *every* claimable job at once (and for each job that
+becomes claimable later: a failed attempt with attempts left, a retried job, an expired
+lease of a lost launcher). So the scheduler sees all the work that waits, and an
+adaptive cluster (``cluster.adapt(...)``, dask-jobqueue's ``adapt(maximum_jobs=...)``)
+grows to its maximum while jobs wait and shrinks when they are done. A bound
+proportional to the cluster's threads would make a cluster on a batch system grow by
+one allocation's worth at a time, each one waiting its turn in the batch queue. The
+cost is small: a queued task holds its job's config on the scheduler, and the launcher
+reads the claimable ids once a tick. All tasks share the Dask key prefix
+``slimebot-job``: once one has run for a while, the scheduler expects the queued ones to
+take as long (twice the longest it has seen run), which is what makes ``adapt()`` ask
+for more workers.
+
+A job's way through the backend (the queue's states, see :mod:`orchestrator.queue`)
+-------------------------------------------------------------------------------------
+=========  ========================================  ========================================
+queue      launcher                                  the job's Dask task
+=========  ========================================  ========================================
+pending    submits a task with a fresh token         waits in Dask's queue: holds no lease,
+                                                     so it has none to expire or be stolen
+pending                                              starts on a worker: asks to start (a
+                                                     ``start`` event with its token), runs
+                                                     nothing yet
+running    claims the job (an attempt, a lease);     sees its token in the control record's
+           publishes the token as ``granted``,       ``granted``: starts the job's process
+           or, if the claim fails (cancelled,        or, if ``refused``, returns at once
+           another launcher has it), ``refused``     without having run anything
+running    renews the lease every quarter lease      forwards progress; SIGTERMs the job
+                                                     when told to stop, or when the
+                                                     launcher is gone
+done ...   settles on the task's result: done,       returns ``done`` / ``interrupted`` /
+           released (interrupted), or a failed       ``refused``, or raises
+           attempt (an error)
+=========  ========================================  ========================================
+
+The claim is the one gate: a job runs only under the lease the launcher took when its
+task started, so no job runs twice, whatever Dask does with the queued tasks (steals
+them, cancels them, loses their worker). A queued task whose job stopped being
+claimable (cancelled, taken by another launcher) is cancelled at the next renewal, so
+it does not keep an adaptive cluster large.
 
 Losing a Dask worker: the kernel kills the job's process with it; Dask reruns the task
-on another worker, and the job continues from its checkpoint (the results folder is
-shared). A task that fails (an error, or Dask's ``KilledWorker`` after repeated losses)
-is a failed attempt, retried up to ``--max-attempts``.
+(the same token, still granted) on another worker, and the job continues from its
+checkpoint (the results folder is shared). A task that fails (an error, or Dask's
+``KilledWorker`` after repeated losses) is a failed attempt, retried up to
+``--max-attempts``.
 
 Stopping: the launcher publishes a control record (a Dask ``Variable``) with a counter it
-increments every tick and the ids of jobs to stop (all of them on Ctrl-C, or cancelled
-ones). A task sends SIGTERM to its job when told to, or when the counter has not moved
-for half a lease (the launcher is gone), so its job checkpoints and stops well before
-another launcher could take it over.
+increments every tick, the granted and refused tokens, and the ids of jobs to stop (all
+of them on Ctrl-C, or cancelled ones). On Ctrl-C the tasks still queued are cancelled;
+the running ones SIGTERM their jobs, which checkpoint. A task also stops its job (or
+does not start it) when the counter has not moved for half a lease (the launcher is
+gone), well before another launcher could take the job over; the queued tasks of a lost
+launcher are forgotten by the scheduler with its client.
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import queue as threadsafe
@@ -38,13 +86,16 @@ import time
 import uuid
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, Iterator
 
-from orchestrator.local import describe_exit
+from orchestrator.local import describe_exit, sigterm_as_interrupt
 from orchestrator.queue import JobQueue, new_owner_id
 from orchestrator.worker import DEFAULT_JOB_FUNCTION
 
 TICK_S = 0.5
+# Every task's key is (TASK_PREFIX, job id, token): one key prefix, so that the scheduler's
+# estimate of a queued task's duration comes from the tasks of the sweep that ran.
+TASK_PREFIX = "slimebot-job"
 _ADDRESS = re.compile(r"^(tcp|tls|ucx|ws|wss)://[^\s/:]+:\d+/?$")
 
 
@@ -54,44 +105,96 @@ def check_address(address: str) -> None:
         raise ValueError(f"--dask {address!r}: give a scheduler address such as tcp://HOST:8786, or 'local'")
 
 
+def scheduler_address_from_file(path: Path) -> str:
+    """The address in a scheduler file (what ``dask scheduler --scheduler-file PATH`` writes)."""
+    try:
+        address = json.loads(Path(path).read_text())["address"]
+    except FileNotFoundError:
+        raise ValueError(f"--dask-scheduler-file {path}: no such file (a scheduler started with "
+                         f"'dask scheduler --scheduler-file {path}' writes it)") from None
+    except (ValueError, KeyError, TypeError):
+        raise ValueError(f"--dask-scheduler-file {path}: not a Dask scheduler file (no \"address\" in it)") from None
+    if not _ADDRESS.match(str(address)):
+        raise ValueError(f"--dask-scheduler-file {path}: {address!r} is not a scheduler address")
+    return address
+
+
+def dashboard_link(client) -> str | None:
+    """The address of the scheduler's dashboard, or ``None`` if it runs none."""
+    try:
+        return client.dashboard_link or None
+    except KeyError:  # the scheduler has no dashboard service
+        return None
+
+
 @dataclass
 class DaskBackend:
-    address: str
+    """Runs a sweep's queue on a Dask cluster: the scheduler at ``address`` (``"local"``: a
+    LocalCluster of ``local_workers`` started here), or ``client``, a ``distributed.Client``
+    or a cluster object that the caller holds (and closes)."""
+
+    address: str | None = None
     lease_s: float = 60.0
     max_attempts: int = 3
     job_function: str = DEFAULT_JOB_FUNCTION
     local_workers: int | None = None  # --dask local: worker processes (default: the cores)
+    client: Any = None
 
     def describe(self) -> str:
+        if self.client is not None:
+            address = getattr(self.client, "scheduler_address", None) or self.client.scheduler.address
+            return f"the Dask cluster at {address}"
         if self.address == "local":
             return f"a local Dask cluster of {self.local_workers or os.cpu_count()} workers"
         return f"the Dask cluster at {self.address}"
 
     def run(self, db_path: Path, sweep_dir: Path, on_tick: Callable[[JobQueue], None] | None = None) -> bool:
         """Run until every job is finished; ``True`` if interrupted (Ctrl-C / SIGTERM)."""
-        from distributed import Client, LocalCluster
-
-        cluster = None
-        if self.address == "local":
-            # The cluster's processes ignore SIGINT (the disposition is inherited), so that
-            # Ctrl-C reaches only the launcher, which stops the jobs in order.
-            previous_sigint = signal.signal(signal.SIGINT, signal.SIG_IGN)
-            try:
-                cluster = LocalCluster(n_workers=self.local_workers or os.cpu_count() or 1, threads_per_worker=1,
-                                       processes=True, host="127.0.0.1", dashboard_address=None)
-            finally:
-                signal.signal(signal.SIGINT, previous_sigint)
-            client = Client(cluster)
-        else:
-            client = Client(self.address, timeout="30s")
-        previous_sigterm = signal.signal(signal.SIGTERM, signal.default_int_handler)
-        try:
+        with self._connect() as client, sigterm_as_interrupt():
+            link = dashboard_link(client)
+            if link:
+                print(f"Dask dashboard: {link}", flush=True)
             return _Session(self, client, db_path, sweep_dir).run(on_tick)
-        finally:
-            signal.signal(signal.SIGTERM, previous_sigterm)
-            client.close()
-            if cluster is not None:
-                cluster.close()
+
+    @contextlib.contextmanager
+    def _connect(self) -> Iterator[Any]:
+        """A client of the cluster; what this made for it (a client, a LocalCluster) is closed after."""
+        from distributed import Client
+
+        if isinstance(self.client, Client):
+            yield self.client
+            return
+        with contextlib.ExitStack() as made:
+            if self.client is not None:  # a cluster object
+                address = self.client
+            elif self.address == "local":
+                address = made.enter_context(_local_cluster(self.local_workers or os.cpu_count() or 1))
+            else:
+                address = self.address
+            yield made.enter_context(Client(address, timeout="30s"))
+
+
+def _local_cluster(workers: int):
+    """``--dask local``: a LocalCluster of single-thread worker processes on 127.0.0.1."""
+    from distributed import LocalCluster
+
+    # The cluster's processes ignore SIGINT (the disposition is inherited), so that Ctrl-C
+    # reaches only the launcher, which stops the jobs in order.
+    previous_sigint = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
+                            dashboard_address=None)
+    finally:
+        signal.signal(signal.SIGINT, previous_sigint)
+
+
+@dataclass
+class _Task:
+    """A job's task, as its launcher tracks it."""
+
+    future: Any
+    token: str  # names this submission in the control record; a rerun by Dask keeps it
+    granted: bool = False  # the launcher claimed the job for it: it may run
 
 
 class _Session:
@@ -107,11 +210,12 @@ class _Session:
         self.control_name = f"slimebot-control-{self.owner}"
         self.control = Variable(self.control_name, client=client)
         self.events: threadsafe.Queue = threadsafe.Queue()
-        self.futures: dict[str, Any] = {}
+        self.tasks: dict[str, _Task] = {}  # by job id
+        self.refused: dict[str, float] = {}  # token -> when; published long enough for its task to see
         self.beat = 0
         self.stop_all = False
         self.stop_jobs: set[str] = set()
-        self.warned_no_workers = False
+        self.checked_workers = False
         self.last_renewal = float("-inf")
 
     def run(self, on_tick) -> bool:
@@ -121,16 +225,14 @@ class _Session:
         try:
             while True:
                 try:
-                    self._tick()
+                    self._tick(stopping=stop_requests > 0)
                     if stop_requests:
-                        if not self.futures:
+                        if not self.tasks:
                             return True
                         if time.monotonic() - stopping_since > self.backend.lease_s:
                             raise KeyboardInterrupt  # the tasks did not answer: stop waiting
-                    elif not self.futures and self.queue.unfinished() == 0:
+                    elif not self.tasks and self.queue.unfinished() == 0:
                         return False
-                    else:
-                        self._submit()
                     if on_tick is not None:
                         on_tick(self.queue)
                     time.sleep(TICK_S)
@@ -141,80 +243,171 @@ class _Session:
                     if stop_requests > 1:
                         # Not waiting for the checkpoints: the jobs resume from the previous
                         # ones; their tasks stop on their own when the control record stops.
-                        for job_id in list(self.futures):
-                            self.queue.release(job_id, self.owner)
+                        for job_id, task in self.tasks.items():
+                            if task.granted:
+                                self.queue.release(job_id, self.owner)
                         return True
         finally:
             self.control.delete()
             self.queue.close()
 
-    def _publish_control(self) -> None:
-        self.beat += 1
-        self.control.set({"beat": self.beat, "stop_all": self.stop_all, "stop": sorted(self.stop_jobs)})
-
-    def _tick(self) -> None:
+    def _tick(self, stopping: bool) -> None:
+        """Take in the tasks' events and results, renew, submit (or, stopping, cancel the
+        queued tasks), and publish the control record."""
+        self._take_events()
+        for job_id, task in list(self.tasks.items()):
+            if task.future.done():
+                self._settle(job_id, task)
+                del self.tasks[job_id]
+                self.stop_jobs.discard(job_id)
+        if time.monotonic() - self.last_renewal >= self.backend.lease_s / 4:
+            self._renew()
+            self.last_renewal = time.monotonic()
+        if stopping:
+            self._drop([job_id for job_id, task in self.tasks.items() if not task.granted])
+        else:
+            self._submit()
         self._publish_control()
+
+    def _take_events(self) -> None:
         while True:
             try:
                 event = self.events.get_nowait()
             except threadsafe.Empty:
-                break
+                return
             message = event[1] if isinstance(event, tuple) else event
-            if message.get("job_id") in self.futures:
+            task = self.tasks.get(message.get("job_id"))
+            if "start" in message:
+                self._answer_start(message["job_id"], message["start"])
+            elif task is not None and task.granted:
                 self.queue.report_progress(message["job_id"], self.owner, message["progress"])
-        renew = time.monotonic() - self.last_renewal >= self.backend.lease_s / 4
-        for job_id, future in list(self.futures.items()):
-            if future.done():
-                self._settle(job_id, future)
-                del self.futures[job_id]
-                self.stop_jobs.discard(job_id)
-            elif renew and self.queue.renew(job_id, self.owner, self.backend.lease_s) != "running":
-                self.stop_jobs.add(job_id)  # cancelled (or taken back): its task stops it
-        if renew:
-            self.last_renewal = time.monotonic()
 
-    def _settle(self, job_id: str, future) -> None:
+    def _answer_start(self, job_id: str, token: str) -> None:
+        """A task started on a worker: claim its job for it, or refuse it."""
+        task = self.tasks.get(job_id)
+        current = task is not None and task.token == token  # not a task we dropped
+        if current and task.granted:
+            return  # Dask reran the task (its worker was lost): it resumes under the same lease
+        if current and not self.stop_all and self._claim(job_id):
+            task.granted = True
+        else:
+            self.refused[token] = time.monotonic()
+
+    def _claim(self, job_id: str) -> bool:
+        """Lease the job to this launcher, if it is claimable (it may be cancelled, or another's)."""
+        return self.queue.claim(self.owner, self.backend.lease_s, self.backend.max_attempts, job_id=job_id) is not None
+
+    def _renew(self) -> None:
+        """Renew the running jobs' leases; drop the queued tasks whose job nobody may claim
+        any more (cancelled, or taken by another launcher)."""
+        claimable = set(self.queue.claimable_ids())
+        unclaimable = []
+        for job_id, task in self.tasks.items():
+            if task.granted:
+                if self.queue.renew(job_id, self.owner, self.backend.lease_s) != "running":
+                    self.stop_jobs.add(job_id)  # cancelled (or taken back): its task stops it
+            elif job_id not in claimable:
+                unclaimable.append(job_id)
+        self._drop(unclaimable)
+
+    def _drop(self, job_ids: list[str]) -> None:
+        """Cancel tasks that hold no claim; one already started is refused, so it returns."""
+        if not job_ids:
+            return
+        tasks = [self.tasks.pop(job_id) for job_id in job_ids]
+        self.client.cancel([task.future for task in tasks])
+        now = time.monotonic()
+        self.refused.update((task.token, now) for task in tasks)
+
+    def _settle(self, job_id: str, task: _Task) -> None:
+        future = task.future
         if future.status == "finished":
-            if future.result() == "done":
+            outcome = future.result()
+            if outcome == "done":
                 self.queue.complete(job_id, self.owner)
-            else:
+            elif outcome == "interrupted":
                 self.queue.release(job_id, self.owner)
+            # "refused": it ran nothing, and the job is not ours
         elif future.status == "error":
             import traceback
 
             error = future.exception()
             text = "".join(traceback.format_exception(type(error), error, future.traceback()))
-            self.queue.fail(job_id, self.owner, text, self.backend.max_attempts)
-        else:  # cancelled
+            # An error before the claim (the worker's environment, or Dask's KilledWorker)
+            # counts as an attempt too, so that a task that cannot start is not resubmitted forever.
+            if task.granted or self._claim(job_id):
+                self.queue.fail(job_id, self.owner, text, self.backend.max_attempts)
+        elif task.granted:  # cancelled, or lost with the scheduler
             self.queue.release(job_id, self.owner)
 
     def _submit(self) -> None:
-        capacity = sum(self.client.nthreads().values())
-        if capacity == 0 and not self.warned_no_workers:
-            print("the Dask cluster has no workers yet; waiting for some to join", file=sys.stderr)
-            self.warned_no_workers = True
-        while len(self.futures) < capacity:
-            job = self.queue.claim(self.owner, self.backend.lease_s, self.backend.max_attempts)
-            if job is None:
-                return
-            self.futures[job.id] = self.client.submit(
-                run_task, job.config, str(self.sweep_dir / job.id), job.id, self.control_name, self.topic,
-                self.backend.lease_s, self.backend.job_function,
-                key=f"slimebot-job-{job.id}-{uuid.uuid4().hex[:8]}", pure=False,
+        """A task for every claimable job that has none: the scheduler sees the whole backlog."""
+        if not self.checked_workers:
+            self.checked_workers = True
+            if not self.client.nthreads():
+                print("the Dask cluster has no workers yet; waiting for some to join", file=sys.stderr)
+        for job_id in self.queue.claimable_ids():
+            if job_id in self.tasks:
+                continue
+            job = self.queue.job(job_id)
+            token = uuid.uuid4().hex[:8]
+            future = self.client.submit(
+                run_task, job.config, str(self.sweep_dir / job_id), job_id, token, self.control_name, self.topic,
+                self.backend.lease_s, self.backend.job_function, key=(TASK_PREFIX, job_id, token),
             )
+            self.tasks[job_id] = _Task(future, token)
+
+    def _publish_control(self) -> None:
+        self.beat += 1
+        now = time.monotonic()
+        self.refused = {token: at for token, at in self.refused.items() if now - at < self.backend.lease_s}
+        self.control.set({
+            "beat": self.beat, "stop_all": self.stop_all, "stop": sorted(self.stop_jobs),
+            "granted": sorted(task.token for task in self.tasks.values() if task.granted),
+            "refused": sorted(self.refused),
+        })
 
 
 # ---- on the Dask worker ------------------------------------------------------------------
 
 
-def run_task(config: dict, out_dir: str, job_id: str, control_name: str, topic: str, lease_s: float,
+class _Control:
+    """A task's view of its launcher's control record, and whether the launcher is gone
+    (the record's counter has not moved for half a lease, or the record is gone)."""
+
+    def __init__(self, name: str, lease_s: float):
+        from distributed import Variable
+
+        self.variable = Variable(name)
+        self.lease_s = lease_s
+        self.last_beat, self.last_change = None, time.monotonic()
+
+    def read(self) -> dict | None:
+        try:
+            record = self.variable.get(timeout=1)
+        except Exception:  # timed out, or the record is gone with its launcher
+            return None
+        if record["beat"] != self.last_beat:
+            self.last_beat, self.last_change = record["beat"], time.monotonic()
+        return record
+
+    def launcher_gone(self) -> bool:
+        return time.monotonic() - self.last_change > self.lease_s / 2
+
+
+def run_task(config: dict, out_dir: str, job_id: str, token: str, control_name: str, topic: str, lease_s: float,
              job_function: str) -> str:
-    """A Dask task: run one job in a child process, forward its progress, obey the control
-    record. Returns ``"done"`` or ``"interrupted"``; an error raises."""
-    from distributed import Variable, get_worker
+    """A Dask task: once its launcher has claimed the job for it, run the job in a child
+    process, forward its progress, obey the control record. Returns ``"done"``,
+    ``"interrupted"`` or ``"refused"`` (nothing ran); an error raises."""
+    from distributed import get_worker
 
     worker = get_worker()
-    control = Variable(control_name)
+    control = _Control(control_name, lease_s)
+    worker.log_event(topic, {"job_id": job_id, "start": token})
+    answer = _await_claim(control, token)
+    if answer != "granted":
+        return answer
     read_fd, write_fd = os.pipe()
     with tempfile.TemporaryFile() as stderr:
         process = subprocess.Popen(
@@ -239,7 +432,7 @@ def run_task(config: dict, out_dir: str, job_id: str, control_name: str, topic: 
 
         reader = threading.Thread(target=forward_progress, daemon=True)
         reader.start()
-        told_to_stop = _supervise(process, control, job_id, lease_s)
+        told_to_stop = _supervise(process, control, job_id)
         reader.join()
         if told_to_stop and process.returncode == -signal.SIGTERM:
             return "interrupted"  # stopped before it could checkpoint: it resumes from the last one
@@ -251,21 +444,31 @@ def run_task(config: dict, out_dir: str, job_id: str, control_name: str, topic: 
     return outcome[0]
 
 
-def _supervise(process: subprocess.Popen, control, job_id: str, lease_s: float) -> bool:
+def _await_claim(control: _Control, token: str) -> str:
+    """Wait for the launcher's answer to this task's start: ``"granted"`` (the job is
+    claimed for it), ``"refused"``, or ``"interrupted"`` (a stop, or the launcher is gone)."""
+    while True:
+        record = control.read()
+        if record is not None:
+            if record["stop_all"]:
+                return "interrupted"
+            if token in record["granted"]:
+                return "granted"
+            if token in record["refused"]:
+                return "refused"
+        if control.launcher_gone():
+            return "interrupted"
+        time.sleep(TICK_S)
+
+
+def _supervise(process: subprocess.Popen, control: _Control, job_id: str) -> bool:
     """Wait for the job's process; SIGTERM it (once) when the launcher asks or is gone.
     Returns whether it was told to stop."""
-    last_beat, last_change = None, time.monotonic()
     told = False
     while process.poll() is None:
-        try:
-            record = control.get(timeout=1)
-        except Exception:  # timed out, or the record is gone with its launcher
-            record = None
-        if record is not None and record["beat"] != last_beat:
-            last_beat, last_change = record["beat"], time.monotonic()
+        record = control.read()
         asked = record is not None and (record["stop_all"] or job_id in record["stop"])
-        launcher_gone = time.monotonic() - last_change > lease_s / 2
-        if not told and (asked or launcher_gone):
+        if not told and (asked or control.launcher_gone()):
             process.send_signal(signal.SIGTERM)
             told = True
         time.sleep(TICK_S)

@@ -13,13 +13,15 @@ killed; their jobs continue from the previous checkpoint on the next run.
 
 from __future__ import annotations
 
+import contextlib
 import multiprocessing
 import signal
+import threading
 import time
 import uuid
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
+from typing import Callable, Iterator
 
 from orchestrator.queue import JobQueue, new_owner_id
 from orchestrator.worker import DEFAULT_JOB_FUNCTION, worker_loop
@@ -36,6 +38,22 @@ def describe_exit(exitcode: int | None) -> str:
         except ValueError:
             return f"killed by signal {-exitcode}"
     return f"exit code {exitcode}"
+
+
+@contextlib.contextmanager
+def sigterm_as_interrupt() -> Iterator[None]:
+    """SIGTERM stops a run as Ctrl-C does (``KeyboardInterrupt``), while in this block.
+
+    Only the main thread may set signal handlers: a run started in another thread (a
+    script's :func:`orchestrator.run_sweep` in a thread) leaves SIGTERM as it is."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGTERM, signal.default_int_handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 @dataclass
@@ -57,32 +75,36 @@ class LocalBackend:
         them). Returns ``True`` if it was interrupted (Ctrl-C / SIGTERM)."""
         context = multiprocessing.get_context("spawn")
         queue = JobQueue(db_path)
-        stop_requests = 0
-        previous_sigterm = signal.signal(signal.SIGTERM, signal.default_int_handler)
         try:
-            while True:
-                try:
-                    self._reap(queue)
-                    if stop_requests:
-                        if not self._processes:
-                            return True
-                    else:
-                        if not self._processes and queue.unfinished() == 0:
-                            return False
-                        self._start_workers(queue, context, db_path, sweep_dir)
-                    if on_tick is not None:
-                        on_tick(queue)
-                    time.sleep(TICK_S)
-                except KeyboardInterrupt:
-                    stop_requests += 1
-                    self._signal_workers(signal.SIGTERM if stop_requests == 1 else signal.SIGKILL)
+            with sigterm_as_interrupt():
+                return self._supervise(queue, context, db_path, sweep_dir, on_tick)
         finally:
-            signal.signal(signal.SIGTERM, previous_sigterm)
             for process in self._processes.values():  # only on an unexpected error
                 process.kill()
                 process.join()
             self._reap(queue)
             queue.close()
+
+    def _supervise(self, queue: JobQueue, context, db_path: Path, sweep_dir: Path,
+                   on_tick: Callable[[JobQueue], None] | None) -> bool:
+        """The launcher's loop: keep workers going until the jobs are finished or stopped."""
+        stop_requests = 0
+        while True:
+            try:
+                self._reap(queue)
+                if stop_requests:
+                    if not self._processes:
+                        return True
+                else:
+                    if not self._processes and queue.unfinished() == 0:
+                        return False
+                    self._start_workers(queue, context, db_path, sweep_dir)
+                if on_tick is not None:
+                    on_tick(queue)
+                time.sleep(TICK_S)
+            except KeyboardInterrupt:
+                stop_requests += 1
+                self._signal_workers(signal.SIGTERM if stop_requests == 1 else signal.SIGKILL)
 
     def _start_workers(self, queue: JobQueue, context, db_path: Path, sweep_dir: Path) -> None:
         busy = len(queue.running_owners() & set(self._processes))

@@ -2,25 +2,37 @@
 
 Called by the backend every tick with the queue. Each change of a job's state is printed
 as a line (``done``, ``failed`` with the end of its error, ...). On a terminal a block
-below them, redrawn in place every ``every_s`` seconds, shows each running job's depth and
-steps and the sweep's totals; into a file or pipe the totals line is printed every
-``pipe_every_s`` seconds instead.
+below them, redrawn in place every ``every_s`` seconds, shows the running jobs' depth and
+steps and the sweep's totals (counts per state, steps, rate, ETA); into a file or pipe
+the totals line is printed every ``pipe_every_s`` seconds instead.
+
+The block stays within the terminal however large the sweep: at most half its lines
+(the change lines above stay in view), each cut to its width (a wrapped line would
+throw off the redraw, which moves the cursor up by lines). When more jobs run than fit,
+it shows the slowest (the longest ETA: they decide when the sweep ends) and how many
+more run.
 """
 
 from __future__ import annotations
 
+import shutil
 import sys
 import time
-from typing import TextIO
+from typing import Any, TextIO
 
 from orchestrator.queue import JobQueue
 from orchestrator.status import format_duration, format_totals, job_status, totals
 
 
+BLOCK_SHARE = 0.5  # of the terminal's lines, for the live block at most
+
+
 class LiveProgress:
-    def __init__(self, stream: TextIO | None = None, every_s: float = 1.0, pipe_every_s: float = 30.0):
+    def __init__(self, stream: TextIO | None = None, every_s: float = 1.0, pipe_every_s: float = 30.0,
+                 max_lines: int | None = None):
         self.stream = stream or sys.stdout
         self.tty = self.stream.isatty()
+        self.max_lines = max_lines  # of the live block; default: BLOCK_SHARE of the terminal's, read at each draw
         self.every_s = every_s if self.tty else pipe_every_s
         self._last_draw = float("-inf")
         self._drawn_lines = 0
@@ -61,19 +73,33 @@ class LiveProgress:
         return line
 
     def _draw(self, statuses: list[dict]) -> None:
-        lines = []
-        if self.tty:
-            for s in statuses:
-                if s["state"] == "running":
-                    depth = "-" if s["depth"] is None else f"{s['depth']:g}"
-                    rate = "-" if s["steps_per_s"] is None else f"{s['steps_per_s']:,.0f}"
-                    lines.append(f"  {s['id']}: depth {depth}, steps {s['steps_done']:,}/{s['steps_total']:,}, "
-                                 f"{rate} steps/s, ETA {format_duration(s['eta_s'])}")
-        lines.append(format_totals(totals(statuses)))
-        self.stream.write("\n".join(lines) + "\n")
-        self._drawn_lines = len(lines) if self.tty else 0
+        summary = format_totals(totals(statuses))
+        if not self.tty:
+            self.stream.write(summary + "\n")
+            return
+        columns, rows = shutil.get_terminal_size()
+        max_lines = self.max_lines or max(1, int(rows * BLOCK_SHARE))
+        lines = [*running_lines([s for s in statuses if s["state"] == "running"], max_lines - 1), summary]
+        self.stream.write("".join(line[:max(columns - 1, 1)] + "\n" for line in lines))
+        self._drawn_lines = len(lines)
 
     def _clear(self) -> None:
         if self.tty and self._drawn_lines:
             self.stream.write(f"\x1b[{self._drawn_lines}F\x1b[J")  # up N lines, erase below
             self._drawn_lines = 0
+
+
+def running_lines(running: list[dict[str, Any]], max_lines: int) -> list[str]:
+    """A line per running job, the slowest first (those with no ETA yet last), in at most
+    ``max_lines`` lines: the last one says how many more run, when not all fit."""
+    running = sorted(running, key=lambda s: (s["eta_s"] is None, -(s["eta_s"] or 0.0)))
+    shown = running if len(running) <= max_lines else running[:max(max_lines - 1, 0)]
+    lines = []
+    for s in shown:
+        depth = "-" if s["depth"] is None else f"{s['depth']:g}"
+        rate = "-" if s["steps_per_s"] is None else f"{s['steps_per_s']:,.0f}"
+        lines.append(f"  {s['id']}: depth {depth}, steps {s['steps_done']:,}/{s['steps_total']:,}, "
+                     f"{rate} steps/s, ETA {format_duration(s['eta_s'])}")
+    if len(shown) < len(running) and max_lines > 0:
+        lines.append(f"  ... and {len(running) - len(shown):,} more running (the {len(shown)} slowest shown)")
+    return lines

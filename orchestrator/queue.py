@@ -41,6 +41,9 @@ QUEUE_FILENAME = "queue.sqlite"
 STATES = ("pending", "running", "done", "failed", "cancelled")
 FINISHED_STATES = ("done", "failed", "cancelled")
 ERROR_TAIL_CHARS = 4000
+# Claimable: pending, or running under a lease that has run out (its worker is gone);
+# the one parameter is the time now.
+_CLAIMABLE = "state = 'pending' OR (state = 'running' AND lease_expires < ?)"
 
 # The progress fields a job reports (agents.job.run_job's on_progress dict) that the
 # queue keeps, with their column types.
@@ -208,10 +211,12 @@ class JobQueue:
 
     def claimable(self) -> int:
         """Jobs a worker could claim now: pending, or running under a lease that ran out."""
-        return self._db.execute(
-            "SELECT COUNT(*) FROM jobs WHERE state = 'pending' OR (state = 'running' AND lease_expires < ?)",
-            (time.time(),),
-        ).fetchone()[0]
+        return self._db.execute(f"SELECT COUNT(*) FROM jobs WHERE {_CLAIMABLE}", (time.time(),)).fetchone()[0]
+
+    def claimable_ids(self) -> list[str]:
+        """The ids of the jobs a worker could claim now, in the sweep's order."""
+        rows = self._db.execute(f"SELECT id FROM jobs WHERE {_CLAIMABLE} ORDER BY position", (time.time(),))
+        return [row[0] for row in rows]
 
     def running_owners(self) -> set[str]:
         """The owners holding a live lease."""
@@ -230,7 +235,7 @@ class JobQueue:
         with self._transaction():
             now = time.time()
             self._fail_lost_jobs(now, max_attempts)
-            where = "(state = 'pending' OR (state = 'running' AND lease_expires < ?))"
+            where = f"({_CLAIMABLE})"
             args: list[Any] = [now]
             if job_id is not None:
                 where += " AND id = ?"

@@ -1,6 +1,7 @@
 """``slimebot sweep run / status / retry / cancel``: a sweep of jobs, from its file to its results.
 
-    slimebot sweep run SWEEP.toml --results DIR [--workers N | --dask tcp://HOST:PORT | --dask local]
+    slimebot sweep run SWEEP.toml --results DIR [--workers N | --dask tcp://HOST:PORT | --dask local
+                                                 | --dask-scheduler-file PATH]
     slimebot sweep status --results DIR [--sweep NAME] [--json]
     slimebot sweep retry  --results DIR [--sweep NAME] [JOB_ID ...]
     slimebot sweep cancel --results DIR [--sweep NAME] [JOB_ID ...]
@@ -10,6 +11,9 @@ file (``sweep.toml``) and one folder per job. Running it again resumes: done job
 skipped, interrupted ones continue from their checkpoints. A sweep file whose jobs
 changed under an existing folder is refused unless ``--allow-changes`` (which adds the
 new jobs and leaves the existing ones as they are).
+
+:func:`run_sweep` (``orchestrator.run_sweep``) does what ``run`` does, from Python: for
+notebooks and scripts that hold a Dask ``Client`` or cluster object.
 """
 
 from __future__ import annotations
@@ -20,6 +24,7 @@ import os
 import shutil
 import sys
 from pathlib import Path
+from typing import Any
 
 from orchestrator.queue import QUEUE_FILENAME, JobQueue
 from orchestrator.status import find_sweeps, format_table, job_status, totals
@@ -41,6 +46,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     run.add_argument("--dask", metavar="ADDRESS", default=None,
                      help="run on a Dask cluster: a scheduler address (tcp://HOST:PORT) whose workers share "
                           "the results folder, or 'local' for a LocalCluster on this machine")
+    run.add_argument("--dask-scheduler-file", metavar="PATH", type=Path, default=None,
+                     help="run on the Dask cluster whose scheduler wrote PATH "
+                          "('dask scheduler --scheduler-file PATH'; what HPC job scripts pass around)")
     run.add_argument("--max-attempts", type=int, default=3, help="attempts per job before it is failed (default 3)")
     run.add_argument("--lease-seconds", type=float, default=60.0,
                      help="how long a silent worker keeps its job before another may take it (default 60)")
@@ -73,24 +81,8 @@ def main(args: argparse.Namespace) -> int:
 
 def run(args: argparse.Namespace) -> int:
     backend = _make_backend(args)
-    sweep = read_sweep_file(args.sweep_file)  # every job validated before anything is written
-    sweep_dir = args.results.resolve() / sweep.name  # absolute: Dask workers elsewhere see the same path
-    db_path = sweep_dir / QUEUE_FILENAME
-    added = _prepare_queue(sweep, sweep_dir, db_path, args.allow_changes)
-
-    from orchestrator.progress import LiveProgress
-
-    with JobQueue(db_path) as queue:
-        counts = queue.counts()
-    print(f"sweep {sweep.name}: {len(sweep.jobs)} jobs in {sweep_dir} ({added} new; "
-          + ", ".join(f"{n} {state}" for state, n in counts.items() if n) + f"), {backend.describe()}")
-    progress = None if args.quiet else LiveProgress(sys.stdout)
-    interrupted = backend.run(db_path, sweep_dir, on_tick=progress)
-
-    with JobQueue(db_path) as queue:
-        if progress is not None:
-            progress.close(queue)
-        statuses = [job_status(row) for row in queue.jobs()]
+    sweep, sweep_dir, db_path = _open_sweep(args.sweep_file, args.results, args.allow_changes, backend)
+    statuses, interrupted = _run_backend(backend, db_path, sweep_dir, progress=not args.quiet)
     print(format_table(statuses, title=f"sweep {sweep.name} ({sweep_dir})"))
     if interrupted:
         print("interrupted: running jobs were checkpointed; run the same command again to resume", file=sys.stderr)
@@ -98,26 +90,87 @@ def run(args: argparse.Namespace) -> int:
     return EXIT_FAILED if totals(statuses)["failed"] else 0
 
 
+def run_sweep(sweep_path: Path | str, results: Path | str, client: Any = None, *, workers: int | None = None,
+              max_attempts: int = 3, lease_seconds: float = 60.0, allow_changes: bool = False,
+              progress: bool = True) -> dict[str, dict[str, Any]]:
+    """Run (or resume) every job of a sweep file, as ``slimebot sweep run`` does; returns
+    each job's final status (``slimebot sweep status --json``'s fields), by job id.
+
+    ``client``: a ``distributed.Client``, a Dask cluster object (``LocalCluster``,
+    dask-jobqueue's ``SLURMCluster``, ...; an adaptive one grows with the sweep), a
+    scheduler address, ``"local"``, or ``None`` for ``workers`` local processes. What the
+    caller passes stays open. Ctrl-C (a notebook's interrupt) checkpoints the running jobs,
+    then raises ``KeyboardInterrupt``; calling it again resumes.
+    """
+    backend = _backend(client, workers, lease_seconds, max_attempts)
+    sweep, sweep_dir, db_path = _open_sweep(Path(sweep_path), Path(results), allow_changes, backend)
+    statuses, interrupted = _run_backend(backend, db_path, sweep_dir, progress)
+    if interrupted:
+        raise KeyboardInterrupt(f"sweep {sweep.name}: running jobs were checkpointed; run it again to resume")
+    return {s["id"]: s for s in statuses}
+
+
+def _open_sweep(sweep_file: Path, results: Path, allow_changes: bool, backend) -> tuple[Sweep, Path, Path]:
+    """Read and check the sweep file, make or check its folder and queue, and say so."""
+    sweep = read_sweep_file(sweep_file)  # every job validated before anything is written
+    sweep_dir = results.resolve() / sweep.name  # absolute: Dask workers elsewhere see the same path
+    db_path = sweep_dir / QUEUE_FILENAME
+    added = _prepare_queue(sweep, sweep_dir, db_path, allow_changes)
+    with JobQueue(db_path) as queue:
+        counts = queue.counts()
+    print(f"sweep {sweep.name}: {len(sweep.jobs)} jobs in {sweep_dir} ({added} new; "
+          + ", ".join(f"{n} {state}" for state, n in counts.items() if n) + f"), {backend.describe()}")
+    return sweep, sweep_dir, db_path
+
+
+def _run_backend(backend, db_path: Path, sweep_dir: Path, progress: bool) -> tuple[list[dict[str, Any]], bool]:
+    """Run the queue's jobs (with the live progress, if asked); every job's status after,
+    and whether it was interrupted."""
+    from orchestrator.progress import LiveProgress
+
+    live = LiveProgress(sys.stdout) if progress else None
+    interrupted = backend.run(db_path, sweep_dir, on_tick=live)
+    with JobQueue(db_path) as queue:
+        if live is not None:
+            live.close(queue)
+        return [job_status(row) for row in queue.jobs()], interrupted
+
+
 def _make_backend(args: argparse.Namespace):
-    if args.max_attempts < 1:
-        raise ValueError(f"--max-attempts must be at least 1, got {args.max_attempts}")
-    if args.lease_seconds <= 0:
-        raise ValueError(f"--lease-seconds must be positive, got {args.lease_seconds}")
-    workers = (os.cpu_count() or 1) if args.workers is None else args.workers
+    """The backend the command line asks for."""
+    dask = args.dask
+    if args.dask_scheduler_file is not None:
+        from orchestrator.dask_backend import scheduler_address_from_file
+
+        if dask is not None:
+            raise ValueError("give --dask or --dask-scheduler-file, not both")
+        dask = scheduler_address_from_file(args.dask_scheduler_file)
+    if dask is not None and dask != "local" and args.workers is not None:
+        raise ValueError(f"--workers sizes this machine's workers; the cluster at {dask} has its own "
+                         "(start more 'dask worker' processes instead)")
+    return _backend(dask, args.workers, args.lease_seconds, args.max_attempts)
+
+
+def _backend(dask: Any, workers: int | None, lease_s: float, max_attempts: int):
+    """Local worker processes (``dask`` is ``None``), or the Dask cluster ``dask`` names: a
+    scheduler address, ``"local"``, a ``Client`` or a cluster object."""
+    if max_attempts < 1:
+        raise ValueError(f"--max-attempts must be at least 1, got {max_attempts}")
+    if lease_s <= 0:
+        raise ValueError(f"--lease-seconds must be positive, got {lease_s}")
+    workers = (os.cpu_count() or 1) if workers is None else workers
     if workers < 1:
         raise ValueError(f"--workers must be at least 1, got {workers}")
-    if args.dask is not None:
-        from orchestrator.dask_backend import DaskBackend, check_address
+    if dask is None:
+        from orchestrator.local import LocalBackend
 
-        check_address(args.dask)
-        if args.dask != "local" and args.workers is not None:
-            raise ValueError(f"--workers sizes this machine's workers; the cluster at {args.dask} has its own "
-                             "(start more 'dask worker' processes instead)")
-        return DaskBackend(args.dask, lease_s=args.lease_seconds, max_attempts=args.max_attempts,
-                           local_workers=workers)
-    from orchestrator.local import LocalBackend
+        return LocalBackend(workers=workers, lease_s=lease_s, max_attempts=max_attempts)
+    from orchestrator.dask_backend import DaskBackend, check_address
 
-    return LocalBackend(workers=workers, lease_s=args.lease_seconds, max_attempts=args.max_attempts)
+    if isinstance(dask, str):
+        check_address(dask)
+        return DaskBackend(dask, lease_s=lease_s, max_attempts=max_attempts, local_workers=workers)
+    return DaskBackend(client=dask, lease_s=lease_s, max_attempts=max_attempts)
 
 
 def _prepare_queue(sweep: Sweep, sweep_dir: Path, db_path: Path, allow_changes: bool) -> int:

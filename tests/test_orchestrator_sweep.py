@@ -103,6 +103,14 @@ def test_bad_options_and_missing_folders(tmp_path, capsys):
     assert slimebot(["sweep", "run", str(path), "--results", str(tmp_path / "r"), "--dask", "tcp://127.0.0.1:1",
                      "--workers", "2"]) == 2
     assert "has its own" in capsys.readouterr().err
+    scheduler_file = tmp_path / "scheduler.json"
+    assert slimebot(["sweep", "run", str(path), "--results", str(tmp_path / "r"),
+                     "--dask-scheduler-file", str(scheduler_file)]) == 2
+    assert "no such file" in capsys.readouterr().err
+    scheduler_file.write_text('{"address": "tcp://127.0.0.1:1"}')
+    assert slimebot(["sweep", "run", str(path), "--results", str(tmp_path / "r"), "--dask", "local",
+                     "--dask-scheduler-file", str(scheduler_file)]) == 2
+    assert "not both" in capsys.readouterr().err
     assert slimebot(["sweep", "run", str(tmp_path / "nope.toml"), "--results", str(tmp_path / "r")]) == 2
     assert "nope.toml does not exist" in capsys.readouterr().err
     assert slimebot(["sweep", "status", "--results", str(tmp_path / "r")]) == 2

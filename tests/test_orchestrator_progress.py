@@ -1,0 +1,87 @@
+"""The live progress of ``slimebot sweep run`` with a sweep of 1,000 jobs: the block stays
+within the terminal, shows the slowest running jobs, the counts per state and the totals."""
+
+from __future__ import annotations
+
+import io
+import os
+import shutil
+import time
+
+from orchestrator.progress import LiveProgress
+from orchestrator.queue import JobRow
+
+STEPS = 1_000_000
+
+
+class FakeQueue:
+    """What LiveProgress reads of a queue: its jobs."""
+
+    def __init__(self, rows: list[JobRow]):
+        self.rows = rows
+
+    def jobs(self) -> list[JobRow]:
+        return self.rows
+
+
+class Terminal(io.StringIO):
+    def isatty(self) -> bool:
+        return True
+
+
+def job_row(i: int, state: str, steps_per_s: float | None = None) -> JobRow:
+    now = time.time()
+    return JobRow(
+        id=f"delta1500-eta4-seed{i}-{i:08x}", position=i, config={"total_steps": STEPS}, state=state,
+        attempts=0 if state == "pending" else 1, lease_owner="dask@node07:4242:1a2b3c" if state == "running" else None,
+        lease_expires=None, heartbeat=None, steps_done=STEPS // 2 if state == "running" else None, steps_total=STEPS,
+        depth=4.0 if state != "pending" else None, last_eval_length=None, champion_generation=None,
+        steps_per_s=steps_per_s, checkpoint_step=None, error="RuntimeError: boom" if state == "failed" else None,
+        created=now, started=None, finished=None, updated=now if steps_per_s else None,
+    )
+
+
+def thousand_jobs() -> list[JobRow]:
+    """600 pending, 200 running (the first 180 at 10, 11, ... steps/s: job 0 the slowest;
+    the last 20 with no report yet), 150 done, 40 failed, 10 cancelled."""
+    states = ["pending"] * 600 + ["running"] * 200 + ["done"] * 150 + ["failed"] * 40 + ["cancelled"] * 10
+    rows = []
+    for i, state in enumerate(states):
+        running = i - 600
+        rate = 10.0 + running if state == "running" and running < 180 else None
+        rows.append(job_row(i, state, rate))
+    return rows
+
+
+def test_the_live_block_of_1000_jobs_stays_within_the_terminal(monkeypatch):
+    monkeypatch.setattr(shutil, "get_terminal_size", lambda fallback=None: os.terminal_size((80, 24)))
+    queue = FakeQueue(thousand_jobs())
+    terminal = Terminal()
+    progress = LiveProgress(terminal, every_s=0.0)
+    progress(queue)  # the change lines (every job not pending), then the block
+    first_block = terminal.getvalue().splitlines()[400:]
+    terminal.seek(0)
+    terminal.truncate()
+    progress(queue)  # no changes: the block, redrawn in place
+    redraw = terminal.getvalue()
+    assert redraw.startswith(f"\x1b[{len(first_block)}F\x1b[J")  # up by exactly the lines drawn
+    block = redraw.split("\x1b[J", 1)[1].splitlines()
+    assert block == first_block
+    assert len(block) == 12 and all(len(line) < 80 for line in block)  # half the terminal, none wrapped
+    slowest = [f"delta1500-eta4-seed{600 + r}-{600 + r:08x}" for r in range(10)]
+    assert [line.split(":")[0].strip() for line in block[:10]] == slowest
+    assert block[10] == "  ... and 190 more running (the 10 slowest shown)"
+    assert block[11].startswith("1000 jobs: 600 pending, 200 running, 150 done, 40 failed, 10 cancelled | steps ")
+
+
+def test_few_running_jobs_are_all_shown_and_a_pipe_gets_the_totals_line(monkeypatch):
+    monkeypatch.setattr(shutil, "get_terminal_size", lambda fallback=None: os.terminal_size((200, 50)))
+    queue = FakeQueue([job_row(0, "running", 20.0), job_row(1, "running"), job_row(2, "pending")])
+    terminal = Terminal()
+    LiveProgress(terminal, every_s=0.0)(queue)
+    block = terminal.getvalue().splitlines()[2:]  # after the two "running" change lines
+    assert [line.split(":")[0].strip() for line in block[:2]] == [queue.rows[0].id, queue.rows[1].id]
+    assert len(block) == 3 and block[2].startswith("3 jobs: 1 pending, 2 running |")
+    pipe = io.StringIO()
+    LiveProgress(pipe)(queue)
+    assert pipe.getvalue().splitlines()[2:] == [block[2]]
