@@ -21,6 +21,10 @@ for depth 0 to be learned, so the test asks for a budget at least twice the time
 depth-0 seeds needed. Where the thesis gives only its own horizon (20M steps for 1v1, 40M
 for 2v2), a "no" needs a run that long; a "yes" seen earlier counts at once.
 
+Findings about behaviour (the 2v2 teammates' contacts and positions) are judged on teams
+in the state the thesis describes them in, playing near-optimally, or at its horizon: a
+team still learning is undecided.
+
 The thresholds are constants below, each with the reason it has its value.
 """
 
@@ -392,6 +396,10 @@ def less_sensitive(f: Facts):
         return NOT_ENOUGH, f"seeds: a cell has {seeds} job(s), the test needs {MIN_SEEDS}", measured, seeds, {}
     if running:
         return NOT_ENOUGH, f"steps: {len(running)} job(s) still running", measured, seeds, {}
+    short = min(f.budget[j] for j in times["job_id"])
+    if short < HORIZON_1V1:   # the final depths may still change: the thesis compared them at 20M
+        return NOT_ENOUGH, f"steps: budget {millions(short)} < the {millions(HORIZON_1V1)} the test needs", \
+            measured, seeds, {"difference": observed}
     if lo > 0:
         return HOLDS, "", measured, seeds, {"difference": observed}
     if hi < 0:
@@ -469,19 +477,24 @@ def late_team_means(f: Facts, job: str) -> dict[str, np.ndarray] | None:
 
 
 def team_check(f: Facts, reward: str, outcome: Callable[[dict], bool], what: str, show: Callable[[dict], str]):
-    """A share test over the team-2d jobs of one reward, on each job's last quarter; a team still
-    at random play (episodes under 1,000 steps) is undecided: its contacts say nothing yet."""
+    """A share test over the team-2d jobs of one reward, on each job's last quarter.
+
+    The thesis describes teams that had solved the 2D game (near-optimal episodes within its
+    horizon), and the teammates' contacts and positions change while a team learns. So a
+    team is judged once it plays near-optimally (mean length over the last quarter above
+    2,500) or has run the thesis's horizon; before that it is undecided."""
     jobs = f.jobs(TEAM_2D, env__reward=reward)
     outcomes, shown = {}, []
     for j in jobs:
         late = late_team_means(f, j)
-        if late is None or late["length"] < LEFT_RANDOM_PLAY:
+        if late is None or late["length"] < NEAR_OPTIMAL and f.steps_done[j] < HORIZON_2V2:
             outcomes[j] = None
-            shown.append("random play" if late else "no episodes")
+            shown.append(f"{show(late)} (not near-optimal yet)" if late else "no episodes")
             continue
         outcomes[j] = bool(outcome(late))
         shown.append(show(late))
-    verdict, reason = share_verdict(outcomes, undecided_why="the team still plays near random, or has no episodes")
+    verdict, reason = share_verdict(
+        outcomes, undecided_why=f"the team does not play near-optimally yet, and ran less than {millions(HORIZON_2V2)}")
     return verdict, reason, count_text(outcomes, what) + ("; " + ", ".join(shown) if shown else ""), len(jobs), {}
 
 
@@ -594,9 +607,9 @@ CLAIMS: tuple[Claim, ...] = (
           f"At least 2/3 of the delta-500 eta-12 seeds that made the first increment make no second one within "
           f"{millions(HORIZON_1V1)} steps.", eta12_fails),
     Claim("higher-delta-less-sensitive", "8.1.2", "Figs. 8.10-8.15",
-          "A higher delta makes the outcome less sensitive to eta.",
-          "The spread over eta of the mean final depth is smaller at the highest delta than at the lowest, "
-          "by a 95% bootstrap interval (seeds resampled) above 0.", less_sensitive),
+          "A higher delta makes the outcome less sensitive to eta (within 20M steps).",
+          f"After {millions(HORIZON_1V1)} steps, the spread over eta of the mean final depth is smaller at the highest "
+          "delta than at the lowest, by a 95% bootstrap interval (seeds resampled) above 0.", less_sensitive),
     Claim("spread-over-seeds-wide", "8.1.2", "Fig. 8.7b",
           "The same (delta, eta) adapts quickly for some seeds and slowly for others.",
           f"In some (delta, eta) cell of at least {SPREAD_SEEDS} seeds, the slowest seed needs at least twice the steps "
@@ -608,7 +621,8 @@ CLAIMS: tuple[Claim, ...] = (
           f"the increments up to depth {DIAMETER:g}.", dip_past_diameter),
     Claim("common-contacts-diverge", "8.2.1", "Figs. 8.16, 8.17a",
           "Under the common reward the teammates' ball contacts diverge: one lazy, one selfish teammate.",
-          f"In at least 2/3 of the team-2d common-reward seeds that play rallies, one teammate's ball contacts per "
+          f"In at least 2/3 of the team-2d common-reward seeds, judged once they play near-optimally (or at "
+          f"{millions(HORIZON_2V2)} steps), one teammate's ball contacts per "
           f"episode over the last quarter of the run are at least {DIVERGED:g}x the other's.", common_contacts_diverge),
     Claim("common-one-stops-visiting", "8.2.1", "Fig. 8.17b",
           "Under the common reward one teammate stops following the ball into the other's region.",
@@ -616,7 +630,8 @@ CLAIMS: tuple[Claim, ...] = (
           "other's region over the last quarter of the run.", common_one_stops_visiting),
     Claim("shaped-contacts-close", "8.2.1", "Figs. 8.19, 8.20a",
           "Under the shaped reward both teammates hit the ball about equally often.",
-          f"In at least 2/3 of the team-2d shaped-reward seeds that play rallies, the teammates' ball contacts over "
+          f"In at least 2/3 of the team-2d shaped-reward seeds, judged once they play near-optimally (or at "
+          f"{millions(HORIZON_2V2)} steps), the teammates' ball contacts over "
           f"the last quarter are within {CLOSE:g}x of each other.", shaped_contacts_close),
     Claim("shaped-region-visits-vanish", "8.2.1", "Fig. 8.20b",
           "Under the shaped reward the visits to the teammate's region vanish.",

@@ -14,13 +14,13 @@ import os
 import re
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import psutil
 import pytest
 
 from orchestrator.dask_backend import DaskBackend, dashboard_link
+from test_orchestrator_run import wait_for
 from orchestrator.queue import JobQueue
 from test_orchestrator_queue import STEP_JOB, make_queue, step_configs
 from test_orchestrator_stepjob import logged_steps
@@ -34,14 +34,6 @@ def step_job_importable(monkeypatch):
     monkeypatch.setenv("PYTHONPATH", os.pathsep.join(filter(None, [str(TESTS), os.environ.get("PYTHONPATH")])))
 
 
-def wait_for(condition, timeout: float = 60, what: str = "condition"):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        value = condition()
-        if value:
-            return value
-        time.sleep(0.1)
-    raise AssertionError(f"timed out waiting for {what}")
 
 
 def joined_workers(cluster) -> int:

@@ -188,20 +188,24 @@ def test_eta12_fails_after_its_first_increment(tmp_path):
 
 
 def test_higher_delta_less_sensitive(tmp_path):
-    holds, fails, same = tmp_path / "a", tmp_path / "b", tmp_path / "c"
+    holds, fails, same, short = (tmp_path / n for n in "abcd")
     for seed in range(3):
         # final depths: at delta 500, eta 1 -> 24 and eta 12 -> 12; at delta 2500 both reach 24
-        for sweep, (low, high) in ((holds, (500.0, 2500.0)), (fails, (2500.0, 500.0))):
-            incremental(sweep, low, 1.0, seed, 4 * M, [int(0.1 * M) * (i + 1) for i in range(24)])
-            incremental(sweep, low, 12.0, seed, 4 * M, [M])
-            incremental(sweep, high, 1.0, seed, 4 * M, [int(0.1 * M) * (i + 1) for i in range(24)])
-            incremental(sweep, high, 12.0, seed, 4 * M, [M, 2 * M])
+        for sweep, (low, high), budget in ((holds, (500.0, 2500.0), 20 * M), (fails, (2500.0, 500.0), 20 * M),
+                                           (short, (500.0, 2500.0), 4 * M)):
+            incremental(sweep, low, 1.0, seed, budget, [int(0.1 * M) * (i + 1) for i in range(24)])
+            incremental(sweep, low, 12.0, seed, budget, [M])
+            incremental(sweep, high, 1.0, seed, budget, [int(0.1 * M) * (i + 1) for i in range(24)])
+            incremental(sweep, high, 12.0, seed, budget, [M, 2 * M])
         for delta in (500.0, 2500.0):     # the same outcome at both deltas: no difference to find
-            incremental(same, delta, 1.0, seed, 4 * M, [])
-            incremental(same, delta, 12.0, seed, 4 * M, [M])
+            incremental(same, delta, 1.0, seed, 20 * M, [])
+            incremental(same, delta, 12.0, seed, 20 * M, [M])
     assert verdict(holds, "higher-delta-less-sensitive").verdict == HOLDS
     assert verdict(fails, "higher-delta-less-sensitive").verdict == DOES_NOT_HOLD
-    assert verdict(same, "higher-delta-less-sensitive").verdict == NOT_ENOUGH
+    result = verdict(same, "higher-delta-less-sensitive")
+    assert result.verdict == NOT_ENOUGH and "interval" in result.reason
+    result = verdict(short, "higher-delta-less-sensitive")   # the final depths at 4M may still change
+    assert result.verdict == NOT_ENOUGH and "20M" in result.reason
 
 
 def test_spread_over_seeds(tmp_path):
@@ -257,14 +261,16 @@ def team(sweep, reward, seed, contacts, region, length=2800, budget=2 * M):
     ("shaped-region-visits-vanish", "shaped", ([20, 19], [10, 20]), ([20, 19], [300, 20])),
 ])
 def test_team_2d_behaviour(tmp_path, claim, reward, good, bad):
-    holds, fails, random_play = tmp_path / "a", tmp_path / "b", tmp_path / "c"
+    holds, fails, random_play, learning = (tmp_path / n for n in "abcd")
     for seed in range(2):
         team(holds, reward, seed, *good)
         team(fails, reward, seed, *bad)
         team(random_play, reward, seed, *good, length=450)
+        team(learning, reward, seed, *bad, length=1500)   # rallies, not yet near-optimal: still learning
     assert verdict(holds, claim).verdict == HOLDS
     assert verdict(fails, claim).verdict == DOES_NOT_HOLD
     assert verdict(random_play, claim).verdict == NOT_ENOUGH
+    assert verdict(learning, claim).verdict == NOT_ENOUGH
 
 
 def team3d(sweep, reward, budget, full_at=None, length_at_24=2000.0):
