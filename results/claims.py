@@ -38,6 +38,7 @@ import numpy as np
 import pandas as pd
 
 from results.experiments import INCREMENTAL, STATIONARY, TEAM_2D, TEAM_3D, flatten_config, full_depth
+from results.curves import episode_curve, on_grid, step_grid
 from results.figures import FigureOptions, Runs, experiment_runs, fmt, millions
 from results.loaders import EPISODE, EVAL, INCREMENT, Sweep
 from results.survival import durations, kaplan_meier
@@ -332,22 +333,34 @@ def longer_than_stationary(f: Facts):
     return (HOLDS if ratio >= FAR_LONGER else DOES_NOT_HOLD), "", measured, len(ours), {"ratio": ratio}
 
 
+def mean_length_over(f: Facts, job: str, last_step: float) -> float:
+    """The job's training-length curve (the rolling mean the figures draw) averaged over the
+    steps up to ``last_step``: the area under Fig. 8.9's curve, per step."""
+    curve = episode_curve(f.episodes(job))
+    return float(np.nanmean(on_grid(curve, step_grid(last_step))))
+
+
 def eta1_fastest(f: Facts):
     runs, times = f.incremental_times()
     if runs is None:
         return mixed_or_missing(f, INCREMENTAL)
-    cells = {eta: times[(times["delta"] == 500.0) & (times["eta"] == eta)] for eta in (1.0, 4.0, 12.0)}
-    ests = {eta: kaplan_meier(*durations(c, "full_depth")) for eta, c in cells.items() if len(c)}
-    measured = "delta 500, steps to full depth: " + "; ".join(f"eta {fmt(e)}: {km_text(est)}" for e, est in ests.items())
-    seeds = min((est.n for est in ests.values()), default=0)
-    if len(ests) < 3 or seeds < MIN_SEEDS:
-        return NOT_ENOUGH, f"seeds: each of eta 1, 4, 12 at delta 500 needs at least {MIN_SEEDS} jobs", measured, seeds, {}
-    m1, others = ests[1.0].median, [ests[4.0].median, ests[12.0].median]
-    if not np.isfinite(m1):
-        if all(not np.isfinite(m) for m in others):
-            return NOT_ENOUGH, "steps: no eta reached full depth in most seeds by the last step", measured, seeds, {}
-        return DOES_NOT_HOLD, "", measured, seeds, {}
-    return (HOLDS if all(m1 < m for m in others) else DOES_NOT_HOLD), "", measured, seeds, {}
+    cells = {eta: times.loc[(times["delta"] == 500.0) & (times["eta"] == eta), "job_id"].tolist() for eta in (1.0, 4.0, 12.0)}
+    seeds = min(len(c) for c in cells.values())
+    if seeds < MIN_SEEDS:
+        return NOT_ENOUGH, f"seeds: each of eta 1, 4, 12 at delta 500 needs at least {MIN_SEEDS} jobs", \
+            f"{', '.join(f'eta {fmt(e)}: {len(c)} job(s)' for e, c in cells.items())}", seeds, {}
+    jobs = [j for c in cells.values() for j in c]
+    if any(not f.ended[j] for j in jobs):
+        return NOT_ENOUGH, "steps: some delta-500 jobs are still running", "", seeds, {}
+    shared = min(f.steps_done[j] for j in jobs)            # the steps every run has
+    means = {eta: float(np.mean([mean_length_over(f, j, shared) for j in c])) for eta, c in cells.items()}
+    ests = {eta: kaplan_meier(*durations(times[times["job_id"].isin(c)], "full_depth")) for eta, c in cells.items()}
+    measured = (f"delta 500, mean training episode length over the first {millions(shared)} steps: "
+                + ", ".join(f"eta {fmt(e)}: {m:.0f}" for e, m in means.items())
+                + "; for comparison, eq. 6.4's steps to full depth: "
+                + "; ".join(f"eta {fmt(e)}: {km_text(est)}" for e, est in ests.items()))
+    fastest = means[1.0] > means[4.0] and means[1.0] > means[12.0]
+    return (HOLDS if fastest else DOES_NOT_HOLD), "", measured, seeds, {"mean_length": means}
 
 
 def eta12_fails(f: Facts):
@@ -600,7 +613,8 @@ CLAIMS: tuple[Claim, ...] = (
           "stationary depth-24 jobs' evaluation at the same step.", longer_than_stationary),
     Claim("eta-1-fastest-at-delta-500", "8.1.2", "Figs. 8.8, 8.9",
           "At delta 500, eta 1 adapts fastest.",
-          "At delta 500, the Kaplan-Meier median steps to full depth is lower for eta 1 than for eta 4 and eta 12.",
+          "At delta 500, the mean training episode length over the steps the runs share (the area under Fig. 8.9's "
+          "curves) is higher for eta 1 than for eta 4 and for eta 12.",
           eta1_fastest),
     Claim("eta-12-fails-at-delta-500", "8.1.2", "Fig. 8.8c",
           "At delta 500, eta 12 mostly fails to adapt after its first increment (within 20M steps).",

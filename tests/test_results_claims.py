@@ -158,22 +158,19 @@ def test_incremental_beats_stationary_24(tmp_path):
 
 
 def test_eta1_fastest_at_delta500(tmp_path):
-    holds, fails, short = tmp_path / "a", tmp_path / "b", tmp_path / "c"
-
-    def full_at(step, eta):   # increments spread evenly up to ``step``
-        n = int(np.ceil(24 / eta))
-        return [int(step * (i + 1) / n) for i in range(n)]
-
+    holds, fails, running = tmp_path / "a", tmp_path / "b", tmp_path / "c"
+    budget = 4 * M
     for seed in range(2):
-        for eta, at in ((1.0, 2 * M), (4.0, 5 * M), (12.0, 8 * M)):
-            incremental(holds, 500.0, eta, seed, 10 * M, full_at(at, eta))
-        for eta, at in ((1.0, 8 * M), (4.0, 2 * M), (12.0, 5 * M)):
-            incremental(fails, 500.0, eta, seed, 10 * M, full_at(at, eta))
-        for eta in (1.0, 4.0, 12.0):
-            incremental(short, 500.0, eta, seed, 4 * M, [])
+        for sweep, by_eta in ((holds, {1.0: 2000, 4.0: 1000, 12.0: 500}), (fails, {1.0: 500, 4.0: 2000, 12.0: 1000})):
+            for eta, length in by_eta.items():   # training episodes of this length, back to back
+                job(sweep, f"delta500-eta{eta:g}-seed{seed}", budget=budget, delta=500.0, eta=eta, seed=seed,
+                    lengths=[length] * (budget // length))
+        for eta in (1.0, 4.0, 12.0):                 # half their budget done: still running
+            job(running, f"delta500-eta{eta:g}-seed{seed}", budget=budget, delta=500.0, eta=eta, seed=seed,
+                lengths=[1000] * (budget // 2000))
     assert verdict(holds, "eta-1-fastest-at-delta-500").verdict == HOLDS
     assert verdict(fails, "eta-1-fastest-at-delta-500").verdict == DOES_NOT_HOLD
-    assert verdict(short, "eta-1-fastest-at-delta-500").verdict == NOT_ENOUGH
+    assert verdict(running, "eta-1-fastest-at-delta-500").verdict == NOT_ENOUGH
 
 
 def test_eta12_fails_after_its_first_increment(tmp_path):
