@@ -113,6 +113,10 @@ def main(argv: list[str] | None = None) -> int:
         # Bad input: one line naming the problem, not a traceback.
         print(f"{prog}: error: {err}", file=sys.stderr)
         return 2
+    except BrokenPipeError:
+        # The reader left (`slimebot sweep status | head`): stop quietly, as Unix tools do.
+        sys.stderr.close()
+        return 141
 
 
 if __name__ == "__main__":
