@@ -22,7 +22,7 @@ A job file::
     stuck = false
     eta = 1.0
     training = true
-    action_space = "discrete"  # the thesis's 18 actions; "multibinary": its trainer's MultiBinary(5)
+    action_space = "multibinary"  # its trainer's MultiBinary(5); "discrete": the thesis's 18 actions
     # n_games = 16            # games stepped together; default: the preset's
     reward = "common"         # 2v2: "common" | "shaped"
     region_axis = "auto"      # 2v2 regions: "x" (front/back), "z" (left/right); auto: x
@@ -72,10 +72,10 @@ else:  # pragma: no cover
     import tomli as tomllib
 
 MODES = ("1v1", "2v2")
-# The thesis's action space (section 7.4.1, Table 7.1: the five buttons combined without
-# contradiction, 18 actions), not its trainer's MultiBinary(5): with 18 actions depth 0 is
-# learned in far more seeds (docs/learning-checks.md).
-DEFAULT_ACTION_SPACE = "discrete"
+# The thesis's trainer's action space, MultiBinary(5). The thesis's text describes 18 actions
+# ("discrete"); whether they make depth 0 learned far more often decides which is the
+# default, and the ten-seed table is not complete yet (docs/learning-checks.md).
+DEFAULT_ACTION_SPACE = "multibinary"
 REWARDS = ("common", "shaped")
 REGION_AXES = ("auto", "x", "z")
 MAX_DEPTH = 24.0
