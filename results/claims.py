@@ -30,6 +30,7 @@ The thresholds are constants below, each with the reason it has its value.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import asdict, dataclass, field
 from typing import Callable
@@ -153,12 +154,17 @@ class Facts:
         init = float(self.flat[job].get("env.init_depth", 0.0))
         return float(inc["new_depth"].iloc[-1]) if len(inc) else init
 
-    def incremental_times(self) -> tuple[Runs | None, pd.DataFrame]:
-        """Eq. 6.4's per-job times of the incremental jobs (one facet only)."""
+    @functools.cached_property
+    def _incremental_times(self) -> tuple[Runs | None, pd.DataFrame]:
         facets = experiment_runs(self.sweep, INCREMENTAL, FigureOptions())
         if len(facets) != 1:
             return None, pd.DataFrame()
         return facets[0], job_times(facets[0], NEAR_OPTIMAL)
+
+    def incremental_times(self) -> tuple[Runs | None, pd.DataFrame]:
+        """Eq. 6.4's per-job times of the incremental jobs (one facet only), computed once
+        for all the claims that read them."""
+        return self._incremental_times
 
 
 # ----------------------------------------------------------------------------- verdicts
