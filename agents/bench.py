@@ -40,7 +40,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def bench_preset(mode: str, preset: str, min_steps: int = MIN_BENCH_STEPS) -> dict[str, Any]:
     from agents.job import Job
     from agents.learners import frozen_copy
-    from results.records import RunLog
+    from runlog.format import RunLog
 
     config = JobConfig.from_dict({"name": f"bench-{mode}-{preset}", "mode": mode, "total_steps": 10**9,
                                   "ppo": {"preset": preset}})

@@ -22,7 +22,7 @@ from typing import Any
 
 import torch
 
-from results.records import fsync_dir
+from runlog.format import fsync_dir
 
 MAGIC = b"SLIMEBOT-CHECKPOINT 1"
 SUFFIX = ".pt"

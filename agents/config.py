@@ -5,9 +5,11 @@ is the single place where input is checked: an unknown or misspelt key, a value 
 wrong type or out of range is a ``ValueError`` naming the source file, the dotted key and
 what is allowed, before any work starts. Defaults that depend on the mode or on the PPO
 preset are resolved there too, so :meth:`JobConfig.to_dict` writes the full, resolved
-config (what ran, exactly) and ``from_dict(to_dict())`` gives the same config back.
+config (what ran, exactly). That dict is the one form a job travels in (through the sweep
+queue, into checkpoints and ``job.toml``); where it arrives, :meth:`JobConfig.from_resolved`
+checks that it is complete and rebuilds the dataclasses without resolving anything again.
 
-A job file::
+A job file, with every default of a 1v1 job of the ``thesis`` preset::
 
     name = "smoke-1v1"
     mode = "1v1"              # "1v1" | "2v2"
@@ -16,11 +18,7 @@ A job file::
     checkpoint_every = 500_000
     torch_threads = 1
 
-    [env]                     # the game and the depth curriculum it holds
-    init_depth = 0.0
-    incremental = true
-    stuck = false
-    eta = 1.0
+    [env]                     # the game
     training = true
     action_space = "multibinary"  # its trainer's MultiBinary(5); "discrete": the thesis's 18 actions
     # n_games = 16            # games stepped together; default: the preset's
@@ -36,8 +34,12 @@ A job file::
     other_landing_penalty = 0.0
     point_reward = 1.0
 
-    [curriculum]              # Algorithm 6.3 and the evaluation that drives it
-    delta = 1500.0
+    [curriculum]              # Algorithm 6.3 (envs.curriculum.Curriculum) and the evaluation that drives it
+    init_depth = 0.0          # the initial task
+    incremental = true        # false: the full depth 24 from the start
+    stuck = false             # true: the depth never grows (stationary training)
+    eta = 1.0                 # the depth an increment adds
+    delta = 1500.0            # the mean evaluation length that triggers an increment
     eval_every = 100_000
     eval_episodes = 100       # default 100 (1v1), 30 (2v2)
 
@@ -63,8 +65,10 @@ from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
-from envs.actions import ACTION_SPACES
+from envs.actions import ACTION_SPACES, DEFAULT_ACTION_SPACE
 from envs.core import ShapingConfig
+from envs.curriculum import Curriculum, CurriculumError
+from runlog.layout import MOVED_KEYS, set_dotted, upgrade_moved_keys
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -72,14 +76,15 @@ else:  # pragma: no cover
     import tomli as tomllib
 
 MODES = ("1v1", "2v2")
-# The thesis's trainer's action space, MultiBinary(5). The thesis's text describes 18 actions
-# ("discrete"); whether they make depth 0 learned far more often decides which is the
-# default, and the ten-seed table is not complete yet (docs/learning-checks.md).
-DEFAULT_ACTION_SPACE = "multibinary"
 REWARDS = ("common", "shaped")
 REGION_AXES = ("auto", "x", "z")
-MAX_DEPTH = 24.0
-MAX_EPISODE_STEPS = 3000
+
+# The defaults that follow the mode (the rest are the dataclasses' own): 2v2 evaluates
+# fewer episodes (two learners play each), and a 2v2 team becomes champion by any win.
+MODE_DEFAULTS: dict[str, dict[str, Any]] = {
+    "1v1": {"curriculum.eval_episodes": 100, "selfplay.champion_threshold": 0.5},
+    "2v2": {"curriculum.eval_episodes": 30, "selfplay.champion_threshold": 0.0},
+}
 
 # --- PPO presets ------------------------------------------------------------------------
 # Each preset fixes how samples are collected (games stepped together, steps per game per
@@ -99,10 +104,9 @@ MODE_RECIPE: dict[str, dict[str, Any]] = {"1v1": {}, "2v2": {"ent_coef": 0.01, "
 
 # The thesis's trainer ran stable-baselines PPO2, whose defaults clip the value function
 # like the policy (cliprange_vf = cliprange = 0.2) and halve the squared error before its
-# vf_coef (0.5): in SB3's terms, clip_range_vf 0.2 and vf_coef 0.25 (PPO2 takes the larger of
-# the clipped and unclipped errors; SB3 clips the prediction, a difference that measured as
-# noise). Kept for fidelity: how often depth 0 is learned at the recipe is the seed's luck
-# either way (2 of 10 seeds with it, 0 of 4 without: docs/learning-checks.md).
+# vf_coef (0.5): in SB3's terms, clip_range_vf 0.2 and vf_coef 0.25. (PPO2 takes the larger
+# of the clipped and unclipped errors; SB3 clips the prediction; docs/learning-checks.md
+# has what the difference measured.)
 PPO2_VALUE_LOSS: dict[str, Any] = {"clip_range_vf": 0.2, "vf_coef": 0.25}
 
 PRESETS: dict[str, dict[str, Any]] = {
@@ -113,8 +117,7 @@ PRESETS: dict[str, dict[str, Any]] = {
     # Wall-clock first: 64 games x 128 steps = 8192 samples per rollout, 16 minibatches of
     # 512, 4 epochs: 64 gradient steps per rollout instead of 256 per 4096 samples, and
     # a forward pass per step that serves 64 games. Eight times fewer gradient steps per
-    # sample, so a learning rate of 1e-3 instead of 3e-4: at 3e-4 it stays at random play
-    # for 4M steps; at 1e-3 it learns depth 0 (see the README's learning checks).
+    # sample, hence the larger learning rate (docs/learning-checks.md).
     "fast": {"n_games": 64, "n_steps": 128, "batch_size": 512, "n_epochs": 4, "learning_rate": 1e-3},
 }
 
@@ -138,7 +141,9 @@ PPO_KEYWORDS: dict[str, tuple[type, ...]] = {
     "target_kl": (float,),
     "policy_kwargs": (dict,),
 }
-ACTIVATIONS = ("tanh", "relu", "elu", "leaky_relu", "gelu", "silu")
+# policy_kwargs.activation_fn: the TOML name -> the torch.nn class the learner builds.
+ACTIVATIONS: dict[str, str] = {"tanh": "Tanh", "relu": "ReLU", "elu": "ELU", "leaky_relu": "LeakyReLU",
+                               "gelu": "GELU", "silu": "SiLU"}
 # Where advantages are normalized (to zero mean, unit std): in each minibatch, as SB3 and
 # PPO2 do, or once over the whole rollout, as PPO1 (an earlier script of the thesis) does.
 ADVANTAGE_SCOPES = ("minibatch", "rollout")
@@ -156,31 +161,21 @@ def read_toml(path: Path, kind: str) -> dict[str, Any]:
 
 @dataclass(frozen=True)
 class EnvSettings:
-    init_depth: float = 0.0
-    incremental: bool = True
-    stuck: bool = False
-    eta: float = 1.0
     training: bool = True
     action_space: str = DEFAULT_ACTION_SPACE
-    n_games: int = 1
+    n_games: int = 1  # resolved from the preset
     reward: str = "common"  # 2v2 only: "common" | "shaped"
     region_axis: str = "auto"  # 2v2 shaping: "x" (front/back), "z" (left/right), or auto
     shaping: ShapingConfig = field(default_factory=ShapingConfig)  # 2v2 shaped reward's constants
 
-    @property
-    def resolved_region_axis(self) -> str:
-        """``auto``: along x when the court stays flat (depth fixed at 0), else along z."""
-        if self.region_axis != "auto":
-            return self.region_axis
-        flat = self.incremental and self.stuck and self.init_depth == 0.0
-        return "x" if flat else "z"
-
 
 @dataclass(frozen=True)
-class CurriculumSettings:
-    delta: float = 1500.0
+class CurriculumSettings(Curriculum):
+    """Algorithm 6.3 (:class:`envs.curriculum.Curriculum`: init_depth, incremental, stuck,
+    eta, delta) and the evaluation whose mean episode length it decides on."""
+
     eval_every: int = 100_000
-    eval_episodes: int = 100
+    eval_episodes: int = 100  # resolved from the mode (MODE_DEFAULTS)
 
 
 @dataclass(frozen=True)
@@ -225,9 +220,13 @@ class JobConfig:
     turn_based: TurnBasedSettings = field(default_factory=TurnBasedSettings)
 
     @property
-    def n_agents(self) -> int:
-        """How many learning agents the job trains (1v1: one learner; 2v2: two teammates)."""
-        return 1 if self.mode == "1v1" else 2
+    def region_axis(self) -> str:
+        """The 2v2 regions' axis; ``auto``: along x when the court stays flat (stuck at depth
+        0), else along z."""
+        if self.env.region_axis != "auto":
+            return self.env.region_axis
+        c = self.curriculum
+        return "x" if c.incremental and c.stuck and c.init_depth == 0.0 else "z"
 
     @property
     def steps_per_rollout(self) -> int:
@@ -247,6 +246,19 @@ class JobConfig:
         """Validate ``d`` (a parsed job TOML) into a config; ``source`` names it in errors."""
         return _Validator(source).job(d)
 
+    @classmethod
+    def from_resolved(cls, d: dict[str, Any], source: str = "<resolved job config>") -> "JobConfig":
+        """The config a :meth:`to_dict` wrote, rebuilt without resolving it again: every key
+        must be there and nothing else (a ``ValueError`` naming the first difference)."""
+        d = upgrade_moved_keys(d)
+        ppo = dict(_table_of(d, "ppo", source))
+        settings = PPOSettings(preset=ppo.pop("preset", None), normalize_advantage_over=ppo.pop("normalize_advantage_over", None),
+                               kwargs=ppo)
+        config = _rebuild(cls, {**d, "ppo": settings}, source, "")
+        if config.to_dict() != d:
+            raise ValueError(f"{source}: not a resolved job config (JobConfig.to_dict() writes it differently)")
+        return config
+
     def to_dict(self) -> dict[str, Any]:
         """The resolved config as plain TOML-able values (the inverse of :meth:`from_dict`)."""
         d = asdict(self)
@@ -264,14 +276,32 @@ class JobConfig:
         """
         d = self.to_dict()
         for dotted, value in overrides.items():
-            *tables, key = dotted.split(".")
-            target = d
-            for table in tables:
-                target = target.setdefault(table, {})
-                if not isinstance(target, dict):
-                    raise ValueError(f"{source}: key {dotted!r}: {table!r} is not a table")
-            target[key] = value
+            try:
+                set_dotted(d, dotted, value)
+            except ValueError as err:
+                raise ValueError(f"{source}: {err}") from err
         return JobConfig.from_dict(d, source=source)
+
+
+def _table_of(d: dict[str, Any], key: str, source: str) -> dict[str, Any]:
+    if not isinstance(d.get(key), dict):
+        raise ValueError(f"{source}: not a resolved job config (no [{key}] table)")
+    return d[key]
+
+
+def _rebuild(cls: type, d: dict[str, Any], source: str, prefix: str) -> Any:
+    """``cls`` (a dataclass) from exactly its fields, nested dataclasses from their tables."""
+    names = [f.name for f in fields(cls)]
+    if set(d) != set(names):
+        odd = sorted(set(d) ^ set(names))
+        raise ValueError(f"{source}: not a resolved job config (key {prefix + odd[0]!r} "
+                         f"{'is unknown' if odd[0] in d else 'is missing'})")
+    values = {}
+    for f in fields(cls):
+        value = d[f.name]
+        kind = _DATACLASS_FIELDS.get((cls, f.name))
+        values[f.name] = _rebuild(kind, value, source, f"{prefix}{f.name}.") if kind and isinstance(value, dict) else value
+    return cls(**values)
 
 
 # --- validation ------------------------------------------------------------------------------
@@ -326,6 +356,7 @@ class _Validator:
 
     def job(self, d: dict[str, Any]) -> JobConfig:
         d = self.table(d, "<top level>")
+        self.check_moved(d)
         tables = ["env", "curriculum", "selfplay", "ppo", "turn_based"]
         self.check_keys(d, ["name", "mode", "seed", "total_steps", "checkpoint_every", "torch_threads", *tables], "")
         mode = self.value(d, "mode", "", "1v1", str, choices=MODES)
@@ -337,10 +368,10 @@ class _Validator:
         config = JobConfig(
             name=name,
             mode=mode,
-            seed=self.value(d, "seed", "", 0, int, low=0, high=2**31 - 1),
-            total_steps=self.value(d, "total_steps", "", 20_000_000, int, low=0, low_open=True),
-            checkpoint_every=self.value(d, "checkpoint_every", "", 500_000, int, low=0, low_open=True),
-            torch_threads=self.value(d, "torch_threads", "", 1, int, low=1, high=256),
+            seed=self.value(d, "seed", "", _JOB.seed, int, low=0, high=2**31 - 1),
+            total_steps=self.value(d, "total_steps", "", _JOB.total_steps, int, low=0, low_open=True),
+            checkpoint_every=self.value(d, "checkpoint_every", "", _JOB.checkpoint_every, int, low=0, low_open=True),
+            torch_threads=self.value(d, "torch_threads", "", _JOB.torch_threads, int, low=1, high=256),
             env=env,
             curriculum=self.curriculum(self.table(d.get("curriculum"), "curriculum"), mode),
             selfplay=self.selfplay(self.table(d.get("selfplay"), "selfplay"), mode),
@@ -355,19 +386,21 @@ class _Validator:
                             f"{rollout} samples (env.n_games x ppo.n_steps)")
         return config
 
+    def check_moved(self, d: dict[str, Any]) -> None:
+        for old, new in MOVED_KEYS.items():
+            table, key = old.split(".")
+            if isinstance(d.get(table), dict) and key in d[table]:
+                raise self.fail(old, f"has moved: write it as {new!r} (the [{new.split('.')[0]}] table)")
+
     def env(self, d: dict[str, Any], preset: str) -> EnvSettings:
-        p = "env."
+        p, default = "env.", EnvSettings()
         self.check_keys(d, [f.name for f in fields(EnvSettings)], p)
         return EnvSettings(
-            init_depth=self.value(d, "init_depth", p, 0.0, float, low=0.0, high=MAX_DEPTH),
-            incremental=self.value(d, "incremental", p, True, bool),
-            stuck=self.value(d, "stuck", p, False, bool),
-            eta=self.value(d, "eta", p, 1.0, float, low=0.0, high=MAX_DEPTH, low_open=True),
-            training=self.value(d, "training", p, True, bool),
-            action_space=self.value(d, "action_space", p, DEFAULT_ACTION_SPACE, str, choices=ACTION_SPACES),
+            training=self.value(d, "training", p, default.training, bool),
+            action_space=self.value(d, "action_space", p, default.action_space, str, choices=ACTION_SPACES),
             n_games=self.value(d, "n_games", p, PRESETS[preset]["n_games"], int, low=1, high=4096),
-            reward=self.value(d, "reward", p, "common", str, choices=REWARDS),
-            region_axis=self.value(d, "region_axis", p, "auto", str, choices=REGION_AXES),
+            reward=self.value(d, "reward", p, default.reward, str, choices=REWARDS),
+            region_axis=self.value(d, "region_axis", p, default.region_axis, str, choices=REGION_AXES),
             shaping=self.shaping(self.table(d.get("shaping"), "env.shaping")),
         )
 
@@ -379,26 +412,34 @@ class _Validator:
         return ShapingConfig(**{n: self.value(d, n, p, getattr(defaults, n), float, low=-100.0, high=100.0) for n in names})
 
     def curriculum(self, d: dict[str, Any], mode: str) -> CurriculumSettings:
-        p = "curriculum."
+        p, default = "curriculum.", CurriculumSettings()
         self.check_keys(d, [f.name for f in fields(CurriculumSettings)], p)
-        return CurriculumSettings(
-            delta=self.value(d, "delta", p, 1500.0, float, low=0.0, high=float(MAX_EPISODE_STEPS), low_open=True),
-            eval_every=self.value(d, "eval_every", p, 100_000, int, low=0, low_open=True),
-            eval_episodes=self.value(d, "eval_episodes", p, 100 if mode == "1v1" else 30, int, low=1, high=10_000),
-        )
+        try:  # the curriculum checks its own ranges (envs.curriculum.Curriculum)
+            return CurriculumSettings(
+                init_depth=self.value(d, "init_depth", p, default.init_depth, float),
+                incremental=self.value(d, "incremental", p, default.incremental, bool),
+                stuck=self.value(d, "stuck", p, default.stuck, bool),
+                eta=self.value(d, "eta", p, default.eta, float),
+                delta=self.value(d, "delta", p, default.delta, float),
+                eval_every=self.value(d, "eval_every", p, default.eval_every, int, low=0, low_open=True),
+                eval_episodes=self.value(d, "eval_episodes", p, MODE_DEFAULTS[mode]["curriculum.eval_episodes"], int,
+                                         low=1, high=10_000),
+            )
+        except CurriculumError as err:
+            raise self.fail(p + err.key, err.problem) from None
 
     def selfplay(self, d: dict[str, Any], mode: str) -> SelfPlaySettings:
         p = "selfplay."
         self.check_keys(d, ["champion_threshold"], p)
-        default = 0.5 if mode == "1v1" else 0.0
+        default = MODE_DEFAULTS[mode]["selfplay.champion_threshold"]
         return SelfPlaySettings(champion_threshold=self.value(d, "champion_threshold", p, default, float, low=-10.0, high=10.0))
 
     def turn_based(self, d: dict[str, Any], mode: str) -> TurnBasedSettings:
-        p = "turn_based."
+        p, default = "turn_based.", TurnBasedSettings()
         self.check_keys(d, ["enabled", "swap_every"], p)
         settings = TurnBasedSettings(
-            enabled=self.value(d, "enabled", p, False, bool),
-            swap_every=self.value(d, "swap_every", p, 10, int, low=1, high=10**9),
+            enabled=self.value(d, "enabled", p, default.enabled, bool),
+            swap_every=self.value(d, "swap_every", p, default.swap_every, int, low=1, high=10**9),
         )
         if settings.enabled and mode != "2v2":
             raise self.fail("turn_based.enabled", "is a 2v2 setting (teammates take turns); this job's mode is 1v1")
@@ -407,7 +448,7 @@ class _Validator:
     def ppo(self, d: dict[str, Any], mode: str) -> PPOSettings:
         p = "ppo."
         self.check_keys(d, ["preset", "normalize_advantage_over", *PPO_KEYWORDS], p)
-        preset = self.value(d, "preset", p, "thesis", str, choices=tuple(PRESETS))
+        preset = self.value(d, "preset", p, PPOSettings.preset, str, choices=tuple(PRESETS))
         base = {k: v for k, v in PRESETS[preset].items() if k != "n_games"}
         kwargs: dict[str, Any] = {**RECIPE, **MODE_RECIPE[mode], **base}
         for key, kinds in PPO_KEYWORDS.items():
@@ -424,7 +465,8 @@ class _Validator:
                 kwargs[key] = self.value(d, key, p, None, float, low=0.0)
             else:
                 kwargs[key] = self.value(d, key, p, None, kind)
-        scope = self.value(d, "normalize_advantage_over", p, "minibatch", str, choices=ADVANTAGE_SCOPES)
+        scope = self.value(d, "normalize_advantage_over", p, PPOSettings.normalize_advantage_over, str,
+                           choices=ADVANTAGE_SCOPES)
         if kwargs["batch_size"] < 2 and kwargs.get("normalize_advantage", True) and scope == "minibatch":
             raise self.fail("ppo.batch_size", "must be at least 2 when advantages are normalized per minibatch")
         for key in ("gamma", "gae_lambda"):
@@ -446,7 +488,7 @@ class _Validator:
                 raise self.fail(p + "net_arch", f"must be a list of layer sizes or a table {{pi = [...], vf = [...]}}, got {arch!r}")
             out["net_arch"] = arch
         if "activation_fn" in d:
-            out["activation_fn"] = self.value(d, "activation_fn", p, None, str, choices=ACTIVATIONS)
+            out["activation_fn"] = self.value(d, "activation_fn", p, None, str, choices=tuple(ACTIVATIONS))
         if "ortho_init" in d:
             out["ortho_init"] = self.value(d, "ortho_init", p, None, bool)
         return out
@@ -456,3 +498,13 @@ def _fmt(x: Any) -> str:
     if x is None:
         return "inf"
     return f"{x:g}" if isinstance(x, float) else str(x)
+
+
+_JOB = JobConfig(name="defaults")  # the top-level keys' defaults, for the validator
+# The nested dataclasses of each config class, for JobConfig.from_resolved.
+_DATACLASS_FIELDS: dict[tuple[type, str], type] = {
+    (JobConfig, "env"): EnvSettings, (JobConfig, "curriculum"): CurriculumSettings,
+    (JobConfig, "selfplay"): SelfPlaySettings, (JobConfig, "turn_based"): TurnBasedSettings,
+    (EnvSettings, "shaping"): ShapingConfig,
+}
+

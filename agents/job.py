@@ -4,7 +4,7 @@
 (``docs/log-format.md``)::
 
     job.toml            the resolved config
-    log/                MCAP segments (results.records.RunLog), one closed per checkpoint
+    log/                MCAP segments (runlog.format.RunLog), one closed per checkpoint
     checkpoints/        ckpt-<step>.pt (agents.checkpoint)
     champions/gen-NNNN/ the frozen opponents (agents.champions)
     final/              learner.zip (1v1); teammate-1.zip, teammate-2.zip (2v2)
@@ -15,7 +15,8 @@ The loop, one rollout at a time (Algorithm 6.3 with self-play)::
         if an evaluation is due (every curriculum.eval_every steps):
             evaluate against the champion; if the mean score beats it by more than
             the threshold, the learners become the next champion generation;
-            if the mean length reaches delta, the depth grows by eta
+            the curriculum takes the mean length: if it reached delta, the depth
+            grows by eta (Algorithm 6.3, envs.curriculum)
         collect one rollout of every game for every learner (lockstep); PPO-update
         each learner (turn-based: only the one whose turn it is)
         checkpoint every checkpoint_every steps, and on SIGTERM / SIGINT
@@ -52,7 +53,9 @@ from agents.learners import WALL_KEYS, Learner, Opponent, frozen_copy, make_lear
 from agents.rollout import GameStream, collect_rollout
 from envs.core import GameConfig, SlimeVolleyCore
 from envs.curriculum import DepthCurriculum
-from results.records import RunLog
+from runlog.format import (CHAMPION, CHAMPIONS_DIR, CHECKPOINTS_DIR, EPISODE, EVAL, FINAL_DIR, INCREMENT, JOB_TOML, LOG_DIR,
+                           UPDATE, RunLog)
+from runlog.layout import dotted_items, upgrade_moved_keys
 
 CHECKPOINT_FORMAT = 1
 # Game i of a job seeded s has seed s * stride + i: jobs with nearby seeds share no games.
@@ -151,8 +154,8 @@ class Job:
         self.out_dir = out_dir
         self.job_id = job_id
         self.stop_requested: str | None = None
-        self.checkpoint_dir = out_dir / "checkpoints"
-        self.champions = ChampionStore(out_dir / "champions")
+        self.checkpoint_dir = out_dir / CHECKPOINTS_DIR
+        self.champions = ChampionStore(out_dir / CHAMPIONS_DIR)
         self.counters = Counters(next_eval_step=config.curriculum.eval_every)
 
         torch.set_num_threads(config.torch_threads)
@@ -161,9 +164,9 @@ class Job:
         self.rng = np.random.default_rng(config.seed)  # the random opponent's buttons
         env = config.env
         self.game_config = GameConfig(mode=config.mode, training=env.training, reward=env.reward,
-                                      regions=env.resolved_region_axis, shaping=env.shaping)
-        curriculum = DepthCurriculum(init_depth=env.init_depth, eta=env.eta, incremental=env.incremental, stuck=env.stuck)
-        core = SlimeVolleyCore(env.n_games, self.game_config, curriculum, seed=config.seed * TRAIN_SEED_STRIDE)
+                                      regions=config.region_axis, shaping=env.shaping)
+        core = SlimeVolleyCore(env.n_games, self.game_config, DepthCurriculum(config.curriculum),
+                               seed=config.seed * TRAIN_SEED_STRIDE)
         self.games = GameStream.start(core)
         self.learners: list[Learner] = make_learners(config, core.obs_dim)
         self.opponent = Opponent(env.action_space, self.rng)
@@ -205,7 +208,7 @@ class Job:
         return JobResult(
             out_dir=self.out_dir, job_id=self.job_id, steps_done=c.steps_done, depth=self.curriculum.depth,
             champion_generation=c.champion_generation, last_eval_length=c.last_eval_length,
-            final_models={l.name: self.out_dir / "final" / f"{l.name}.zip" for l in self.learners},
+            final_models={l.name: self.out_dir / FINAL_DIR / f"{l.name}.zip" for l in self.learners},
             resumed_from_step=resumed_from,
         )
 
@@ -235,7 +238,7 @@ class Job:
         depth = self.curriculum.depth
         for episode in rollout.episodes:
             c.episodes += 1
-            self.log.write("/train/episode", {
+            self.log.write(EPISODE, {
                 "step": episode.step, "episode": c.episodes, "length": episode.length, "depth": depth,
                 "reward": episode.reward, "contacts": episode.contacts, "region_steps": episode.region_steps,
             })
@@ -254,11 +257,11 @@ class Job:
             train_s = time.perf_counter() - t1
             wall = {k: values.pop(k) for k in WALL_KEYS if k in values}
             wall.update(fps=rollout.steps / (collect_s + train_s), collect_s=collect_s, train_s=train_s)
-            self.log.write("/ppo/update", {"step": c.steps_done, "agent": learner.name, "values": values, "wall": wall})
+            self.log.write(UPDATE, {"step": c.steps_done, "agent": learner.name, "values": values, "wall": wall})
         c.rollouts += 1
 
     def _evaluate(self) -> EvalResult:
-        """Evaluate against the champion; then the champion rule, then Algorithm 6.3's increment."""
+        """Evaluate against the champion; the result decides the champion, then the depth."""
         c, config = self.counters, self.config
         c.evaluations += 1
         n = config.curriculum.eval_episodes
@@ -269,26 +272,24 @@ class Job:
                           evaluation_seed(config.seed, c.evaluations, n), config.env.action_space)
         c.last_eval_length = result.mean_length
         c.next_eval_step = (c.steps_done // config.curriculum.eval_every + 1) * config.curriculum.eval_every
-        self.log.write("/eval", {**result.payload(c.steps_done), "champion_generation": c.champion_generation,
-                                 "wall": {"seconds": time.perf_counter() - t0}})
+        self.log.write(EVAL, {**result.payload(c.steps_done), "champion_generation": c.champion_generation,
+                              "wall": {"seconds": time.perf_counter() - t0}})
         if result.mean_score > config.selfplay.champion_threshold:
             c.champion_generation += 1
             self.opponent.policies = [frozen_copy(l.policy) for l in self.learners]
             self.champions.save(c.champion_generation, [(l.name, l.ppo) for l in self.learners])
-            self.log.write("/selfplay/champion", {"step": c.steps_done, "generation": c.champion_generation,
-                                                  "score": result.mean_score})
-        if result.mean_length >= config.curriculum.delta and self.curriculum.can_grow:
-            old = self.curriculum.depth
-            self.curriculum.increment()
-            self.log.write("/curriculum/increment", {"step": c.steps_done, "old_depth": old,
-                                                     "new_depth": self.curriculum.depth,
-                                                     "eval_mean_length": result.mean_length})
+            self.log.write(CHAMPION, {"step": c.steps_done, "generation": c.champion_generation,
+                                      "score": result.mean_score})
+        old_depth = self.curriculum.depth
+        if self.curriculum.after_evaluation(result.mean_length):
+            self.log.write(INCREMENT, {"step": c.steps_done, "old_depth": old_depth, "new_depth": self.curriculum.depth,
+                                       "eval_mean_length": result.mean_length})
         return result
 
     def _finish(self) -> None:
         for learner in self.learners:
             learner.ppo.num_timesteps = self.counters.steps_done
-        write_models(self.out_dir / "final", [(l.name, l.ppo) for l in self.learners])
+        write_models(self.out_dir / FINAL_DIR, [(l.name, l.ppo) for l in self.learners])
         self.counters.finished = True
         self._checkpoint()
 
@@ -316,19 +317,19 @@ class Job:
             state, path = loaded
             self._check_same_job(state["config"], path)
         self.out_dir.mkdir(parents=True, exist_ok=True)
-        write_atomic(self.out_dir / "job.toml", tomli_w.dumps(self.config.to_dict()).encode())
+        write_atomic(self.out_dir / JOB_TOML, tomli_w.dumps(self.config.to_dict()).encode())
         payload = {"config": self.config.to_dict(), "versions": package_versions(), "wall": {"host": socket.gethostname()}}
         if loaded is None:
-            self.log = RunLog.resume(self.out_dir / "log", self.job_id, payload, closed=0)
+            self.log = RunLog.resume(self.out_dir / LOG_DIR, self.job_id, payload, closed=0)
             self.champions.discard_after(0)
             return None
         self._set_state(state)
-        self.log = RunLog.resume(self.out_dir / "log", self.job_id, payload, closed=state["log_segments"])
+        self.log = RunLog.resume(self.out_dir / LOG_DIR, self.job_id, payload, closed=state["log_segments"])
         self.champions.discard_after(self.counters.champion_generation)
         return self.counters.steps_done
 
     def _check_same_job(self, saved: dict[str, Any], path: Path) -> None:
-        saved, now = _dotted(saved), _dotted(self.config.to_dict())
+        saved, now = dotted_items(upgrade_moved_keys(saved)), dotted_items(self.config.to_dict())
         differ = sorted(k for k in set(saved) | set(now) if k not in RESUMABLE_CHANGES and saved.get(k) != now.get(k))
         if differ:
             raise ValueError(f"{self.out_dir} holds a checkpoint ({path.name}) of another job config "
@@ -352,13 +353,3 @@ class Job:
         torch.set_rng_state(state["rng"]["torch"])
         self.rng.bit_generator.state = state["rng"]["opponent"]
 
-
-def _dotted(d: dict[str, Any], prefix: str = "") -> dict[str, Any]:
-    """``{"env": {"eta": 1}}`` -> ``{"env.eta": 1}`` (the keys a sweep grid names)."""
-    flat: dict[str, Any] = {}
-    for key, value in d.items():
-        if isinstance(value, dict) and value:
-            flat.update(_dotted(value, f"{prefix}{key}."))
-        else:
-            flat[prefix + key] = value
-    return flat

@@ -22,11 +22,11 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.logger import KVWriter, Logger
 from stable_baselines3.common.policies import ActorCriticPolicy
 
-from agents.config import JobConfig
+from agents.config import ACTIVATIONS, JobConfig
 from agents.fast_policy import sampler
 from envs.actions import N_BUTTONS, random_buttons, to_buttons
 from envs.spaces import action_space, observation_space
-from results.records import AGENT_NAMES
+from runlog.format import AGENT_NAMES
 
 # Argument validation of torch.distributions costs more than the sampling itself at these
 # batch sizes; the values are SB3's own, so checking them on every step buys nothing.
@@ -62,10 +62,8 @@ def _policy_kwargs(raw: dict[str, Any]) -> dict[str, Any]:
     kernel per step instead of one per parameter, a fifth off every PPO update on CPU.
     """
     kwargs = {"optimizer_kwargs": {"eps": 1e-5, "fused": True}, **raw}
-    names = {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU, "elu": torch.nn.ELU, "leaky_relu": torch.nn.LeakyReLU,
-             "gelu": torch.nn.GELU, "silu": torch.nn.SiLU}
     if "activation_fn" in kwargs:
-        kwargs["activation_fn"] = names[kwargs["activation_fn"]]
+        kwargs["activation_fn"] = getattr(torch.nn, ACTIVATIONS[kwargs["activation_fn"]])
     return kwargs
 
 
@@ -206,10 +204,6 @@ class Opponent:
     def policies(self, policies: Sequence[ActorCriticPolicy] | None) -> None:
         self._policies = list(policies) if policies is not None else None
         self._samplers = [sampler(p) for p in self._policies] if policies is not None else None
-
-    @property
-    def is_random(self) -> bool:
-        return self.policies is None
 
     def buttons(self, obs: np.ndarray) -> np.ndarray:
         """Buttons [N, seats, 5] from the opposing seats' observations [N, seats, obs_dim]."""

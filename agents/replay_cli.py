@@ -13,7 +13,8 @@ from pathlib import Path
 import torch
 
 from agents.replay import OPPONENTS, replay
-from results.render import count_frames
+from envs.curriculum import MAX_DEPTH
+from envs.drawing import count_frames
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -42,8 +43,8 @@ def main(args: argparse.Namespace) -> int:
         raise ValueError(f"--episodes must be at least 1, got {args.episodes}")
     if args.max_steps is not None and args.max_steps < 1:
         raise ValueError(f"--max-steps must be at least 1, got {args.max_steps}")
-    if args.depth is not None and not 0.0 <= args.depth <= 24.0:
-        raise ValueError(f"--depth must be in [0, 24], got {args.depth:g}")
+    if args.depth is not None and not 0.0 <= args.depth <= MAX_DEPTH:
+        raise ValueError(f"--depth must be in [0, {MAX_DEPTH:g}], got {args.depth:g}")
     torch.set_num_threads(1)  # one game: a tiny forward pass per step, where threads only cost
     result = replay(args.model, args.out, opponent=args.opponent, depth=args.depth, episodes=args.episodes,
                     max_steps=args.max_steps, seed=args.seed, deterministic=args.deterministic,

@@ -12,6 +12,9 @@ import numpy as np
 N_BUTTONS = 5
 FORWARD, BACKWARD, JUMP, RIGHT, LEFT = range(N_BUTTONS)
 ACTION_SPACES = ("multibinary", "discrete")
+#: The thesis's trainer's encoding, MultiBinary(5); its text describes the 18 actions
+#: (docs/learning-checks.md compares how often each learns).
+DEFAULT_ACTION_SPACE = "multibinary"
 
 
 def _discrete_table() -> np.ndarray:

@@ -34,7 +34,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from envs.actions import BACKWARD, FORWARD, JUMP, LEFT, N_BUTTONS, RIGHT
-from envs.curriculum import DepthCurriculum
+from envs.curriculum import MAX_DEPTH, MAX_EPISODE_STEPS, DepthCurriculum
 from envs.rng import stream_keys, uniforms
 
 # --- Constants of the game (docs/environment.md) ---------------------------------------
@@ -118,7 +118,7 @@ class GameConfig:
     reward: str = "common"
     regions: str = "x"
     shaping: ShapingConfig = field(default_factory=ShapingConfig)
-    max_steps: int = 3000
+    max_steps: int = MAX_EPISODE_STEPS
     lives: int = 5
 
     def __post_init__(self) -> None:
@@ -405,7 +405,7 @@ class SlimeVolleyCore:
         fast = (speed2 > BALL_MAX_SPEED * BALL_MAX_SPEED) & ~waiting
         if fast.any():
             vel *= np.where(fast, BALL_MAX_SPEED / np.sqrt(speed2), 1.0)[:, None]
-            vel[:, 2] *= np.where(fast, depth / 24.0, 1.0)  # eq. 8.1: z speed proportional to depth
+            vel[:, 2] *= np.where(fast, depth / MAX_DEPTH, 1.0)  # eq. 8.1: z speed proportional to depth
         self.ball_prev_x = np.where(waiting, self.ball_prev_x, self.ball_pos[:, 0])
         self.ball_pos += vel * (DT * live)[:, None]
 
@@ -477,7 +477,7 @@ class SlimeVolleyCore:
         else:
             for sign in (-1.0, 1.0):
                 hit = z * sign >= z_wall
-                vz[hit] *= -FRICTION * depth / 24.0
+                vz[hit] *= -FRICTION * depth / MAX_DEPTH
                 z[hit] = sign * (z_wall - NUDGE * DT)
         landed = y <= BALL_RADIUS
         return landed * np.where(x <= 0, -1, 1)
@@ -533,10 +533,10 @@ class SlimeVolleyCore:
         vx = u[:, 0] * 20.0 if self.config.training else u[:, 0] * 40.0 - 20.0
         vy = 10.0 + u[:, 1] * 15.0
         if self.n_players == 2:
-            vz = (u[:, 2] * 20.0 - 10.0) * depth / 24.0
+            vz = (u[:, 2] * 20.0 - 10.0) * depth / MAX_DEPTH
         else:  # the 2v2 reference: |vz| in [0, 10), its sign alternating by point
             sign = np.where(self.points[games] % 2 == 0, 1.0, -1.0)
-            vz = u[:, 2] * 10.0 * sign * depth / 24.0
+            vz = u[:, 2] * 10.0 * sign * depth / MAX_DEPTH
         velocity = np.empty((games.size, 3))
         velocity[:, 0], velocity[:, 1], velocity[:, 2] = vx, vy, vz
         self.ball_pos[games] = SERVE_POSITION

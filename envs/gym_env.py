@@ -26,8 +26,9 @@ from typing import TYPE_CHECKING, Any
 import gymnasium as gym
 import numpy as np
 
-from envs.actions import N_BUTTONS, check_action_space, random_buttons
+from envs.actions import DEFAULT_ACTION_SPACE, N_BUTTONS, check_action_space, random_buttons
 from envs.core import DT
+from envs.curriculum import MAX_EPISODE_STEPS
 from envs.spaces import DepthControl
 from envs.spaces import action_space as make_action_space
 from envs.spaces import Opponent, actions_to_buttons, episode_info, make_core, observation_space, opponent_buttons, truncated
@@ -51,8 +52,8 @@ class SlimebotVolleyEnv(DepthControl, gym.Env):
     """Slimebot Volleyball, 1v1, one game.
 
     Args:
-        init_depth, eta, incremental, stuck: the depth curriculum
-            (:class:`~envs.curriculum.DepthCurriculum`); ``env.unwrapped.increment()``
+        **curriculum: ``init_depth``, ``incremental``, ``stuck``, ``eta``, ``delta``: the depth
+            curriculum (:class:`~envs.curriculum.Curriculum`); ``env.unwrapped.increment()``
             grows the depth, ``env.unwrapped.depth`` reads it.
         training: serve towards the agent only (the thesis's runs), else either side.
         action_space: "multibinary" (``MultiBinary(5)``) or "discrete" (``Discrete(18)``).
@@ -67,15 +68,12 @@ class SlimebotVolleyEnv(DepthControl, gym.Env):
 
     def __init__(
         self,
-        init_depth: float = 0.0,
-        stuck: bool = False,
-        incremental: bool = True,
-        eta: float = 1.0,
         training: bool = True,
-        action_space: str = "multibinary",
+        action_space: str = DEFAULT_ACTION_SPACE,
         opponent: Opponent | None = None,
-        max_steps: int = 3000,
+        max_steps: int = MAX_EPISODE_STEPS,
         render_mode: str | None = None,
+        **curriculum: Any,
     ):
         if render_mode == "human" and not display_available():
             raise RuntimeError(f"render_mode='human' needs a display, and none is set (DISPLAY, WAYLAND_DISPLAY); "
@@ -86,8 +84,7 @@ class SlimebotVolleyEnv(DepthControl, gym.Env):
         # (which makes every declared mode) passes on a machine without a display.
         self.metadata = {**self.metadata,
                          "render_modes": [m for m in RENDER_MODES if m != "human" or display_available()]}
-        self.core = make_core(1, "1v1", init_depth=init_depth, eta=eta, incremental=incremental,
-                              stuck=stuck, training=training, max_steps=max_steps)
+        self.core = make_core(1, "1v1", curriculum, training=training, max_steps=max_steps)
         self.encoding = check_action_space(action_space)
         self.opponent = opponent
         self.observation_space = observation_space(self.core.obs_dim)

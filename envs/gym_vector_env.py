@@ -30,6 +30,8 @@ import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
+from envs.actions import DEFAULT_ACTION_SPACE
+from envs.curriculum import MAX_EPISODE_STEPS
 from envs.spaces import action_space as make_action_space
 from envs.spaces import (LearnerSeats, Opponent, RandomButtons, episode_arrays, make_core, observation_space,
                          truncated, vector_info)
@@ -40,7 +42,8 @@ class SlimebotVolleyVectorEnv(LearnerSeats, VectorEnv):
 
     Args:
         num_envs: games stepped together.
-        init_depth, eta, incremental, stuck: the depth curriculum (:class:`~envs.curriculum.DepthCurriculum`).
+        **curriculum: ``init_depth``, ``incremental``, ``stuck``, ``eta``, ``delta``: the depth
+            curriculum (:class:`~envs.curriculum.Curriculum`).
         training: serve towards the agent only (the thesis's runs), else either side.
         action_space: "multibinary" (``MultiBinary(5)``) or "discrete" (``Discrete(18)``) per sub-env.
         opponent: the left seats' batched policy; default random buttons.
@@ -53,21 +56,17 @@ class SlimebotVolleyVectorEnv(LearnerSeats, VectorEnv):
     def __init__(
         self,
         num_envs: int = 1,
-        init_depth: float = 0.0,
-        stuck: bool = False,
-        incremental: bool = True,
-        eta: float = 1.0,
         training: bool = True,
-        action_space: str = "multibinary",
+        action_space: str = DEFAULT_ACTION_SPACE,
         opponent: Opponent | None = None,
-        max_steps: int = 3000,
+        max_steps: int = MAX_EPISODE_STEPS,
         render_mode: str | None = None,
+        **curriculum: Any,
     ):
         if render_mode is not None:
             raise ValueError(f"render_mode must be None for the vector env, got {render_mode!r}; "
                              f'render one game: gym.make("SlimebotVolley-v0", render_mode="rgb_array")')
-        core = make_core(num_envs, "1v1", init_depth=init_depth, eta=eta, incremental=incremental,
-                         stuck=stuck, training=training, max_steps=max_steps)
+        core = make_core(num_envs, "1v1", curriculum, training=training, max_steps=max_steps)
         self._set_up_seats(core, action_space, opponent if opponent is not None else RandomButtons())
         self.num_envs = self.n_seats
         self.single_observation_space = observation_space(core.obs_dim)

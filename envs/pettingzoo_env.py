@@ -15,8 +15,9 @@ import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
-from envs.actions import N_BUTTONS, check_action_space
+from envs.actions import DEFAULT_ACTION_SPACE, N_BUTTONS, check_action_space
 from envs.core import ShapingConfig
+from envs.curriculum import MAX_EPISODE_STEPS
 from envs.spaces import DepthControl
 from envs.spaces import action_space as make_action_space
 from envs.spaces import actions_to_buttons, episode_info, make_core, observation_space, truncated
@@ -28,8 +29,8 @@ class SlimebotVolley2v2(DepthControl, ParallelEnv):
     """Slimebot Volleyball, 2v2, one game.
 
     Args:
-        init_depth, eta, incremental, stuck: the depth curriculum
-            (:class:`~envs.curriculum.DepthCurriculum`); :meth:`increment` grows it.
+        **curriculum: ``init_depth``, ``incremental``, ``stuck``, ``eta``, ``delta``: the depth
+            curriculum (:class:`~envs.curriculum.Curriculum`); :meth:`increment` grows it.
         training: serve towards the right team only (the thesis's runs), else either side.
         reward: "common" (each agent its team's +-1) or "shaped" (section 8.2).
         regions, shaping, max_steps: see :class:`~envs.core.GameConfig`.
@@ -40,23 +41,19 @@ class SlimebotVolley2v2(DepthControl, ParallelEnv):
 
     def __init__(
         self,
-        init_depth: float = 0.0,
-        stuck: bool = False,
-        incremental: bool = True,
-        eta: float = 1.0,
         training: bool = True,
         reward: str = "common",
         regions: str = "x",
         shaping: ShapingConfig | None = None,
-        max_steps: int = 3000,
-        action_space: str = "multibinary",
+        max_steps: int = MAX_EPISODE_STEPS,
+        action_space: str = DEFAULT_ACTION_SPACE,
         render_mode: str | None = None,
+        **curriculum: Any,
     ):
         if render_mode is not None:
             raise ValueError(f"render_mode must be None (this env does not render; see slimebot replay), got {render_mode!r}")
-        self.core = make_core(1, "2v2", init_depth=init_depth, eta=eta, incremental=incremental, stuck=stuck,
-                              training=training, reward=reward, regions=regions, shaping=shaping,
-                              max_steps=max_steps)
+        self.core = make_core(1, "2v2", curriculum, training=training, reward=reward, regions=regions,
+                              shaping=shaping, max_steps=max_steps)
         self.encoding = check_action_space(action_space)
         self.render_mode = render_mode
         self.possible_agents = list(AGENTS)

@@ -2,7 +2,7 @@
 
 :class:`GameFrames` keeps the few latest states of game 0 of a core (the current one and
 the ball's trail behind it) and draws the current one with
-:class:`results.render.FrameDrawer`, the same picture as ``slimebot replay``: a header
+:class:`envs.drawing.FrameDrawer`, the same picture as ``slimebot replay``: a header
 (episode, step, depth, score and lives), a top view and a side view. :class:`Window`
 shows pictures on screen for ``render_mode="human"``, where a display exists.
 
@@ -16,7 +16,7 @@ from collections import deque
 import numpy as np
 
 from envs.core import EpisodeStats, SlimeVolleyCore, bodies_from_observation
-from results.render import FPS, TRAIL_FRAMES, FrameDrawer, Trajectory
+from envs.drawing import FPS, TRAIL_FRAMES, FrameDrawer, Trajectory
 
 # matplotlib backends that draw into files, not windows (Jupyter's inline one only shows still pictures)
 _NON_INTERACTIVE = {"agg", "cairo", "pdf", "pgf", "ps", "svg", "template"}

@@ -17,7 +17,7 @@ from gymnasium import spaces
 
 from envs.actions import N_BUTTONS, N_DISCRETE, check_action_space, discrete_to_buttons, random_buttons
 from envs.core import EpisodeStats, GameConfig, ShapingConfig, SlimeVolleyCore
-from envs.curriculum import DepthCurriculum
+from envs.curriculum import MAX_EPISODE_STEPS, DepthCurriculum
 
 #: A batched policy for the seats the adapter does not expose: observations [M, obs_dim]
 #: to actions [M, 5] (buttons) or [M] (Discrete(18)).
@@ -27,23 +27,20 @@ Opponent = Callable[[np.ndarray], np.ndarray]
 def make_core(
     n_games: int,
     mode: str = "1v1",
+    curriculum: dict[str, Any] | None = None,
     *,
-    init_depth: float = 0.0,
-    eta: float = 1.0,
-    incremental: bool = True,
-    stuck: bool = False,
     training: bool = True,
     reward: str = "common",
     regions: str = "x",
     shaping: ShapingConfig | None = None,
-    max_steps: int = 3000,
+    max_steps: int = MAX_EPISODE_STEPS,
     seed: int = 0,
 ) -> SlimeVolleyCore:
-    """A core from flat keyword arguments; GameConfig and DepthCurriculum check them."""
+    """A core from the adapters' keyword arguments; ``curriculum`` holds
+    :class:`~envs.curriculum.Curriculum`'s fields. GameConfig and Curriculum check them."""
     config = GameConfig(mode=mode, training=bool(training), reward=reward, regions=regions,
                         shaping=shaping or ShapingConfig(), max_steps=int(max_steps))
-    curriculum = DepthCurriculum(init_depth=init_depth, eta=eta, incremental=bool(incremental), stuck=bool(stuck))
-    return SlimeVolleyCore(n_games, config, curriculum, seed=seed)
+    return SlimeVolleyCore(n_games, config, DepthCurriculum(**(curriculum or {})), seed=seed)
 
 
 #: A bound on every observed number. Positions are within 4.8 (48 / 10); speeds are at

@@ -34,7 +34,9 @@ import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvStepReturn
 
+from envs.actions import DEFAULT_ACTION_SPACE
 from envs.core import ShapingConfig
+from envs.curriculum import MAX_EPISODE_STEPS
 from envs.spaces import action_space as make_action_space
 from envs.spaces import LearnerSeats, Opponent, RandomButtons, episode_info, make_core, observation_space, truncated
 
@@ -51,7 +53,8 @@ class SlimeVolleyVecEnv(LearnerSeats, VecEnv):
         opponent: the batched policy of the other seats, answering in either encoding
             (told apart by shape); default :class:`~envs.spaces.RandomButtons`.
         seed: game ``i`` gets seed ``seed + i``; the default opponent is seeded with it too.
-        init_depth, eta, incremental, stuck: the depth curriculum (:class:`~envs.curriculum.DepthCurriculum`).
+        **curriculum: ``init_depth``, ``incremental``, ``stuck``, ``eta``, ``delta``: the depth
+            curriculum (:class:`~envs.curriculum.Curriculum`).
         training, reward, regions, shaping, max_steps: the rules (:class:`~envs.core.GameConfig`).
     """
 
@@ -62,21 +65,17 @@ class SlimeVolleyVecEnv(LearnerSeats, VecEnv):
         n_games: int = 1,
         mode: str = "1v1",
         *,
-        action_space: str = "multibinary",
+        action_space: str = DEFAULT_ACTION_SPACE,
         opponent: Opponent | None = None,
         seed: int = 0,
-        init_depth: float = 0.0,
-        eta: float = 1.0,
-        incremental: bool = True,
-        stuck: bool = False,
         training: bool = True,
         reward: str = "common",
         regions: str = "x",
         shaping: ShapingConfig | None = None,
-        max_steps: int = 3000,
+        max_steps: int = MAX_EPISODE_STEPS,
+        **curriculum: Any,
     ):
-        core = make_core(n_games, mode, init_depth=init_depth, eta=eta, incremental=incremental,
-                         stuck=stuck, training=training, reward=reward, regions=regions,
+        core = make_core(n_games, mode, curriculum, training=training, reward=reward, regions=regions,
                          shaping=shaping, max_steps=max_steps, seed=seed)
         self._set_up_seats(core, action_space, opponent if opponent is not None else RandomButtons(seed))
         self.mode = mode

@@ -32,7 +32,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
 BENCHES: dict[str, tuple[str, str]] = {
     "env": ("envs.bench", "game steps per second of the batched environment"),
     "train": ("agents.bench", "training steps per second of each PPO preset"),
-    "sweep": ("orchestrator.bench", "worker scaling and queue overhead"),
+    "sweep": ("orchestrator.bench", "worker scaling, queue overhead, the launcher's and Dask's rates, cluster projections"),
     "figures": ("results.bench", "time and memory to regenerate every figure"),
     "replay": ("agents.replay.bench", "frames per second to play, draw and write a replay"),
 }

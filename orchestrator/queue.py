@@ -143,10 +143,6 @@ class JobQueue:
 
     # ---- the sweep's jobs -------------------------------------------------------------
 
-    def get_meta(self, key: str) -> Any:
-        row = self._db.execute("SELECT value FROM meta WHERE key = ?", (key,)).fetchone()
-        return None if row is None else json.loads(row["value"])
-
     def set_meta(self, key: str, value: Any) -> None:
         with self._transaction():
             self._db.execute("INSERT OR REPLACE INTO meta (key, value) VALUES (?, ?)", (key, json.dumps(value)))

@@ -12,7 +12,7 @@ A sweep file (TOML)::
 
     [grid]                               # axes: a job key (dotted) -> its values
     "curriculum.delta" = [500, 800, 1500, 2500]
-    "env.eta" = [1, 4, 12]
+    "curriculum.eta" = [1, 4, 12]
     seed = [0, 1, 2]
 
     [[jobs]]                             # optional explicit jobs: overrides of [base]
@@ -21,8 +21,9 @@ A sweep file (TOML)::
 
 The jobs are every point of the grid (the product of the axes, applied over the base) and
 then each explicit job (applied over the base, not crossed with the grid). With neither,
-the base is the one job. Every job is validated by the job config's own validation
-(``JobConfig.from_dict``); this module adds only the sweep-level checks.
+the base is the one job. Every job is validated once, by the job config's own validation
+(``JobConfig.from_dict``), and stored in its resolved form (``JobConfig.to_dict``); this
+module adds only the sweep-level checks.
 
 Job ids (``docs/log-format.md``) are readable and stable: the grid values, then a hash
 of the job's config, e.g. ``delta1500-eta4-seed3-1f0c9a2e``. The same grid point always
@@ -39,6 +40,9 @@ import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
+
+from agents.config import JobConfig, read_toml
+from runlog.layout import dotted_items, set_dotted
 
 SWEEP_TABLES = {"sweep", "base", "grid", "jobs"}
 SWEEP_KEYS = {"name", "description"}
@@ -70,8 +74,6 @@ class Sweep:
 def read_sweep_file(path: Path | str) -> Sweep:
     """Read, expand and validate a sweep file. Raises ``ValueError`` naming the file and
     the key, ``FileNotFoundError`` if there is no such file."""
-    from agents.config import read_toml
-
     path = Path(path)
     return parse_sweep(read_toml(path, "sweep file"), source=path)
 
@@ -97,7 +99,6 @@ def parse_sweep(data: dict[str, Any], source: Path | str) -> Sweep:
 
     base = _table(data, "base", source)
     axes = _grid_axes(_table(data, "grid", source), source)
-    _check_axis_keys(axes, base, source)
     explicit = data.get("jobs", [])
     if not isinstance(explicit, list) or not all(isinstance(j, dict) for j in explicit):
         raise ValueError(f"{source}: 'jobs' must be an array of tables ([[jobs]])")
@@ -125,15 +126,9 @@ def parse_sweep(data: dict[str, Any], source: Path | str) -> Sweep:
             raise ValueError(f"{source}: jobs {seen[job_id]} and {number} have the same config (id {job_id})")
         seen[job_id] = number
         raw["name"] = job_id
-        jobs.append(Job(job_id, validate_job(raw, source=f"{source}, job {job_id}")))
+        config = JobConfig.from_dict(raw, source=f"{source}, job {job_id}")  # the one validation
+        jobs.append(Job(job_id, config.to_dict()))
     return Sweep(name=name, description=description, source=source, jobs=tuple(jobs))
-
-
-def validate_job(raw: dict[str, Any], source: str) -> dict[str, Any]:
-    """The job config's own validation (the one place): returns the resolved config."""
-    from agents.config import JobConfig
-
-    return JobConfig.from_dict(raw, source=source).to_dict()
 
 
 def config_hash(raw: dict[str, Any]) -> str:
@@ -153,7 +148,7 @@ def _grid_axes(grid: dict[str, Any], source: Path) -> dict[str, list]:
     """The grid's axes as dotted key -> values; ``delta = [..]`` under ``[grid.curriculum]``
     and ``"curriculum.delta" = [..]`` are the same axis."""
     axes: dict[str, list] = {}
-    for key, value in _flatten(grid):
+    for key, value in dotted_items(grid).items():
         if not isinstance(value, list):
             raise ValueError(f"{source}: [grid] {key} must be a list of values, not {value!r}")
         if not value:
@@ -162,43 +157,6 @@ def _grid_axes(grid: dict[str, Any], source: Path) -> dict[str, list]:
             raise ValueError(f"{source}: [grid] {key} repeats a value: {value}")
         axes[key] = value
     return axes
-
-
-def _check_axis_keys(axes: dict[str, list], base: dict[str, Any], source: Path) -> None:
-    """Every axis must name a job config key. The keys of the resolved base config are;
-    any other (say ``ppo.target_kl``, which the base leaves unset) is tried on the base,
-    and the job config's own error, naming the key and what is allowed, is passed on."""
-    resolved = validate_job({**base, "name": "probe"}, source=f"{source}, [base]")
-    known = {key for key, _ in _flatten(resolved)}
-    for key, values in axes.items():
-        if key in known:
-            continue
-        probe = copy.deepcopy(base)
-        set_dotted(probe, key, values[0])
-        probe["name"] = "probe"
-        try:
-            validate_job(probe, source=f"{source}, [grid] axis {key!r}")
-        except ValueError as err:
-            raise ValueError(f"{err} (a grid axis must name a job config key, such as {', '.join(sorted(known)[:6])}, ...)") from err
-
-
-def _flatten(table: dict[str, Any], prefix: str = ""):
-    for key, value in table.items():
-        dotted = f"{prefix}{key}"
-        if isinstance(value, dict):
-            yield from _flatten(value, dotted + ".")
-        else:
-            yield dotted, value
-
-
-def set_dotted(target: dict[str, Any], dotted: str, value: Any) -> None:
-    """``set_dotted(d, "curriculum.delta", 500)``: ``d["curriculum"]["delta"] = 500``."""
-    *parents, last = dotted.split(".")
-    for part in parents:
-        target = target.setdefault(part, {})
-        if not isinstance(target, dict):
-            raise ValueError(f"cannot set {dotted}: {part} is not a table")
-    target[last] = copy.deepcopy(value)
 
 
 def deep_merge(base: dict[str, Any], overrides: dict[str, Any]) -> dict[str, Any]:

@@ -26,9 +26,11 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from orchestrator.backend import Backend
 from orchestrator.queue import QUEUE_FILENAME, JobQueue
 from orchestrator.status import find_sweeps, format_table, job_status, totals
 from orchestrator.sweep import Sweep, read_sweep_file
+from runlog.layout import MOVED_KEYS, upgrade_moved_keys
 
 EXIT_INTERRUPTED = 130
 EXIT_FAILED = 1
@@ -110,7 +112,7 @@ def run_sweep(sweep_path: Path | str, results: Path | str, client: Any = None, *
     return {s["id"]: s for s in statuses}
 
 
-def _open_sweep(sweep_file: Path, results: Path, allow_changes: bool, backend) -> tuple[Sweep, Path, Path]:
+def _open_sweep(sweep_file: Path, results: Path, allow_changes: bool, backend: Backend) -> tuple[Sweep, Path, Path]:
     """Read and check the sweep file, make or check its folder and queue, and say so."""
     sweep = read_sweep_file(sweep_file)  # every job validated before anything is written
     sweep_dir = results.resolve() / sweep.name  # absolute: Dask workers elsewhere see the same path
@@ -123,7 +125,7 @@ def _open_sweep(sweep_file: Path, results: Path, allow_changes: bool, backend) -
     return sweep, sweep_dir, db_path
 
 
-def _run_backend(backend, db_path: Path, sweep_dir: Path, progress: bool) -> tuple[list[dict[str, Any]], bool]:
+def _run_backend(backend: Backend, db_path: Path, sweep_dir: Path, progress: bool) -> tuple[list[dict[str, Any]], bool]:
     """Run the queue's jobs (with the live progress, if asked); every job's status after,
     and whether it was interrupted."""
     from orchestrator.progress import LiveProgress
@@ -136,7 +138,7 @@ def _run_backend(backend, db_path: Path, sweep_dir: Path, progress: bool) -> tup
         return [job_status(row) for row in queue.jobs()], interrupted
 
 
-def _make_backend(args: argparse.Namespace):
+def _make_backend(args: argparse.Namespace) -> Backend:
     """The backend the command line asks for."""
     dask = args.dask
     if args.dask_scheduler_file is not None:
@@ -151,7 +153,7 @@ def _make_backend(args: argparse.Namespace):
     return _backend(dask, args.workers, args.lease_seconds, args.max_attempts)
 
 
-def _backend(dask: Any, workers: int | None, lease_s: float, max_attempts: int):
+def _backend(dask: Any, workers: int | None, lease_s: float, max_attempts: int) -> Backend:
     """Local worker processes (``dask`` is ``None``), or the Dask cluster ``dask`` names: a
     scheduler address, ``"local"``, a ``Client`` or a cluster object."""
     if max_attempts < 1:
@@ -182,13 +184,22 @@ def _prepare_queue(sweep: Sweep, sweep_dir: Path, db_path: Path, allow_changes: 
         if not was_empty and (new or gone) and not allow_changes:
             raise ValueError(
                 f"{sweep.source}: the sweep's jobs changed since {sweep_dir} was made "
-                f"({len(new)} new, {len(gone)} no longer in the file, e.g. {(new or gone)[0]}); rerun with "
-                "--allow-changes to add the new jobs (the existing ones are kept as they are), "
+                f"({len(new)} new, {len(gone)} no longer in the file, e.g. {(new or gone)[0]}){_layout_hint(queue)}; "
+                "rerun with --allow-changes to add the new jobs (the existing ones are kept as they are), "
                 "or use another --results folder")
         if fresh:
             queue.set_meta("sweep", {"name": sweep.name, "description": sweep.description})
     shutil.copyfile(sweep.source, sweep_dir / "sweep.toml")
     return len(new)
+
+
+def _layout_hint(queue: JobQueue) -> str:
+    """Why every id changed when the folder was made before the job config's keys moved."""
+    rows = queue.jobs()
+    if rows and upgrade_moved_keys(rows[0].config) != rows[0].config:
+        return (f" (the folder was made before slimebot 0.2.0 moved {', '.join(MOVED_KEYS)} to [curriculum], "
+                "which changed every job id; finish it with the version that made it)")
+    return ""
 
 
 # ---- status, retry, cancel ------------------------------------------------------------

@@ -16,7 +16,8 @@ from agents.job import JobInterrupted, run_job
 
 def run_training_job(config: dict[str, Any], out_dir: Path, job_id: str, on_progress: Callable[[dict], None]) -> str:
     """Run or resume one training job; ``"done"``, or ``"interrupted"`` (checkpointed on SIGTERM/SIGINT)."""
-    job_config = JobConfig.from_dict(config, source=f"job {job_id} (from the sweep queue)")
+    # Validated when the sweep was read; here only checked to be a complete resolved config.
+    job_config = JobConfig.from_resolved(config, source=f"job {job_id} (from the sweep queue)")
     try:
         run_job(job_config, Path(out_dir), job_id=job_id, on_progress=on_progress)
     except JobInterrupted as stop:

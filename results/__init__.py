@@ -1,8 +1,9 @@
-"""What a run records (topics, schemas, MCAP writer and reader), loaders, figures and tables.
+"""From a sweep's logs to the thesis's figures and tables: loaders, figures, tables, the report.
 
-Logs in, pictures out; nothing here imports torch or ``agents/``:
+Logs in, pictures out; nothing here imports torch or ``agents/``. The log format itself
+(topics, schemas, writer and reader) is :mod:`runlog.format`, beneath this and ``agents/``.
 
-- ``records``: the log format (owned with the trainer): topics, ``RunLog``, readers.
+
 - ``loaders``: a sweep's segments into pandas DataFrames (``load_sweep``).
 - ``experiments``: which thesis experiment a job is, and a sweep's grid keys, from configs.
 - ``curves``: rolling means, common step grids, mean and std over seeds.

@@ -2,7 +2,7 @@
 table of a full synthetic ``thesis-incremental`` sweep (4 deltas x 3 etas x 10 seeds = 120
 jobs of 20M steps: every training episode, evaluation, increment and champion).
 
-The synthetic logs are written once through :class:`results.records.RunLog` (about
+The synthetic logs are written once through :class:`runlog.format.RunLog` (about
 2.5 million episode messages; a few minutes on two cores) and cached in the temporary
 folder; later runs reuse them. The measured command is ``slimebot figures`` in a child
 process; its peak memory is the largest sum of the resident memory of it and its worker
@@ -51,7 +51,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def _write_one(job_dir: str, config: dict) -> int:
     run = simulate_incremental_run(config, np.random.default_rng([int(config["seed"]), int(config["curriculum"]["delta"]),
-                                                                 int(config["env"]["eta"])]))
+                                                                 int(config["curriculum"]["eta"])]))
     write_job(Path(job_dir), config, run)
     return len(run.episode_step) + len(run.eval_step) + len(run.increments) + len(run.champions)
 

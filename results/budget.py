@@ -17,7 +17,8 @@ import numpy as np
 import pandas as pd
 
 from results.experiments import EXPERIMENTS, INCREMENTAL, STATIONARY, TEAM_2D, TEAM_3D
-from results.loaders import EPISODE, Sweep
+from results.loaders import Sweep
+from runlog.format import EPISODE
 
 # The thesis's program (chapter 8): jobs and steps per job for each experiment.
 THESIS_PROGRAM = {

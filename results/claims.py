@@ -38,12 +38,14 @@ from typing import Callable
 import numpy as np
 import pandas as pd
 
-from results.experiments import INCREMENTAL, STATIONARY, TEAM_2D, TEAM_3D, flatten_config, full_depth
+from envs.curriculum import MAX_DEPTH
+from results.experiments import INCREMENTAL, STATIONARY, TEAM_2D, TEAM_3D, flatten_config
 from results.curves import episode_curve, on_grid, step_grid
 from results.figures import FigureOptions, Runs, experiment_runs, fmt, millions
-from results.loaders import EPISODE, EVAL, INCREMENT, Sweep
+from results.loaders import Sweep
 from results.survival import durations, kaplan_meier
 from results.table import DEFAULT_THRESHOLD, job_times
+from runlog.format import EPISODE, EVAL, INCREMENT
 
 HOLDS, DOES_NOT_HOLD, NOT_ENOUGH = "holds", "does not hold", "not enough data"
 VERDICTS = (HOLDS, DOES_NOT_HOLD, NOT_ENOUGH)
@@ -93,6 +95,18 @@ class Claim:
     check: Callable[["Facts"], tuple[str, str, str, int, dict]]   # -> verdict, reason, measured, seeds, values
 
 
+_REGISTERED: list[Claim] = []
+
+
+def claim(id: str, section: str, figures: str, statement: str, test: str):
+    """Register the decorated check as the claim ``id``: the thesis's ``statement`` (its
+    ``section`` and ``figures``) and the ``test`` that decides it, written above the check."""
+    def register(check: Callable[["Facts"], tuple[str, str, str, int, dict]]):
+        _REGISTERED.append(Claim(id, section, figures, statement, test, check))
+        return check
+    return register
+
+
 # ----------------------------------------------------------------------------- per-job facts
 
 def first_step_reaching(evals: pd.DataFrame, length: float, min_depth: float | None = None) -> float:
@@ -125,7 +139,7 @@ class Facts:
                 self.mixed[experiment] = [f.facet for f in facets]
 
     def jobs(self, experiment: str, **equal) -> list[str]:
-        """Jobs of ``experiment`` whose config has these values (``env__init_depth=24.0``)."""
+        """Jobs of ``experiment`` whose config has these values (``curriculum__init_depth=24.0``)."""
         keys = {k.replace("__", "."): v for k, v in equal.items()}
         return sorted(j for j, e in self.experiment.items()
                       if e == experiment and all(self.flat[j].get(k) == v for k, v in keys.items()))
@@ -151,7 +165,7 @@ class Facts:
 
     def final_depth(self, job: str) -> float:
         inc = self.increments(job)
-        init = float(self.flat[job].get("env.init_depth", 0.0))
+        init = float(self.flat[job].get("curriculum.init_depth", 0.0))
         return float(inc["new_depth"].iloc[-1]) if len(inc) else init
 
     @functools.cached_property
@@ -210,8 +224,12 @@ def km_text(est) -> str:
 
 # ----------------------------------------------------------------------------- 8.1.1
 
+@claim("depth-0-learned", "8.1.1", "Fig. 8.4",
+       statement="In the 2D projection (depth 0) the agent plays near-optimally before 4M steps.",
+       test=f"At least 2/3 of the stationary depth-0 seeds reach an evaluation mean length above {NEAR_OPTIMAL:g} "
+            f"by step {millions(DEPTH0_BY)}.")
 def depth0_learned(f: Facts):
-    jobs = f.jobs(STATIONARY, env__init_depth=0.0)
+    jobs = f.jobs(STATIONARY, curriculum__init_depth=0.0)
     reached = {j: first_step_reaching(f.evals(j), NEAR_OPTIMAL) for j in jobs}
     outcomes = {j: f.reach_outcome(j, reached[j], DEPTH0_BY) for j in jobs}
     verdict, reason = share_verdict(outcomes, undecided_why=undecided_reason(f, jobs, DEPTH0_BY))
@@ -224,7 +242,7 @@ def depth0_learned(f: Facts):
 
 def depth0_control(f: Facts) -> float:
     """The step by which every depth-0 seed that learned had learned (NaN: none learned)."""
-    steps = [first_step_reaching(f.evals(j), NEAR_OPTIMAL) for j in f.jobs(STATIONARY, env__init_depth=0.0)]
+    steps = [first_step_reaching(f.evals(j), NEAR_OPTIMAL) for j in f.jobs(STATIONARY, curriculum__init_depth=0.0)]
     steps = [s for s in steps if not math.isnan(s)]
     return max(steps) if steps else np.nan
 
@@ -238,8 +256,12 @@ def stays_at(f: Facts, jobs: list[str], length: float, horizon: float) -> dict[s
     return out
 
 
+@claim("depth-24-no-progress", "8.1.1", "Fig. 8.2",
+       statement="Trained from scratch at the full depth 24, the agent shows no progress.",
+       test=f"At least 2/3 of the stationary depth-24 seeds have no evaluation above {LEFT_RANDOM_PLAY:g} for "
+            f"{CONTROL_FACTOR:g}x the steps the slowest depth-0 seed of the sweep needed to pass {NEAR_OPTIMAL:g}.")
 def depth24_no_progress(f: Facts):
-    jobs = f.jobs(STATIONARY, env__init_depth=24.0)
+    jobs = f.jobs(STATIONARY, curriculum__init_depth=MAX_DEPTH)
     control = depth0_control(f)
     if math.isnan(control):
         return NOT_ENOUGH, "steps: no depth-0 control in this sweep learned, so no budget is known to be enough", \
@@ -255,11 +277,15 @@ def depth24_no_progress(f: Facts):
     return verdict, reason, measured, len(jobs), {"best_eval": best, "control_step": control}
 
 
+@claim("wider-is-slower", "8.1.1", "Fig. 8.6",
+       statement="Shrunk depths are learned, the wider the slower: depth 0 before 4, 4 before 6.",
+       test=f"The Kaplan-Meier median steps to an evaluation above {NEAR_OPTIMAL:g} strictly increase over "
+            "depths 0, 4, 6 (a median beyond the last step counts as later than any reached one).")
 def wider_slower(f: Facts):
     depths = (0.0, 4.0, 6.0)
     ests = {}
     for d in depths:
-        jobs = f.jobs(STATIONARY, env__init_depth=d)
+        jobs = f.jobs(STATIONARY, curriculum__init_depth=d)
         times = pd.DataFrame({"t": [first_step_reaching(f.evals(j), NEAR_OPTIMAL) for j in jobs],
                               "steps_done": [f.steps_done[j] for j in jobs]})
         ests[d] = kaplan_meier(*durations(times, "t")) if jobs else None
@@ -277,8 +303,12 @@ def wider_slower(f: Facts):
     return HOLDS, "", measured, seeds, {"medians": medians}
 
 
+@claim("depth-8-barely", "8.1.1", "Fig. 8.6",
+       statement="At depth 8 the agent barely progresses.",
+       test=f"At least 2/3 of the stationary depth-8 seeds stay below {NEAR_OPTIMAL:g} for {CONTROL_FACTOR:g}x the "
+            "steps depth 0 needed.")
 def depth8_barely(f: Facts):
-    jobs = f.jobs(STATIONARY, env__init_depth=8.0)
+    jobs = f.jobs(STATIONARY, curriculum__init_depth=8.0)
     control = depth0_control(f)
     if math.isnan(control):
         return NOT_ENOUGH, "steps: no depth-0 control in this sweep learned", f"{len(jobs)} depth-8 job(s)", len(jobs), {}
@@ -294,6 +324,9 @@ def depth8_barely(f: Facts):
 
 # ----------------------------------------------------------------------------- 8.1.2
 
+@claim("incremental-reaches-24", "8.1.2", "Figs. 8.7a, 8.8a",
+       statement="Incremental training from depth 0 reaches the full depth 24 (eta 1, within 20M steps).",
+       test=f"At least 2/3 of the eta-1 incremental seeds (all deltas) reach depth 24 within {millions(HORIZON_1V1)} steps.")
 def reaches_full_depth(f: Facts):
     runs, times = f.incremental_times()
     if runs is None:
@@ -310,16 +343,21 @@ def reaches_full_depth(f: Facts):
     return verdict, reason, measured, len(outcomes), {"full_depth": times.set_index("job_id")["full_depth"].to_dict()}
 
 
+@claim("incremental-beats-stationary-24", "8.1.2", "Fig. 8.7a against Fig. 8.2",
+       statement="At the same step count, incremental training plays far longer episodes at depth 24 than training "
+                 "at depth 24 from scratch.",
+       test=f"Over the incremental jobs at depth 24, their last evaluation's mean length is at least {FAR_LONGER:g}x the "
+            "stationary depth-24 jobs' evaluation at the same step.")
 def longer_than_stationary(f: Facts):
     runs, times = f.incremental_times()
     if runs is None:
         return mixed_or_missing(f, INCREMENTAL)
-    stationary = f.jobs(STATIONARY, env__init_depth=24.0)
-    at_full = [j for j in times["job_id"] if f.final_depth(j) >= full_depth(f.sweep.configs[j])]
+    stationary = f.jobs(STATIONARY, curriculum__init_depth=MAX_DEPTH)
+    at_full = [j for j in times["job_id"] if f.final_depth(j) >= MAX_DEPTH]
     ours, theirs = [], []
     for j in at_full:
         ev = f.evals(j)
-        ev = ev[ev["depth"] >= full_depth(f.sweep.configs[j])]
+        ev = ev[ev["depth"] >= MAX_DEPTH]
         if not len(ev):
             continue
         step, length = float(ev["step"].iloc[-1]), float(ev["mean_length"].iloc[-1])
@@ -346,6 +384,10 @@ def mean_length_over(f: Facts, job: str, last_step: float) -> float:
     return float(np.nanmean(on_grid(curve, step_grid(last_step))))
 
 
+@claim("eta-1-fastest-at-delta-500", "8.1.2", "Figs. 8.8, 8.9",
+       statement="At delta 500, eta 1 adapts fastest.",
+       test="At delta 500, the mean training episode length over the steps the runs share (the area under Fig. 8.9's "
+            "curves) is higher for eta 1 than for eta 4 and for eta 12.")
 def eta1_fastest(f: Facts):
     runs, times = f.incremental_times()
     if runs is None:
@@ -369,8 +411,12 @@ def eta1_fastest(f: Facts):
     return (HOLDS if fastest else DOES_NOT_HOLD), "", measured, seeds, {"mean_length": means}
 
 
+@claim("eta-12-fails-at-delta-500", "8.1.2", "Fig. 8.8c",
+       statement="At delta 500, eta 12 mostly fails to adapt after its first increment (within 20M steps).",
+       test=f"At least 2/3 of the delta-500 eta-12 seeds that made the first increment make no second one within "
+            f"{millions(HORIZON_1V1)} steps.")
 def eta12_fails(f: Facts):
-    jobs = f.jobs(INCREMENTAL, curriculum__delta=500.0, env__eta=12.0)
+    jobs = f.jobs(INCREMENTAL, curriculum__delta=500.0, curriculum__eta=12.0)
     first = {j: f.increments(j) for j in jobs}
     made_first = [j for j in jobs if len(first[j])]
     outcomes = {}
@@ -384,6 +430,10 @@ def eta12_fails(f: Facts):
     return verdict, reason, measured, len(outcomes), {}
 
 
+@claim("higher-delta-less-sensitive", "8.1.2", "Figs. 8.10-8.15",
+       statement="A higher delta makes the outcome less sensitive to eta (within 20M steps).",
+       test=f"After {millions(HORIZON_1V1)} steps, the spread over eta of the mean final depth is smaller at the highest "
+            "delta than at the lowest, by a 95% bootstrap interval (seeds resampled) above 0.")
 def less_sensitive(f: Facts):
     runs, times = f.incremental_times()
     if runs is None:
@@ -426,6 +476,10 @@ def less_sensitive(f: Facts):
     return NOT_ENOUGH, "seeds: the 95% bootstrap interval of the difference includes 0", measured, seeds, {"difference": observed}
 
 
+@claim("spread-over-seeds-wide", "8.1.2", "Fig. 8.7b",
+       statement="The same (delta, eta) adapts quickly for some seeds and slowly for others.",
+       test=f"In some (delta, eta) cell of at least {SPREAD_SEEDS} seeds, the slowest seed needs at least twice the steps "
+            "to full depth of the fastest.")
 def wide_spread(f: Facts):
     runs, times = f.incremental_times()
     if runs is None:
@@ -455,8 +509,13 @@ def wide_spread(f: Facts):
     return DOES_NOT_HOLD, "", measured, seeds, {"ratio": best}
 
 
+@claim("dip-past-diameter", "8.1.2", "Fig. 8.7",
+       statement="The episode length drops once the depth passes the player's diameter (after the increment to depth 4).",
+       test=f"Over eta-1 jobs, the mean training length in the {millions(DIP_WINDOW)} steps after the first increment "
+            f"past depth {DIAMETER:g}, over the {millions(DIP_WINDOW)} before, is below 1 and below the same ratio for "
+            f"the increments up to depth {DIAMETER:g}.")
 def dip_past_diameter(f: Facts):
-    jobs = [j for j in f.jobs(INCREMENTAL) if float(f.flat[j].get("env.eta", 0)) <= 1.0]
+    jobs = [j for j in f.jobs(INCREMENTAL) if float(f.flat[j].get("curriculum.eta", 0)) <= 1.0]
     past, before = [], []
     for j in jobs:
         ep = f.episodes(j)
@@ -529,32 +588,53 @@ def _region(late: dict) -> str:
     return f"region steps {late['region'][0]:.0f}/{late['region'][1]:.0f} in {late['length']:.0f}"
 
 
+@claim("common-contacts-diverge", "8.2.1", "Figs. 8.16, 8.17a",
+       statement="Under the common reward the teammates' ball contacts diverge: one lazy, one selfish teammate.",
+       test=f"In at least 2/3 of the team-2d common-reward seeds, judged once they play near-optimally (or at "
+            f"{millions(HORIZON_2V2)} steps), one teammate's ball contacts per "
+            f"episode over the last quarter of the run are at least {DIVERGED:g}x the other's.")
 def common_contacts_diverge(f: Facts):
     return team_check(f, "common", lambda late: _ratio(late["contacts"]) >= DIVERGED,
                       f"have one teammate's ball contacts >= {DIVERGED:g}x the other's", _contacts)
 
 
+@claim("common-one-stops-visiting", "8.2.1", "Fig. 8.17b",
+       statement="Under the common reward one teammate stops following the ball into the other's region.",
+       test=f"In at least 2/3 of those seeds, one teammate spends at most {VANISHED:.0%} of the episode's steps in the "
+            "other's region over the last quarter of the run.")
 def common_one_stops_visiting(f: Facts):
     return team_check(f, "common", lambda late: late["region"].min() <= VANISHED * late["length"],
                       f"have a teammate spend <= {VANISHED:.0%} of the episode in the other's region", _region)
 
 
+@claim("shaped-contacts-close", "8.2.1", "Figs. 8.19, 8.20a",
+       statement="Under the shaped reward both teammates hit the ball about equally often.",
+       test=f"In at least 2/3 of the team-2d shaped-reward seeds, judged once they play near-optimally (or at "
+            f"{millions(HORIZON_2V2)} steps), the teammates' ball contacts over "
+            f"the last quarter are within {CLOSE:g}x of each other.")
 def shaped_contacts_close(f: Facts):
     return team_check(f, "shaped", lambda late: _ratio(late["contacts"]) <= CLOSE,
                       f"have contacts within {CLOSE:g}x of each other", _contacts)
 
 
+@claim("shaped-region-visits-vanish", "8.2.1", "Fig. 8.20b",
+       statement="Under the shaped reward the visits to the teammate's region vanish.",
+       test=f"In at least 2/3 of those seeds, both teammates spend at most {VANISHED:.0%} of the episode's steps in the "
+            "other's region over the last quarter.")
 def shaped_visits_vanish(f: Facts):
     return team_check(f, "shaped", lambda late: late["region"].max() <= VANISHED * late["length"],
                       f"have both teammates spend <= {VANISHED:.0%} of the episode in the other's region", _region)
 
 
+@claim("team-reaches-24", "8.2.2", "Figs. 8.21a, 8.24a",
+       statement="The team of two independent PPOs reaches depth 24 incrementally (delta 1200, eta 1).",
+       test=f"Every team-3d job reaches depth 24 within {millions(HORIZON_2V2)} steps.")
 def team_reaches_full_depth(f: Facts):
     jobs = f.jobs(TEAM_3D)
     outcomes = {}
     for j in jobs:
         inc = f.increments(j)
-        hits = inc.loc[inc["new_depth"] >= full_depth(f.sweep.configs[j]), "step"] if len(inc) else []
+        hits = inc.loc[inc["new_depth"] >= MAX_DEPTH, "step"] if len(inc) else []
         outcomes[j] = f.reach_outcome(j, float(hits.iloc[0]) if len(hits) else np.nan, HORIZON_2V2)
     verdict, reason = share_verdict(outcomes, need=1.0, min_seeds=1,
                                     undecided_why=undecided_reason(f, jobs, HORIZON_2V2))
@@ -563,13 +643,16 @@ def team_reaches_full_depth(f: Facts):
         (f"; final depths {depths}" if jobs else ""), len(jobs), {}
 
 
+@claim("team-below-optimal", "8.2.2", "Figs. 8.21a, 8.24a",
+       statement="At depth 24 the team stays below the optimal episode length.",
+       test=f"No team-3d job has an evaluation at depth 24 above {NEAR_OPTIMAL:g} within {millions(HORIZON_2V2)} steps.")
 def team_below_optimal(f: Facts):
     jobs = f.jobs(TEAM_3D)
     outcomes = {}
     best = []
     for j in jobs:
         ev = f.evals(j)
-        at_full = ev[ev["depth"] >= full_depth(f.sweep.configs[j])]
+        at_full = ev[ev["depth"] >= MAX_DEPTH]
         if len(at_full) and at_full["mean_length"].max() >= NEAR_OPTIMAL:
             outcomes[j] = False
         elif len(at_full) and f.steps_done[j] >= HORIZON_2V2:
@@ -590,81 +673,7 @@ def mixed_or_missing(f: Facts, experiment: str):
     return NOT_ENOUGH, f"seeds: no {experiment} jobs", "", 0, {}
 
 
-CLAIMS: tuple[Claim, ...] = (
-    Claim("depth-0-learned", "8.1.1", "Fig. 8.4",
-          "In the 2D projection (depth 0) the agent plays near-optimally before 4M steps.",
-          f"At least 2/3 of the stationary depth-0 seeds reach an evaluation mean length above {NEAR_OPTIMAL:g} "
-          f"by step {millions(DEPTH0_BY)}.", depth0_learned),
-    Claim("depth-24-no-progress", "8.1.1", "Fig. 8.2",
-          "Trained from scratch at the full depth 24, the agent shows no progress.",
-          f"At least 2/3 of the stationary depth-24 seeds have no evaluation above {LEFT_RANDOM_PLAY:g} for "
-          f"{CONTROL_FACTOR:g}x the steps the slowest depth-0 seed of the sweep needed to pass {NEAR_OPTIMAL:g}.",
-          depth24_no_progress),
-    Claim("wider-is-slower", "8.1.1", "Fig. 8.6",
-          "Shrunk depths are learned, the wider the slower: depth 0 before 4, 4 before 6.",
-          f"The Kaplan-Meier median steps to an evaluation above {NEAR_OPTIMAL:g} strictly increase over "
-          "depths 0, 4, 6 (a median beyond the last step counts as later than any reached one).", wider_slower),
-    Claim("depth-8-barely", "8.1.1", "Fig. 8.6",
-          "At depth 8 the agent barely progresses.",
-          f"At least 2/3 of the stationary depth-8 seeds stay below {NEAR_OPTIMAL:g} for {CONTROL_FACTOR:g}x the "
-          "steps depth 0 needed.", depth8_barely),
-    Claim("incremental-reaches-24", "8.1.2", "Figs. 8.7a, 8.8a",
-          "Incremental training from depth 0 reaches the full depth 24 (eta 1, within 20M steps).",
-          f"At least 2/3 of the eta-1 incremental seeds (all deltas) reach depth 24 within {millions(HORIZON_1V1)} steps.",
-          reaches_full_depth),
-    Claim("incremental-beats-stationary-24", "8.1.2", "Fig. 8.7a against Fig. 8.2",
-          "At the same step count, incremental training plays far longer episodes at depth 24 than training "
-          "at depth 24 from scratch.",
-          f"Over the incremental jobs at depth 24, their last evaluation's mean length is at least {FAR_LONGER:g}x the "
-          "stationary depth-24 jobs' evaluation at the same step.", longer_than_stationary),
-    Claim("eta-1-fastest-at-delta-500", "8.1.2", "Figs. 8.8, 8.9",
-          "At delta 500, eta 1 adapts fastest.",
-          "At delta 500, the mean training episode length over the steps the runs share (the area under Fig. 8.9's "
-          "curves) is higher for eta 1 than for eta 4 and for eta 12.",
-          eta1_fastest),
-    Claim("eta-12-fails-at-delta-500", "8.1.2", "Fig. 8.8c",
-          "At delta 500, eta 12 mostly fails to adapt after its first increment (within 20M steps).",
-          f"At least 2/3 of the delta-500 eta-12 seeds that made the first increment make no second one within "
-          f"{millions(HORIZON_1V1)} steps.", eta12_fails),
-    Claim("higher-delta-less-sensitive", "8.1.2", "Figs. 8.10-8.15",
-          "A higher delta makes the outcome less sensitive to eta (within 20M steps).",
-          f"After {millions(HORIZON_1V1)} steps, the spread over eta of the mean final depth is smaller at the highest "
-          "delta than at the lowest, by a 95% bootstrap interval (seeds resampled) above 0.", less_sensitive),
-    Claim("spread-over-seeds-wide", "8.1.2", "Fig. 8.7b",
-          "The same (delta, eta) adapts quickly for some seeds and slowly for others.",
-          f"In some (delta, eta) cell of at least {SPREAD_SEEDS} seeds, the slowest seed needs at least twice the steps "
-          "to full depth of the fastest.", wide_spread),
-    Claim("dip-past-diameter", "8.1.2", "Fig. 8.7",
-          "The episode length drops once the depth passes the player's diameter (after the increment to depth 4).",
-          f"Over eta-1 jobs, the mean training length in the {millions(DIP_WINDOW)} steps after the first increment "
-          f"past depth {DIAMETER:g}, over the {millions(DIP_WINDOW)} before, is below 1 and below the same ratio for "
-          f"the increments up to depth {DIAMETER:g}.", dip_past_diameter),
-    Claim("common-contacts-diverge", "8.2.1", "Figs. 8.16, 8.17a",
-          "Under the common reward the teammates' ball contacts diverge: one lazy, one selfish teammate.",
-          f"In at least 2/3 of the team-2d common-reward seeds, judged once they play near-optimally (or at "
-          f"{millions(HORIZON_2V2)} steps), one teammate's ball contacts per "
-          f"episode over the last quarter of the run are at least {DIVERGED:g}x the other's.", common_contacts_diverge),
-    Claim("common-one-stops-visiting", "8.2.1", "Fig. 8.17b",
-          "Under the common reward one teammate stops following the ball into the other's region.",
-          f"In at least 2/3 of those seeds, one teammate spends at most {VANISHED:.0%} of the episode's steps in the "
-          "other's region over the last quarter of the run.", common_one_stops_visiting),
-    Claim("shaped-contacts-close", "8.2.1", "Figs. 8.19, 8.20a",
-          "Under the shaped reward both teammates hit the ball about equally often.",
-          f"In at least 2/3 of the team-2d shaped-reward seeds, judged once they play near-optimally (or at "
-          f"{millions(HORIZON_2V2)} steps), the teammates' ball contacts over "
-          f"the last quarter are within {CLOSE:g}x of each other.", shaped_contacts_close),
-    Claim("shaped-region-visits-vanish", "8.2.1", "Fig. 8.20b",
-          "Under the shaped reward the visits to the teammate's region vanish.",
-          f"In at least 2/3 of those seeds, both teammates spend at most {VANISHED:.0%} of the episode's steps in the "
-          "other's region over the last quarter.", shaped_visits_vanish),
-    Claim("team-reaches-24", "8.2.2", "Figs. 8.21a, 8.24a",
-          "The team of two independent PPOs reaches depth 24 incrementally (delta 1200, eta 1).",
-          f"Every team-3d job reaches depth 24 within {millions(HORIZON_2V2)} steps.", team_reaches_full_depth),
-    Claim("team-below-optimal", "8.2.2", "Figs. 8.21a, 8.24a",
-          "At depth 24 the team stays below the optimal episode length.",
-          f"No team-3d job has an evaluation at depth 24 above {NEAR_OPTIMAL:g} within {millions(HORIZON_2V2)} steps.",
-          team_below_optimal),
-)
+CLAIMS: tuple[Claim, ...] = tuple(_REGISTERED)  # in the order of the checks above
 
 
 def check_claims(sweep: Sweep, claims: tuple[Claim, ...] = CLAIMS) -> list[ClaimResult]:

@@ -19,7 +19,7 @@ from results import replay_section
 from results.claims import VERDICTS, check_claims, claims_json
 from results.experiments import INCREMENTAL, TEAM_3D
 from results.figure_data import FigureData, Skipped
-from results.figures import LENGTH_SOURCES, FigureOptions, build_figures, experiment_runs
+from results.figures import LENGTH_SOURCES, FigureOptions, build_figures, experiment_runs, figure_order
 from results.loaders import Sweep, find_sweeps, load_sweep
 from results.plotting import FORMATS, save_all
 from results.report import REPORT_NAME, MadeFigure, ReportSection, SweepReport, TableResult, write_report
@@ -136,7 +136,7 @@ def make_figures(sweep_dir: Path, out_dir: Path, options: FigureOptions = Figure
     report.claims = check_claims(sweep)
     (out_dir / CLAIMS_JSON).write_text(json.dumps(claims_json(report.claims), indent=1) + "\n")
     log(f"claims {CLAIMS_JSON}: " + ", ".join(f"{sum(c.verdict == v for c in report.claims)} {v}" for v in VERDICTS))
-    items.sort(key=lambda item: item.stem)   # the thesis's order: 8.x, B.x, then the rest
+    items.sort(key=lambda item: figure_order(item.stem))   # the thesis's order (THESIS_FIGURES), then the rest
     report.skipped = [item for item in items if isinstance(item, Skipped)]
     figures = [item for item in items if isinstance(item, FigureData)]
     for figure, files in zip(figures, save_all(figures, out_dir, formats, workers)):

@@ -1,13 +1,14 @@
 """Which thesis experiment a job belongs to, and which config keys make a sweep's grid.
 
 Nothing here reads the orchestrator's queue: everything comes from the jobs' own configs
-(``job.toml``, the TOML layout of ``docs/design.md``), so figures can be made from any
-results folder, even one copied away from the machine that ran it.
+(``job.toml``, the TOML layout of ``docs/design.md``; the loaders read a folder written
+before 0.2.0 in the current layout), so figures can be made from any results folder, even
+one copied away from the machine that ran it.
 
 Experiments (``docs/experiments.md``):
 
-- ``stationary``: 1v1, the depth never changes (``env.stuck = true``).
-- ``incremental``: 1v1, the depth grows by ``env.eta`` when the evaluation reaches
+- ``stationary``: 1v1, the depth never changes (``curriculum.stuck = true``).
+- ``incremental``: 1v1, the depth grows by ``curriculum.eta`` when the evaluation reaches
   ``curriculum.delta`` (Algorithm 6.3).
 - ``team-2d``: 2v2 with a fixed depth.
 - ``team-3d``: 2v2 with the depth curriculum.
@@ -17,37 +18,30 @@ from __future__ import annotations
 
 from typing import Any, Iterable
 
+from runlog.layout import dotted_items
+
 STATIONARY, INCREMENTAL, TEAM_2D, TEAM_3D = "stationary", "incremental", "team-2d", "team-3d"
 EXPERIMENTS = (STATIONARY, INCREMENTAL, TEAM_2D, TEAM_3D)
 
 DELTA, ETA, SEED, INIT_DEPTH, REWARD, MODE, STUCK = (
-    "curriculum.delta", "env.eta", "seed", "env.init_depth", "env.reward", "mode", "env.stuck")
+    "curriculum.delta", "curriculum.eta", "seed", "curriculum.init_depth", "env.reward", "mode", "curriculum.stuck")
 # always shown as grid columns, even where a sweep keeps them constant
 WELL_KNOWN_KEYS = (DELTA, ETA, SEED, INIT_DEPTH, REWARD, MODE, STUCK)
 # keys that name a job rather than describe it
 IDENTITY_KEYS = ("name",)
 
-MAX_DEPTH = 24.0   # the full game's depth (docs/environment.md)
 
 
-def flatten_config(config: dict[str, Any], prefix: str = "") -> dict[str, Any]:
-    """``{"env": {"eta": 4}}`` -> ``{"env.eta": 4}``; lists become tuples (comparable, hashable)."""
-    flat: dict[str, Any] = {}
-    for key, value in config.items():
-        name = prefix + str(key)
-        if isinstance(value, dict):
-            flat.update(flatten_config(value, name + "."))
-        elif isinstance(value, list):
-            flat[name] = tuple(value)
-        else:
-            flat[name] = value
-    return flat
+def flatten_config(config: dict[str, Any]) -> dict[str, Any]:
+    """``{"curriculum": {"eta": 4}}`` -> ``{"curriculum.eta": 4}``; lists become tuples
+    (comparable, hashable)."""
+    return {key: tuple(value) if isinstance(value, list) else value for key, value in dotted_items(config).items()}
 
 
 def is_stationary(config: dict[str, Any]) -> bool:
-    """Whether the depth stays fixed: ``env.stuck`` true, or ``env.incremental`` false."""
-    env = config.get("env", {})
-    return bool(env.get("stuck", False)) or env.get("incremental", True) is False
+    """Whether the depth stays fixed: ``curriculum.stuck`` true, or ``curriculum.incremental`` false."""
+    curriculum = config.get("curriculum", {})
+    return bool(curriculum.get("stuck", False)) or curriculum.get("incremental", True) is False
 
 
 def experiment_of(config: dict[str, Any]) -> str:
@@ -56,10 +50,6 @@ def experiment_of(config: dict[str, Any]) -> str:
     if is_stationary(config):
         return TEAM_2D if team else STATIONARY
     return TEAM_3D if team else INCREMENTAL
-
-
-def full_depth(config: dict[str, Any]) -> float:
-    return float(config.get("env", {}).get("max_depth", MAX_DEPTH))
 
 
 def grid_keys(flat_configs: list[dict[str, Any]]) -> list[str]:

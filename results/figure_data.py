@@ -83,9 +83,3 @@ class Skipped:
     stem: str
     number: str
     reason: str
-
-
-def thesis_stem(number: str) -> str:
-    """``"8.8"`` -> ``"fig-8.08"``, ``"B.4"`` -> ``"fig-B.04"`` (sorts in the thesis's order)."""
-    chapter, index = number.split(".")
-    return f"fig-{chapter}.{int(index):02d}"

@@ -15,28 +15,133 @@ over several seeds, their mean with a band of one standard deviation.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Callable
+from typing import Any, Callable
 
 import numpy as np
 
+from envs.curriculum import MAX_DEPTH
 from results.curves import DEFAULT_WINDOW, GRID_POINTS, Curve, episode_curve, eval_curve, seed_band, step_grid, thin, values_at
 from results.experiments import (DELTA, ETA, EXPERIMENTS, INCREMENTAL, INIT_DEPTH, REWARD, SEED, STATIONARY, TEAM_2D,
-                                 TEAM_3D, facet_keys, flatten_config, full_depth)
-from results.figure_data import FigureData, Markers, Panel, Series, Skipped, thesis_stem
-from results.loaders import EPISODE, EVAL, INCREMENT, Sweep
-from results.records import AGENT_NAMES
+                                 TEAM_3D, facet_keys, flatten_config)
+from results.figure_data import FigureData, Markers, Panel, Series, Skipped
+from results.loaders import Sweep
+from runlog.format import AGENT_NAMES, EPISODE, EVAL, INCREMENT
 
 LENGTH_SOURCES = ("train", "eval", "both")
-THESIS_DELTAS = (500, 800, 1500, 2500)           # Figs. 8.8/8.9, 8.10/8.11, 8.12/8.13, 8.14/8.15
-THESIS_ETAS = (1, 4, 12)                         # panels (a), (b), (c); B.1 to B.12
-THESIS_STATIONARY_DEPTHS = (0, 4, 6, 8)          # Fig. 8.6
-TEAM_FIGURES = {  # (experiment, reward) -> (first figure, second figure)
-    (TEAM_2D, "common"): ("8.16", "8.17"), (TEAM_2D, "shaped"): ("8.19", "8.20"),
-    (TEAM_3D, "common"): ("8.21", "8.22"), (TEAM_3D, "shaped"): ("8.24", "8.25"),
-}
+
+
+def _same(a, b) -> bool:
+    """Equal config values, 500 and 500.0 alike (TOML and JSON keep either)."""
+    if isinstance(a, (int, float)) and isinstance(b, (int, float)) and not isinstance(a, bool):
+        return float(a) == float(b)
+    return a == b
+
+
+# ----------------------------------------------------------------------------- the thesis's figures
+
+@dataclass(frozen=True)
+class ThesisFigure:
+    """One figure of the thesis: what it shows, which function draws it, and its file name.
+
+    ``form`` is its layout (``"eta-panels"``: one panel per eta); a sweep's grid values
+    that the thesis did not use get figures of the same form, named ``fig-extra-...``.
+    ``grid`` holds the values of the jobs it shows: ``depth`` (``curriculum.init_depth``; ``depths``
+    for several), ``delta`` (``curriculum.delta``), ``eta`` (``curriculum.eta``), ``reward`` (``env.reward``).
+    """
+
+    number: str
+    experiment: str
+    form: str
+    grid: dict[str, Any]
+    shows: str
+
+    @property
+    def stem(self) -> str:
+        """The file name without its suffix: ``8.8`` -> ``fig-8.08``, ``B.4`` -> ``fig-B.04`` (they sort
+        in the thesis's order); a facet of a sweep appends its own (``fig-8.08_ppo.preset-fast``)."""
+        chapter, index = self.number.split(".")
+        return f"fig-{chapter}.{int(index):02d}"
+
+    @property
+    def drawn_by(self) -> Callable[[Runs], list[FigureData | Skipped]]:
+        """The function that draws this figure (and the rest of its experiment's)."""
+        return EXPERIMENT_FIGURES[self.experiment]
+
+
+def _row(number: str, experiment: str, form: str, shows: str, **grid: Any) -> ThesisFigure:
+    return ThesisFigure(number, experiment, form, grid, shows)   # one row per line
+
+
+def _delta(delta: int, panels: str, means: str) -> tuple[ThesisFigure, ThesisFigure]:
+    """The two figures of one delta: one panel per eta, then the etas' means on one plot."""
+    return (_row(panels, INCREMENTAL, "eta-panels", f"Incremental training, delta {delta}: one panel per eta "
+                                                   "(mean over seeds)", delta=delta),
+            _row(means, INCREMENTAL, "eta-means", f"Incremental training, delta {delta}: the means of each eta "
+                                                 "on one plot", delta=delta))
+
+
+def _seeds(delta: int, numbers: dict[int, str]) -> tuple[ThesisFigure, ...]:
+    """Appendix B's figures of one delta: eta -> the figure of every seed."""
+    return tuple(_row(number, INCREMENTAL, "seeds", f"Incremental training, delta {delta}, eta {eta}: every seed",
+                      delta=delta, eta=eta) for eta, number in numbers.items())
+
+
+#: Every figure of chapter 8 and appendix B that ``build_figures`` draws, in the thesis's order.
+THESIS_FIGURES: tuple[ThesisFigure, ...] = (
+    _row("8.2", STATIONARY, "fixed-depth", "Stationary training at full depth 24 from scratch", depth=24),
+    _row("8.4", STATIONARY, "fixed-depth", "Stationary training at depth 0 (the 2D game in 3D coordinates)", depth=0),
+    _row("8.6", STATIONARY, "depths", "Stationary training at depths 0, 4, 6 and 8", depths=(0, 4, 6, 8)),
+    _row("8.7", INCREMENTAL, "single-runs", "Single incremental runs, delta 500, eta 1: the fastest and the slowest "
+                                            "seed", delta=500, eta=1),
+    *_delta(500, panels="8.8", means="8.9"),
+    *_delta(800, panels="8.10", means="8.11"),
+    *_delta(1500, panels="8.12", means="8.13"),
+    *_delta(2500, panels="8.14", means="8.15"),
+    _row("8.16", TEAM_2D, "team-length", "2v2 in 2D, common reward: episode length, reward per teammate", reward="common"),
+    _row("8.17", TEAM_2D, "team-behaviour", "2v2 in 2D, common reward: contacts, region visits per teammate", reward="common"),
+    _row("8.19", TEAM_2D, "team-length", "2v2 in 2D, shaped reward: episode length, reward per teammate", reward="shaped"),
+    _row("8.20", TEAM_2D, "team-behaviour", "2v2 in 2D, shaped reward: contacts, region visits per teammate", reward="shaped"),
+    _row("8.21", TEAM_3D, "team-length", "2v2 in 3D, common reward: episode length, reward per teammate", reward="common"),
+    _row("8.22", TEAM_3D, "team-behaviour", "2v2 in 3D, common reward: ball contacts per teammate", reward="common"),
+    _row("8.24", TEAM_3D, "team-length", "2v2 in 3D, shaped reward: episode length, reward per teammate", reward="shaped"),
+    _row("8.25", TEAM_3D, "team-behaviour", "2v2 in 3D, shaped reward: contacts, region visits per teammate", reward="shaped"),
+    *_seeds(500, {1: "B.1", 4: "B.2", 12: "B.3"}),
+    *_seeds(800, {1: "B.4", 4: "B.5", 12: "B.6"}),
+    *_seeds(1500, {1: "B.7", 4: "B.8", 12: "B.9"}),
+    *_seeds(2500, {1: "B.10", 4: "B.11", 12: "B.12"}),
+)
+FIGURE_BY_NUMBER = {figure.number: figure for figure in THESIS_FIGURES}
+_ORDER = {figure.stem: i for i, figure in enumerate(THESIS_FIGURES)}
+
+
+def thesis_figures(experiment: str, form: str | None = None, **grid: Any) -> list[ThesisFigure]:
+    """The thesis's figures of an experiment (of one form; showing these grid values), in order."""
+    return [f for f in THESIS_FIGURES if f.experiment == experiment and form in (None, f.form)
+            and all(k in f.grid and _same(f.grid[k], v) for k, v in grid.items())]
+
+
+def thesis_figure(experiment: str, form: str, **grid: Any) -> ThesisFigure | None:
+    """The thesis's figure of this form for exactly these grid values, or None (an extra figure)."""
+    found = [f for f in thesis_figures(experiment, form, **grid) if len(f.grid) == len(grid)]
+    return found[0] if found else None
+
+
+def figure_order(stem: str) -> tuple[int, str]:
+    """Sort key of a figure's stem: the thesis's figures in the table's order (each with its facets), then the rest."""
+    index = _ORDER.get(stem.split("_", 1)[0])   # a facet's suffix starts with "_"
+    return (index, stem) if index is not None else (len(_ORDER), stem)
+
+
+def _grid_values(experiment: str, form: str, key: str) -> tuple:
+    return tuple(dict.fromkeys(f.grid[key] for f in thesis_figures(experiment, form)))
+
+
+THESIS_DELTAS = _grid_values(INCREMENTAL, "eta-panels", "delta")   # (500, 800, 1500, 2500)
+THESIS_ETAS = _grid_values(INCREMENTAL, "seeds", "eta")            # (1, 4, 12): panels (a), (b), (c)
+
 WHAT_EXPERIMENT = {
-    STATIONARY: "stationary 1v1 jobs (env.stuck = true)",
-    INCREMENTAL: "incremental 1v1 jobs (depth grows by env.eta)",
+    STATIONARY: "stationary 1v1 jobs (curriculum.stuck = true)",
+    INCREMENTAL: "incremental 1v1 jobs (depth grows by curriculum.eta)",
     TEAM_2D: "2v2 jobs at a fixed depth",
     TEAM_3D: "2v2 jobs with the depth curriculum",
 }
@@ -77,7 +182,7 @@ class Runs:
         return sorted({self.value(j, key) for j in self.job_ids if self.value(j, key) is not None})
 
     def where(self, **equal) -> list[str]:
-        """Jobs whose config has these values (keys given with ``__`` for dots: ``env__eta=4``)."""
+        """Jobs whose config has these values (keys given with ``__`` for dots: ``curriculum__eta=4``)."""
         wanted = {k.replace("__", "."): v for k, v in equal.items()}
         return sorted((j for j in self.job_ids if all(_same(self.value(j, k), v) for k, v in wanted.items())),
                       key=lambda j: (self.value(j, SEED) if self.value(j, SEED) is not None else 0, j))
@@ -104,34 +209,26 @@ class Runs:
     def depth_summary(self, job_id: str) -> str:
         """``"depth 24 at 7.3M steps (24 increments)"`` or ``"final depth 10 (10 increments)"``."""
         rows = self.sweep.job_topic(INCREMENT, job_id)
-        full = full_depth(self.sweep.configs[job_id])
         start = float(self.value(job_id, INIT_DEPTH) or 0.0)
         if not len(self.sweep.job_topic(EPISODE, job_id)) and not len(rows):
             return "nothing logged yet (no closed segment)"
-        if start >= full:
-            return f"depth {full:g} from the start"
-        if len(rows) and rows["new_depth"].max() >= full:
-            at = int(rows.loc[rows["new_depth"] >= full, "step"].iloc[0])
-            return f"depth {full:g} at {millions(at)} steps ({len(rows)} increments)"
+        if start >= MAX_DEPTH:
+            return f"depth {MAX_DEPTH:g} from the start"
+        if len(rows) and rows["new_depth"].max() >= MAX_DEPTH:
+            at = int(rows.loc[rows["new_depth"] >= MAX_DEPTH, "step"].iloc[0])
+            return f"depth {MAX_DEPTH:g} at {millions(at)} steps ({len(rows)} increments)"
         depth = rows["new_depth"].max() if len(rows) else start
         return f"final depth {depth:g} ({len(rows)} increments)"
 
     def reached_full_at(self, job_id: str) -> float:
         rows = self.sweep.job_topic(INCREMENT, job_id)
-        full = full_depth(self.sweep.configs[job_id])
-        if len(rows) and rows["new_depth"].max() >= full:
-            return float(rows.loc[rows["new_depth"] >= full, "step"].iloc[0])
+        if len(rows) and rows["new_depth"].max() >= MAX_DEPTH:
+            return float(rows.loc[rows["new_depth"] >= MAX_DEPTH, "step"].iloc[0])
         return np.inf
 
     def final_depth(self, job_id: str) -> float:
         rows = self.sweep.job_topic(INCREMENT, job_id)
         return float(rows["new_depth"].max()) if len(rows) else float(self.value(job_id, INIT_DEPTH) or 0.0)
-
-
-def _same(a, b) -> bool:
-    if isinstance(a, (int, float)) and isinstance(b, (int, float)) and not isinstance(a, bool):
-        return float(a) == float(b)
-    return a == b
 
 
 def millions(step: float) -> str:
@@ -209,28 +306,29 @@ def stationary_figures(runs: Runs) -> list[FigureData | Skipped]:
     out: list[FigureData | Skipped] = []
     depths = runs.values(INIT_DEPTH)
     have = ", ".join(fmt(d) for d in depths) or "none"
-    for number, depth, what in (("8.2", 24, "full depth 24 from scratch"), ("8.4", 0, "depth 0 (the 2D game in 3D coordinates)")):
-        jobs = runs.where(env__init_depth=depth)
-        stem = thesis_stem(number) + runs.suffix
+    for figure in thesis_figures(STATIONARY, "fixed-depth"):
+        number, depth, stem = figure.number, figure.grid["depth"], figure.stem + runs.suffix
+        jobs = runs.where(curriculum__init_depth=depth)
         if not jobs:
-            out.append(Skipped(stem, number, f"no stationary job with env.init_depth = {depth} (depths here: {have})"))
+            out.append(Skipped(stem, number, f"no stationary job with curriculum.init_depth = {depth} (depths here: {have})"))
             continue
-        panel = Panel(f"Stationary training at {what}", length_label(runs.options),
-                      series=length_series(runs, jobs, f"depth {depth}", "tab:blue"))
+        panel = Panel(figure.shows, length_label(runs.options), series=length_series(runs, jobs, f"depth {depth}", "tab:blue"))
         out.append(FigureData(stem, number, f"Fig. {number}: 1v1 self-play PPO, depth fixed at {depth}{runs.facet}",
                               f"Episode length of {len(jobs)} stationary run(s) at depth {depth} over environment steps.",
                               [panel], jobs))
+    (figure,) = thesis_figures(STATIONARY, "depths")
+    number, stem, thesis_depths = figure.number, figure.stem + runs.suffix, figure.grid["depths"]
     shallow = [d for d in depths if d < 24]
-    stem = thesis_stem("8.6") + runs.suffix
     if len(shallow) < 2:
-        out.append(Skipped(stem, "8.6", f"needs stationary jobs at two or more depths below 24 (thesis: 0, 4, 6, 8); here: {have}"))
+        out.append(Skipped(stem, number, "needs stationary jobs at two or more depths below 24 "
+                                         f"(thesis: {', '.join(map(fmt, thesis_depths))}); here: {have}"))
     else:
-        jobs = [j for d in shallow for j in runs.where(env__init_depth=d)]
+        jobs = [j for d in shallow for j in runs.where(curriculum__init_depth=d)]
         series = [s for i, d in enumerate(shallow)
-                  for s in length_series(runs, runs.where(env__init_depth=d), f"depth {fmt(d)}", f"C{i}", band=False)]
-        missing = [d for d in THESIS_STATIONARY_DEPTHS if d not in shallow]
+                  for s in length_series(runs, runs.where(curriculum__init_depth=d), f"depth {fmt(d)}", f"C{i}", band=False)]
+        missing = [d for d in thesis_depths if d not in shallow]
         note = f" The thesis also shows depth(s) {', '.join(map(str, missing))}, not in this sweep." if missing else ""
-        out.append(FigureData(stem, "8.6", f"Fig. 8.6: stationary training at different fixed depths{runs.facet}",
+        out.append(FigureData(stem, number, f"Fig. {number}: stationary training at different fixed depths{runs.facet}",
                               "Episode length per fixed depth: the wider the court, the slower the learning." + note,
                               [Panel("One curve per fixed depth", length_label(runs.options), series=series)], jobs))
     return out
@@ -245,73 +343,72 @@ def incremental_figures(runs: Runs) -> list[FigureData | Skipped]:
     return out
 
 
+def _name(runs: Runs, figure: ThesisFigure | None, experiment: str, form: str, extra_stem: str) -> tuple[str, str, str]:
+    """Number, file stem and title prefix of a thesis figure; for None, of an extra figure of that form."""
+    if figure is not None:
+        return figure.number, figure.stem + runs.suffix, f"Fig. {figure.number}: "
+    return "", extra_stem + runs.suffix, f"In the form of Fig. {thesis_figures(experiment, form)[0].number}: "
+
+
 def _single_runs_figure(runs: Runs) -> list[FigureData | Skipped]:
-    stem = thesis_stem("8.7") + runs.suffix
-    jobs = runs.where(curriculum__delta=500, env__eta=1)
+    (figure,) = thesis_figures(INCREMENTAL, "single-runs")
+    number, stem, delta, eta = figure.number, figure.stem + runs.suffix, figure.grid["delta"], figure.grid["eta"]
+    jobs = runs.where(curriculum__delta=delta, curriculum__eta=eta)
     if not jobs:
-        return [Skipped(stem, "8.7", "no incremental job with curriculum.delta = 500 and env.eta = 1")]
+        return [Skipped(stem, number, f"no incremental job with curriculum.delta = {fmt(delta)} and curriculum.eta = {fmt(eta)}")]
     ranked = sorted(jobs, key=lambda j: (runs.reached_full_at(j), -runs.final_depth(j)))
     chosen = [("(a) fastest seed", ranked[0])] + ([("(b) slowest seed", ranked[-1])] if len(ranked) > 1 else [])
     panels = [Panel(f"{tag}: seed {fmt(runs.value(job, SEED))}, {runs.depth_summary(job)}", length_label(runs.options),
                     series=length_series(runs, [job], "episode length", "tab:blue"),
-                    markers=increment_markers(runs, job), hlines=delta_line(500))
+                    markers=increment_markers(runs, job), hlines=delta_line(delta))
               for tag, job in chosen]
-    return [FigureData(stem, "8.7", f"Fig. 8.7: incremental training of single runs, delta = 500, eta = 1{runs.facet}",
+    return [FigureData(stem, number, f"Fig. {number}: incremental training of single runs, delta = {fmt(delta)}, "
+                                     f"eta = {fmt(eta)}{runs.facet}",
                        f"The fastest and the slowest of {len(jobs)} seed(s) to reach full depth; a red diamond marks "
                        "each depth increment.", panels, [job for _, job in chosen], columns=1)]
 
 
 def _delta_figures(runs: Runs, delta, etas: list) -> list[FigureData | Skipped]:
     out: list[FigureData | Skipped] = []
-    thesis = delta in THESIS_DELTAS
-    if thesis:
-        panels_number = f"8.{8 + 2 * THESIS_DELTAS.index(delta)}"
-        compare_number = f"8.{9 + 2 * THESIS_DELTAS.index(delta)}"
-        panels_stem, compare_stem = thesis_stem(panels_number) + runs.suffix, thesis_stem(compare_number) + runs.suffix
-    else:
-        panels_number = compare_number = ""
-        panels_stem = f"fig-extra-delta{fmt(delta)}-etas{runs.suffix}"
-        compare_stem = f"fig-extra-delta{fmt(delta)}-compare{runs.suffix}"
-    by_eta = {eta: runs.where(curriculum__delta=delta, env__eta=eta) for eta in etas}
+    panels_number, panels_stem, panels_label = _name(runs, thesis_figure(INCREMENTAL, "eta-panels", delta=delta),
+                                                     INCREMENTAL, "eta-panels", f"fig-extra-delta{fmt(delta)}-etas")
+    compare_number, compare_stem, compare_label = _name(runs, thesis_figure(INCREMENTAL, "eta-means", delta=delta),
+                                                        INCREMENTAL, "eta-means", f"fig-extra-delta{fmt(delta)}-compare")
+    seed_figures = thesis_figures(INCREMENTAL, "seeds", delta=delta)   # the thesis's, one per eta
+    by_eta = {eta: runs.where(curriculum__delta=delta, curriculum__eta=eta) for eta in etas}
     by_eta = {eta: jobs for eta, jobs in by_eta.items() if jobs}
     if not by_eta:
         reason = f"no incremental job with curriculum.delta = {fmt(delta)} (deltas here: {', '.join(map(fmt, runs.values(DELTA)))})"
         out += [Skipped(panels_stem, panels_number, reason), Skipped(compare_stem, compare_number, reason)]
-        out += [Skipped(thesis_stem(f"B.{3 * THESIS_DELTAS.index(delta) + i + 1}") + runs.suffix,
-                         f"B.{3 * THESIS_DELTAS.index(delta) + i + 1}", reason) for i in range(len(THESIS_ETAS))]
+        out += [Skipped(figure.stem + runs.suffix, figure.number, reason) for figure in seed_figures]
         return out
-    label = f"Fig. {panels_number}: " if thesis else "In the form of Fig. 8.8: "
     panels = [Panel(f"({chr(97 + i)}) eta = {fmt(eta)} ({len(jobs)} seed{'s' if len(jobs) > 1 else ''})",
                     length_label(runs.options), series=length_series(runs, jobs, "episode length", "tab:blue"),
                     hlines=delta_line(delta))
               for i, (eta, jobs) in enumerate(by_eta.items())]
     all_jobs = [j for jobs in by_eta.values() for j in jobs]
     out.append(FigureData(panels_stem, panels_number,
-                          f"{label}incremental training, delta = {fmt(delta)}, one panel per eta{runs.facet}",
+                          f"{panels_label}incremental training, delta = {fmt(delta)}, one panel per eta{runs.facet}",
                           "Mean episode length over the seeds of each eta, with a band of one standard deviation.",
                           panels, all_jobs, columns=min(3, len(panels))))
     series = [s for i, (eta, jobs) in enumerate(by_eta.items())
               for s in length_series(runs, jobs, f"eta = {fmt(eta)}", f"C{i}", band=False)]
-    label = f"Fig. {compare_number}: " if thesis else "In the form of Fig. 8.9: "
-    out.append(FigureData(compare_stem, compare_number, f"{label}the means of each eta compared, delta = {fmt(delta)}{runs.facet}",
+    out.append(FigureData(compare_stem, compare_number,
+                          f"{compare_label}the means of each eta compared, delta = {fmt(delta)}{runs.facet}",
                           "The mean curves of the previous figure on one plot.",
                           [Panel("Mean over seeds, one curve per incremental step eta", length_label(runs.options),
                                  series=series, hlines=delta_line(delta))], all_jobs))
-    for eta in sorted(set(by_eta) | (set(THESIS_ETAS) if thesis else set())):
-        if thesis and eta in THESIS_ETAS:
-            number = f"B.{3 * THESIS_DELTAS.index(delta) + THESIS_ETAS.index(eta) + 1}"
-            stem = thesis_stem(number) + runs.suffix
-        else:
-            number, stem = "", f"fig-extra-delta{fmt(delta)}-eta{fmt(eta)}-seeds{runs.suffix}"
+    for eta in sorted(set(by_eta) | {figure.grid["eta"] for figure in seed_figures}):
+        number, stem, label = _name(runs, thesis_figure(INCREMENTAL, "seeds", delta=delta, eta=eta), INCREMENTAL, "seeds",
+                                    f"fig-extra-delta{fmt(delta)}-eta{fmt(eta)}-seeds")
         jobs = by_eta.get(eta, [])
         if not jobs:
-            out.append(Skipped(stem, number, f"no incremental job with curriculum.delta = {fmt(delta)} and env.eta = {fmt(eta)}"))
+            out.append(Skipped(stem, number, f"no incremental job with curriculum.delta = {fmt(delta)} and curriculum.eta = {fmt(eta)}"))
             continue
         panels = [Panel(f"seed {fmt(runs.value(j, SEED))}: {runs.depth_summary(j)}", length_label(runs.options),
                         series=length_series(runs, [j], "episode length", "tab:blue"),
                         markers=increment_markers(runs, j), hlines=delta_line(delta), legend=i == 0)
                   for i, j in enumerate(jobs)]
-        label = f"Fig. {number}: " if number else "In the form of Figs. B.1-B.12: "
         out.append(FigureData(stem, number, f"{label}every seed, delta = {fmt(delta)}, eta = {fmt(eta)}{runs.facet}",
                               "One panel per seed; a red diamond marks each depth increment.",
                               panels, jobs, columns=min(5, len(panels))))
@@ -323,12 +420,12 @@ def team_figures(runs: Runs, experiment: str) -> list[FigureData | Skipped]:
     rewards = runs.values(REWARD)
     teammates = AGENT_NAMES["2v2"]
     where = "in 2D (depth fixed)" if experiment == TEAM_2D else "in 3D with the depth curriculum"
-    for reward in sorted(set(rewards) | {"common", "shaped"}):
-        numbers = TEAM_FIGURES.get((experiment, reward))
+    for reward in sorted(set(rewards) | {figure.grid["reward"] for figure in thesis_figures(experiment)}):
+        named = [_name(runs, thesis_figure(experiment, form, reward=reward), experiment, form,
+                       f"fig-extra-{experiment}-{reward}-{part}")
+                 for form, part in (("team-length", "length"), ("team-behaviour", "behaviour"))]
+        numbers, stems, labels = zip(*named)
         jobs = runs.where(env__reward=reward)
-        stems = ([thesis_stem(n) + runs.suffix for n in numbers] if numbers else
-                 [f"fig-extra-{experiment}-{reward}-{part}{runs.suffix}" for part in ("length", "behaviour")])
-        numbers = numbers or ("", "")
         if not jobs:
             reason = f"no {experiment} job with env.reward = {reward!r} (rewards here: {', '.join(map(str, rewards)) or 'none'})"
             out += [Skipped(stem, number, reason) for stem, number in zip(stems, numbers)]
@@ -350,7 +447,7 @@ def team_figures(runs: Runs, experiment: str) -> list[FigureData | Skipped]:
                              markers=increment_markers(runs, jobs[0]) if single_3d else [],
                              hlines=delta_line(deltas.pop()) if experiment == TEAM_3D and len(deltas) == 1 else [])
         first = FigureData(stems[0], numbers[0],
-                           f"{_fig(numbers[0])}2v2 team {where}, {reward} reward ({seeds}){runs.facet}",
+                           f"{labels[0]}2v2 team {where}, {reward} reward ({seeds}){runs.facet}",
                            "(a) The team's episode length; (b) each teammate's training reward. " + TEAMMATES_NOTE,
                            [length_panel, Panel("(b) reward per teammate", reward_label, series=per_teammate("reward"))],
                            jobs, columns=2, sharey=False)
@@ -360,7 +457,7 @@ def team_figures(runs: Runs, experiment: str) -> list[FigureData | Skipped]:
         if len(panels) == 1:
             contacts.title = "ball contacts per teammate"
         second = FigureData(stems[1], numbers[1],
-                            f"{_fig(numbers[1])}2v2 team {where}, {reward} reward: who plays the ball ({seeds}){runs.facet}",
+                            f"{labels[1]}2v2 team {where}, {reward} reward: who plays the ball ({seeds}){runs.facet}",
                             "Ball contacts per episode of each teammate" + ("; time spent in the teammate's region." if len(panels) > 1 else ".")
                             + " " + TEAMMATES_NOTE,
                             panels, jobs, columns=len(panels), sharey=False)
@@ -368,15 +465,12 @@ def team_figures(runs: Runs, experiment: str) -> list[FigureData | Skipped]:
     return out
 
 
-def _fig(number: str) -> str:
-    return f"Fig. {number}: " if number else ""
-
-
-EXPERIMENT_FIGURES: dict[str, tuple[list[str], Callable[[Runs], list]]] = {
-    STATIONARY: (["8.2", "8.4", "8.6"], stationary_figures),
-    INCREMENTAL: (["8.7", *[f"8.{n}" for n in range(8, 16)], *[f"B.{n}" for n in range(1, 13)]], incremental_figures),
-    TEAM_2D: (["8.16", "8.17", "8.19", "8.20"], lambda runs: team_figures(runs, TEAM_2D)),
-    TEAM_3D: (["8.21", "8.22", "8.24", "8.25"], lambda runs: team_figures(runs, TEAM_3D)),
+#: experiment -> the function drawing its figures (the thesis's, as THESIS_FIGURES lists them, and extras)
+EXPERIMENT_FIGURES: dict[str, Callable[[Runs], list[FigureData | Skipped]]] = {
+    STATIONARY: stationary_figures,
+    INCREMENTAL: incremental_figures,
+    TEAM_2D: lambda runs: team_figures(runs, TEAM_2D),
+    TEAM_3D: lambda runs: team_figures(runs, TEAM_3D),
 }
 SERIES_KEYS = {STATIONARY: [INIT_DEPTH], INCREMENTAL: [DELTA, ETA], TEAM_2D: [REWARD], TEAM_3D: [REWARD]}
 
@@ -405,10 +499,10 @@ def build_figures(sweep: Sweep, options: FigureOptions = FigureOptions()) -> lis
     """Every figure of the thesis these logs support, and a reason for each one they do not."""
     out: list[FigureData | Skipped] = []
     for experiment in EXPERIMENTS:
-        numbers, make = EXPERIMENT_FIGURES[experiment]
         groups = experiment_runs(sweep, experiment, options)
         if not groups:
-            out += [Skipped(thesis_stem(n), n, f"needs {WHAT_EXPERIMENT[experiment]}; this sweep has none") for n in numbers]
+            out += [Skipped(figure.stem, figure.number, f"needs {WHAT_EXPERIMENT[experiment]}; this sweep has none")
+                    for figure in thesis_figures(experiment)]
         for runs in groups:
-            out += make(runs)
+            out += EXPERIMENT_FIGURES[experiment](runs)
     return out

@@ -21,26 +21,23 @@ its last closed segment: the open ``.part`` file is never touched) and returns a
   schema declares integers (``step``, ``episode``, ``length``, ...) are int64 columns.
 
 A damaged job never stops the others: an unreadable or missing segment, or an unreadable
-``job.toml``, is reported in ``sweep.problems`` (one line naming the file) and in the job's
-``problems`` column, and everything readable is still loaded.
+``job.toml``, is reported in ``sweep.problems`` (a :class:`Problem`: its kind, the file, and
+as ``str()`` one line naming the file) and in the job's ``problems`` column, and everything
+readable is still loaded. Segments are decoded by :func:`runlog.format.read_segment`.
 """
 
 from __future__ import annotations
 
+import enum
 import hashlib
-import json
 import os
 import pickle
-import struct
-import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable
 
-import lz4.frame
 import numpy as np
 import pandas as pd
-import zstandard
 
 try:
     import tomllib
@@ -49,19 +46,50 @@ except ModuleNotFoundError:  # Python 3.10
 
 from results.experiments import experiment_of, flatten_config, grid_keys
 from results.parallel import pool_map
-from results.records import AGENT_NAMES, TOPIC_FIELDS, CorruptSegmentError, closed_segments
+from runlog.format import (AGENT_NAMES, CHAMPION, EPISODE, EVAL, FINAL_DIR, INCREMENT, INT_FIELDS, JOB, JOB_TOML, LOG_DIR,
+                           TOPIC_FIELDS, UPDATE, CorruptSegmentError, closed_segments, read_segment, segment_number, segment_path)
+from runlog.layout import upgrade_moved_keys
 
-JOB_TOML = "job.toml"
-LOG_DIR = "log"
-FINAL_DIR = "final"
 
-EPISODE, EVAL, INCREMENT, CHAMPION, UPDATE = (
-    "/train/episode", "/eval", "/curriculum/increment", "/selfplay/champion", "/ppo/update")
 # what the figures and the table read; /ppo/update is the bulk of a log and plots nothing
 FIGURE_TOPICS = (EPISODE, EVAL, INCREMENT, CHAMPION)
-# topic -> the fields its schema declares integers (step, episode, length, ...): int64 columns
-INT_FIELDS = {topic: [name for name, schema in fields.items() if schema.get("type") == "integer"]
-              for topic, fields in TOPIC_FIELDS.items()}
+
+
+class ProblemKind(enum.Enum):
+    """What can be wrong with a job folder (each is reported; everything else still loads)."""
+
+    CONFIG_MISSING = "config-missing"            # no job.toml
+    CONFIG_UNREADABLE = "config-unreadable"      # job.toml does not parse
+    CONFIG_FROM_LOG = "config-from-log"          # either of those, and the config came from a /job message
+    NO_CONFIG = "no-config"                      # either of those, and no /job message had one
+    SEGMENT_UNREADABLE = "segment-unreadable"    # a closed segment does not decode
+    SEGMENTS_MISSING = "segments-missing"        # numbers absent between closed segments (deleted files)
+
+
+@dataclass(frozen=True)
+class Problem:
+    """One thing wrong with a job folder; ``str()`` is the line the report and the warnings print.
+
+    ``path``: the file it is about (job.toml, a segment) or the folder (the job's, its
+    log's); ``detail``: the reader's error; ``segments``: the segment numbers concerned.
+    """
+
+    kind: ProblemKind
+    path: Path
+    detail: str = ""
+    segments: tuple[int, ...] = ()
+
+    def __str__(self) -> str:
+        names = ", ".join(segment_path(Path(), n).name for n in self.segments)
+        return {
+            ProblemKind.CONFIG_MISSING: f"{self.path} is missing",
+            ProblemKind.CONFIG_UNREADABLE: f"{self.path} is unreadable: {self.detail}",
+            ProblemKind.CONFIG_FROM_LOG: f"{self.path}: config taken from the {JOB} message of {names}",
+            ProblemKind.NO_CONFIG: f"{self.path}: no config (no readable job.toml and no {JOB} message); "
+                                   "plotted without grid values",
+            ProblemKind.SEGMENT_UNREADABLE: f"{self.detail}; its steps are missing from the figures",
+            ProblemKind.SEGMENTS_MISSING: f"{self.path}: {names} missing (between closed segments); those steps are absent",
+        }[self.kind]
 
 
 @dataclass
@@ -74,7 +102,7 @@ class JobLog:
     segments: list[int]                         # numbers of the segments read
     tables: dict[str, pd.DataFrame]             # topic -> one row per message
     finished: bool
-    problems: list[str] = field(default_factory=list)
+    problems: list[Problem] = field(default_factory=list)
 
 
 @dataclass
@@ -87,7 +115,7 @@ class Sweep:
     tables: dict[str, pd.DataFrame]
     grid_keys: list[str]
     configs: dict[str, dict[str, Any]]          # job_id -> nested config
-    problems: list[str]
+    problems: list[Problem]                     # every job's
     spans: dict[str, dict[str, tuple[int, int]]] = field(default_factory=dict, repr=False)  # topic -> job -> rows
     loaded: tuple[str, ...] = FIGURE_TOPICS     # the topics read (others were skipped)
 
@@ -171,87 +199,6 @@ def _sweep_dirs(results_dir: Path) -> list[Path]:
 
 # ----------------------------------------------------------------------------- one job
 
-MCAP_MAGIC = b"\x89MCAP0\r\n"
-_OP_FOOTER, _OP_CHANNEL, _OP_MESSAGE, _OP_CHUNK = 0x02, 0x04, 0x05, 0x06
-_RECORD = struct.Struct("<BQ")                 # opcode, length
-_CHUNK_HEAD = struct.Struct("<QQQII")          # start time, end time, uncompressed size, crc, compression length
-_CHANNEL_HEAD = struct.Struct("<HHI")          # id, schema id, topic length
-_U16, _U64 = struct.Struct("<H"), struct.Struct("<Q")
-_MESSAGE_HEAD = 22                             # channel id, sequence, log time, publish time
-
-
-def segment_payloads(path: Path, topics: Iterable[str]) -> dict[str, tuple[list[int], list[dict]]]:
-    """The decoded messages of one closed segment: topic -> (log times, payloads).
-
-    The same data as :func:`results.records.read_segment` (a test checks it), 2.5 times
-    faster: the MCAP records are walked directly (a closed segment is read whole;
-    it is small) and each topic's JSON is decoded in one ``json.loads``. Every chunk's CRC
-    is checked. Raises :class:`~results.records.CorruptSegmentError` naming the file.
-    """
-    try:
-        raw = _mcap_messages(Path(path).read_bytes(), set(topics))
-        return {topic: (times, json.loads(b"[" + b",".join(datas) + b"]")) for topic, (times, datas) in raw.items()}
-    except Exception as err:  # a damaged file raises from struct, zstd, json, ...
-        raise CorruptSegmentError(f"log segment {path} is unreadable: {type(err).__name__}: {err}") from err
-
-
-def _mcap_messages(data: bytes, topics: set[str]) -> dict[str, tuple[list[int], list[bytes]]]:
-    if len(data) < 2 * len(MCAP_MAGIC) or not data.startswith(MCAP_MAGIC) or not data.endswith(MCAP_MAGIC):
-        raise ValueError("not a complete MCAP file (its magic bytes are missing: truncated or overwritten)")
-    out: dict[str, tuple[list[int], list[bytes]]] = {}
-    wanted: dict[int, tuple[list[int], list[bytes]]] = {}   # channel id -> where its messages go
-    footer = _walk_records(data, len(MCAP_MAGIC), len(data) - len(MCAP_MAGIC), topics, out, wanted, top=True)
-    if not footer:
-        raise ValueError("no footer record: the file was not closed")
-    return out
-
-
-def _walk_records(data: bytes, start: int, end: int, topics: set[str], out: dict, wanted: dict, top: bool = False) -> bool:
-    """Walk the records in ``data[start:end]``, collecting wanted messages; True at a footer."""
-    i = start
-    while i < end:
-        opcode, length = _RECORD.unpack_from(data, i)
-        body, i = i + 9, i + 9 + length
-        if i > end:
-            raise ValueError(f"record at byte {body - 9} runs past the end of its container")
-        if opcode == _OP_MESSAGE:
-            target = wanted.get(_U16.unpack_from(data, body)[0])
-            if target is not None:
-                target[0].append(_U64.unpack_from(data, body + 6)[0])
-                target[1].append(data[body + _MESSAGE_HEAD:i])
-        elif opcode == _OP_CHANNEL:
-            channel, _, topic_length = _CHANNEL_HEAD.unpack_from(data, body)
-            topic = data[body + 8:body + 8 + topic_length].decode()
-            if topic in topics:
-                wanted[channel] = out.setdefault(topic, ([], []))
-        elif opcode == _OP_CHUNK and top:
-            _, _, size, crc, name_length = _CHUNK_HEAD.unpack_from(data, body)
-            compression = data[body + 32:body + 32 + name_length].decode()
-            records_start = body + 32 + name_length + 8
-            (records_length,) = _U64.unpack_from(data, records_start - 8)
-            records = _decompress(compression, data[records_start:records_start + records_length], size)
-            if crc and zlib.crc32(records) != crc:
-                raise ValueError(f"chunk at byte {body - 9} fails its CRC check")
-            _walk_records(records, 0, len(records), topics, out, wanted)
-        elif opcode == _OP_FOOTER and top:
-            return True
-    return False
-
-
-def _decompress(compression: str, data: bytes, size: int) -> bytes:
-    if compression == "zstd":
-        records = zstandard.ZstdDecompressor().decompress(data, max_output_size=size)
-    elif compression == "lz4":
-        records = lz4.frame.decompress(data)
-    elif compression == "":
-        records = data
-    else:
-        raise ValueError(f"unknown chunk compression {compression!r}")
-    if len(records) != size:
-        raise ValueError(f"chunk decompresses to {len(records)} bytes, not {size}")
-    return records
-
-
 def payload_columns(payloads: list[dict], agents: list[str], prefix: str = "") -> dict[str, np.ndarray]:
     """Columns of a list of JSON objects: nested objects flattened with dots, per-agent lists split."""
     keys = set().union(*payloads) if payloads else set()
@@ -286,16 +233,16 @@ def _all_of_length(values: list, n: int) -> bool:
         return False
 
 
-def read_config(job_dir: Path) -> tuple[dict[str, Any] | None, str | None]:
-    """The job's config from its job.toml, or (None, why not)."""
+def read_config(job_dir: Path) -> tuple[dict[str, Any] | None, Problem | None]:
+    """The job's config from its job.toml (in the current layout: runlog.layout), or (None, why not)."""
     path = job_dir / JOB_TOML
     if not path.is_file():
-        return None, f"{path} is missing"
+        return None, Problem(ProblemKind.CONFIG_MISSING, path)
     try:
         with open(path, "rb") as f:
-            return tomllib.load(f), None
+            return upgrade_moved_keys(tomllib.load(f)), None
     except (OSError, tomllib.TOMLDecodeError) as err:
-        return None, f"{path} is unreadable: {err}"
+        return None, Problem(ProblemKind.CONFIG_UNREADABLE, path, str(err))
 
 
 class SegmentCache:
@@ -335,13 +282,14 @@ class SegmentCache:
 
 def decode_segment(path: Path, topics: list[str], agents: list[str]) -> dict:
     """One segment as ``{"job": its /job payload, "columns": {topic: {column: array}}}``."""
-    decoded = segment_payloads(path, [*topics, "/job"])
-    job = decoded["/job"][1][0] if "/job" in decoded else None
+    decoded = read_segment(path, [*topics, JOB])
+    job = decoded[JOB].payloads[0] if JOB in decoded else None
     columns = {}
     for topic in topics:
         if topic in decoded:
-            times, payloads = decoded[topic]
-            columns[topic] = {"log_time_ns": np.asarray(times, dtype=np.int64), **payload_columns(payloads, agents)}
+            messages = decoded[topic]
+            columns[topic] = {"log_time_ns": np.asarray(messages.log_time_ns, dtype=np.int64),
+                              **payload_columns(messages.payloads, agents)}
     return {"job": job, "columns": columns}
 
 
@@ -354,7 +302,7 @@ def load_job(job_dir: Path | str, topics: Iterable[str] = FIGURE_TOPICS, cache_d
     topics = sorted(topics)
     cache = SegmentCache(cache_dir) if cache_dir is not None else None
     config, why = read_config(job_dir)
-    problems = [] if why is None else [why]
+    problems: list[Problem] = [] if why is None else [why]
     segments = closed_segments(job_dir / LOG_DIR)
     if config is None:
         config = _config_from_segments(job_dir, segments, problems)
@@ -363,13 +311,13 @@ def load_job(job_dir: Path | str, topics: Iterable[str] = FIGURE_TOPICS, cache_d
     numbers: list[int] = []
     parts: dict[str, list[tuple[int, dict]]] = {t: [] for t in topics}
     for path in segments:
-        number = int(path.name.split("-")[1].split(".")[0])
+        number = segment_number(path)
         decoded = cache.get(path, agents, topics) if cache else None
         if decoded is None:
             try:
                 decoded = decode_segment(path, topics, agents)
             except CorruptSegmentError as err:
-                problems.append(f"{err}; its steps are missing from the figures")
+                problems.append(Problem(ProblemKind.SEGMENT_UNREADABLE, path, str(err), (number,)))
                 continue
             if cache:
                 cache.put(path, agents, topics, decoded)
@@ -377,12 +325,11 @@ def load_job(job_dir: Path | str, topics: Iterable[str] = FIGURE_TOPICS, cache_d
         for topic, columns in decoded["columns"].items():
             parts[topic].append((number, columns))
 
-    missing = sorted(set(range(1, max(numbers, default=0) + 1)) - set(numbers))
-    unreadable = [p for p in problems if "unreadable" in p]
-    missing_not_reported = [n for n in missing if not any(f"segment-{n:05d}" in p for p in unreadable)]
-    if missing_not_reported:
-        names = ", ".join(f"segment-{n:05d}.mcap" for n in missing_not_reported)
-        problems.append(f"{job_dir / LOG_DIR}: {names} missing (between closed segments); those steps are absent")
+    # numbers without a closed segment at all: an unreadable one is reported already
+    unreadable = {n for p in problems if p.kind is ProblemKind.SEGMENT_UNREADABLE for n in p.segments}
+    missing = sorted(set(range(1, max(numbers, default=0) + 1)) - set(numbers) - unreadable)
+    if missing:
+        problems.append(Problem(ProblemKind.SEGMENTS_MISSING, job_dir / LOG_DIR, segments=tuple(missing)))
 
     tables = {}
     for topic, pieces in parts.items():   # one table per topic, all segments joined
@@ -398,17 +345,18 @@ def load_job(job_dir: Path | str, topics: Iterable[str] = FIGURE_TOPICS, cache_d
     return JobLog(job_dir.name, job_dir, config, numbers, tables, finished, problems)
 
 
-def _config_from_segments(job_dir: Path, segments: list[Path], problems: list[str]) -> dict[str, Any]:
+def _config_from_segments(job_dir: Path, segments: list[Path], problems: list[Problem]) -> dict[str, Any]:
     """The config recorded in the first readable segment's /job message (job.toml lost)."""
     for path in segments:
         try:
-            jobs = segment_payloads(path, ["/job"]).get("/job", ([], []))[1]
+            jobs = read_segment(path, [JOB])
         except CorruptSegmentError:
             continue
-        if jobs and isinstance(jobs[0].get("config"), dict):
-            problems.append(f"{job_dir}: config taken from the /job message of {path.name}")
-            return jobs[0]["config"]
-    problems.append(f"{job_dir}: no config (no readable job.toml and no /job message); plotted without grid values")
+        config = jobs[JOB].payloads[0].get("config") if JOB in jobs else None
+        if isinstance(config, dict):
+            problems.append(Problem(ProblemKind.CONFIG_FROM_LOG, job_dir, segments=(segment_number(path),)))
+            return upgrade_moved_keys(config)
+    problems.append(Problem(ProblemKind.NO_CONFIG, job_dir))
     return {}
 
 
@@ -490,7 +438,7 @@ def assemble_sweep(sweep_dir: Path, logs: list[JobLog], topics: list[str]) -> Sw
         row = {"job_id": log.job_id, "experiment": experiment_of(log.config)}
         row.update({k: flat[log.job_id].get(k) for k in keys})
         row.update(total_steps=log.config.get("total_steps"), steps_done=_steps_done(log.tables),
-                   finished=log.finished, segments=len(log.segments), problems="; ".join(log.problems))
+                   finished=log.finished, segments=len(log.segments), problems="; ".join(map(str, log.problems)))
         rows.append(row)
     jobs = pd.DataFrame(rows)
 

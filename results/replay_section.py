@@ -19,6 +19,7 @@ from pathlib import Path
 
 from results.loaders import Sweep, job_dirs
 from results.report import ReportSection
+from runlog.format import FINAL_DIR
 
 FINAL_MODELS = (("learner.zip",), ("teammate-1.zip", "teammate-2.zip"))  # 1v1, 2v2
 REPLAY_DIR = "replays"
@@ -35,7 +36,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def has_final_models(job_dir: Path) -> bool:
-    return any(all((job_dir / "final" / name).is_file() for name in names) for names in FINAL_MODELS)
+    return any(all((job_dir / FINAL_DIR / name).is_file() for name in names) for names in FINAL_MODELS)
 
 
 def sections(args: argparse.Namespace, sweep: Sweep, out_dir: Path) -> list[ReportSection]:

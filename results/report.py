@@ -16,6 +16,7 @@ import pandas as pd
 from results.budget import projection_markdown
 from results.claims import NOT_ENOUGH, ClaimResult, claims_markdown
 from results.figure_data import FigureData, Skipped
+from results.figures import FIGURE_BY_NUMBER
 from results.loaders import Sweep
 
 REPORT_NAME = "report.md"
@@ -102,8 +103,9 @@ def render(report: SweepReport) -> str:
                 "What the thesis's full program would take at the rates these jobs ran:", "",
                 projection_markdown(sweep), ""]
     out += ["## Contents", ""]
-    for made in report.figures:
-        label = f"Fig. {made.data.number}" if made.data.number else made.data.title.split(":")[0]
+    for made in report.figures:   # in THESIS_FIGURES' order, each labelled with what its row says it shows
+        number = made.data.number
+        label = f"Fig. {number}: {FIGURE_BY_NUMBER[number].shows}" if number else made.data.title.split(":")[0]
         out.append(f"- [{made.data.stem}](#{made.data.stem.lower().replace('.', '')}): {label}, {len(made.data.jobs)} job(s)")
     for table in report.tables:
         out.append(f"- [{table.stem}](#{table.stem.lower().replace('.', '')}): table, {len(table.jobs)} job(s)")

@@ -18,11 +18,10 @@ from typing import Any
 import numpy as np
 import tomli_w
 
-from results.loaders import JOB_TOML, LOG_DIR
-from results.records import AGENT_NAMES, RunLog
+from envs.curriculum import MAX_DEPTH, MAX_EPISODE_STEPS
+from runlog.format import AGENT_NAMES, CHAMPION, EPISODE, EVAL, INCREMENT, JOB_TOML, LOG_DIR, RunLog
 
 RANDOM_PLAY_LENGTH = 450.0   # the thesis: random play lasts about 450 steps
-MAX_LENGTH = 3000            # an episode ends after 3000 steps
 
 
 @dataclass
@@ -47,14 +46,13 @@ def job_config(*, mode: str = "1v1", seed: int = 0, total_steps: int = 20_000_00
                eval_every: int = 100_000, eval_episodes: int = 100, checkpoint_every: int = 1_000_000,
                name: str = "synthetic") -> dict[str, Any]:
     """A job config in the layout of ``docs/design.md`` (what ``job.toml`` holds)."""
-    env: dict[str, Any] = {"init_depth": init_depth, "incremental": not stuck, "stuck": stuck, "eta": eta}
-    if mode == "2v2":
-        env["reward"] = reward
+    env: dict[str, Any] = {"reward": reward} if mode == "2v2" else {}
     return {
         "name": name, "mode": mode, "seed": seed, "total_steps": total_steps,
         "checkpoint_every": checkpoint_every, "torch_threads": 1,
         "env": env,
-        "curriculum": {"delta": delta, "eval_every": eval_every, "eval_episodes": eval_episodes},
+        "curriculum": {"init_depth": init_depth, "incremental": not stuck, "stuck": stuck, "eta": eta, "delta": delta,
+                       "eval_every": eval_every, "eval_episodes": eval_episodes},
         "selfplay": {"champion_threshold": 0.5 if mode == "1v1" else 0.0},
         "ppo": {"preset": "thesis"},
     }
@@ -63,10 +61,10 @@ def job_config(*, mode: str = "1v1", seed: int = 0, total_steps: int = 20_000_00
 def job_id_of(config: dict[str, Any]) -> str:
     """A readable id in the style of ``docs/log-format.md`` (``delta500-eta4-seed3``)."""
     if config["mode"] == "2v2":
-        return f"{config['env']['reward']}-depth{config['env']['init_depth']:g}-seed{config['seed']}"
-    if config["env"]["stuck"]:
-        return f"depth{config['env']['init_depth']:g}-seed{config['seed']}"
-    return f"delta{config['curriculum']['delta']:g}-eta{config['env']['eta']:g}-seed{config['seed']}"
+        return f"{config['env']['reward']}-depth{config['curriculum']['init_depth']:g}-seed{config['seed']}"
+    if config["curriculum"]["stuck"]:
+        return f"depth{config['curriculum']['init_depth']:g}-seed{config['seed']}"
+    return f"delta{config['curriculum']['delta']:g}-eta{config['curriculum']['eta']:g}-seed{config['seed']}"
 
 
 def write_job(job_dir: Path | str, config: dict[str, Any], run: SyntheticRun,
@@ -102,7 +100,7 @@ def _merged_messages(run: SyntheticRun, agents: list[str]) -> list[tuple[int, st
     """All messages in step order (at equal steps: the episode, then the evaluation, then what it triggered)."""
     out: list[tuple[int, int, str, dict]] = []
     for i in range(len(run.episode_step)):
-        out.append((int(run.episode_step[i]), 0, "/train/episode", {
+        out.append((int(run.episode_step[i]), 0, EPISODE, {
             "step": int(run.episode_step[i]), "episode": i + 1, "length": int(run.episode_length[i]),
             "depth": float(run.episode_depth[i]),
             "reward": [float(v) for v in run.episode_reward[i]],
@@ -111,15 +109,15 @@ def _merged_messages(run: SyntheticRun, agents: list[str]) -> list[tuple[int, st
         }))
     for i in range(len(run.eval_step)):
         lengths = [float(v) for v in run.eval_lengths[i]]
-        out.append((int(run.eval_step[i]), 1, "/eval", {
+        out.append((int(run.eval_step[i]), 1, EVAL, {
             "step": int(run.eval_step[i]), "depth": float(run.eval_depth[i]), "n_episodes": len(lengths),
             "mean_length": float(np.mean(lengths)), "std_length": float(np.std(lengths)),
             "mean_score": 0.0, "lengths": lengths, "wall": {"seconds": 1.0},
         }))
     for step, generation, score in run.champions:
-        out.append((int(step), 2, "/selfplay/champion", {"step": int(step), "generation": int(generation), "score": float(score)}))
+        out.append((int(step), 2, CHAMPION, {"step": int(step), "generation": int(generation), "score": float(score)}))
     for step, old, new, mean in run.increments:
-        out.append((int(step), 3, "/curriculum/increment",
+        out.append((int(step), 3, INCREMENT,
                     {"step": int(step), "old_depth": float(old), "new_depth": float(new), "eval_mean_length": float(mean)}))
     out.sort(key=lambda m: (m[0], m[1]))
     return [(step, topic, payload) for step, _, topic, payload in out]
@@ -137,10 +135,10 @@ def simulate_incremental_run(config: dict[str, Any], rng: np.random.Generator | 
     """
     rng = rng or np.random.default_rng(config["seed"])
     total, agents = config["total_steps"], len(AGENT_NAMES[config["mode"]])
-    delta, eta = config["curriculum"]["delta"], config["env"]["eta"]
+    delta, eta = config["curriculum"]["delta"], config["curriculum"]["eta"]
     eval_every, eval_n = config["curriculum"]["eval_every"], config["curriculum"]["eval_episodes"]
-    stuck = config["env"]["stuck"]
-    depth = float(config["env"]["init_depth"])
+    stuck = config["curriculum"]["stuck"]
+    depth = float(config["curriculum"]["init_depth"])
     rate = 1.5e-6 * rng.lognormal(0.0, 0.5)      # adaptation per step at depth 0
     a, shock = 0.01, 1.0
 
@@ -149,19 +147,19 @@ def simulate_incremental_run(config: dict[str, Any], rng: np.random.Generator | 
     increments, champions = [], []
     step, next_eval = 0, eval_every
     while step < total:
-        mean = RANDOM_PLAY_LENGTH + (MAX_LENGTH - RANDOM_PLAY_LENGTH) * a
-        length = int(np.clip(rng.normal(mean, 0.25 * mean), 50, MAX_LENGTH))
+        mean = RANDOM_PLAY_LENGTH + (MAX_EPISODE_STEPS - RANDOM_PLAY_LENGTH) * a
+        length = int(np.clip(rng.normal(mean, 0.25 * mean), 50, MAX_EPISODE_STEPS))
         step += length
         steps.append(step), lengths.append(length), depths.append(depth)
         a += rate * shock / (1.0 + depth / 12.0) * length * (1.0 - a) * (a + 0.02)
         if step >= next_eval:
             next_eval += eval_every
-            drawn = np.clip(rng.normal(mean, 0.2 * mean, eval_n), 50, MAX_LENGTH).round()
+            drawn = np.clip(rng.normal(mean, 0.2 * mean, eval_n), 50, MAX_EPISODE_STEPS).round()
             eval_steps.append(step), eval_depths.append(depth), eval_lengths.append(drawn)
             if rng.random() < 0.3:
                 champions.append((step, len(champions) + 1, float(rng.uniform(0.5, 2.0))))
-            if not stuck and drawn.mean() >= delta and depth < 24.0:
-                new = min(24.0, depth + eta)
+            if not stuck and drawn.mean() >= delta and depth < MAX_DEPTH:
+                new = min(MAX_DEPTH, depth + eta)
                 increments.append((step, depth, new, float(drawn.mean())))
                 # a big step taken with little skill slows the learning at the new depth
                 depth, a, shock = new, a * 0.5 ** (eta / 4.0), float(np.exp(-eta * (1.0 - a) / 4.0))

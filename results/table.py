@@ -23,10 +23,11 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from results.experiments import DELTA, ETA, SEED, full_depth
+from envs.curriculum import MAX_DEPTH
+from results.experiments import DELTA, ETA, SEED
 from results.figure_data import FigureData, Heatmap, Panel
 from results.figures import Runs, fmt, millions
-from results.loaders import EVAL, INCREMENT
+from runlog.format import EVAL, INCREMENT
 
 DEFAULT_THRESHOLD = 2500.0     # "close to the optimal episode length of 3000" (section 8.1.2)
 BOOTSTRAP_RESAMPLES = 10_000
@@ -42,18 +43,17 @@ def job_times(runs: Runs, threshold: float = DEFAULT_THRESHOLD) -> pd.DataFrame:
     rows = []
     for job in runs.job_ids:
         config = runs.sweep.configs[job]
-        full = full_depth(config)
         increments = runs.sweep.job_topic(INCREMENT, job)
         evals = runs.sweep.job_topic(EVAL, job)
-        init = float(config.get("env", {}).get("init_depth", 0.0))
-        if init >= full:
+        init = float(config.get("curriculum", {}).get("init_depth", 0.0))
+        if init >= MAX_DEPTH:
             reached = 0.0
         else:
-            hits = increments.loc[increments["new_depth"] >= full, "step"] if len(increments) else []
+            hits = increments.loc[increments["new_depth"] >= MAX_DEPTH, "step"] if len(increments) else []
             reached = float(hits.iloc[0]) if len(hits) else np.nan
         long_play = np.nan
         if not np.isnan(reached) and len(evals):
-            good = evals[(evals["depth"] >= full) & (evals["mean_length"] >= threshold) & (evals["step"] >= reached)]
+            good = evals[(evals["depth"] >= MAX_DEPTH) & (evals["mean_length"] >= threshold) & (evals["step"] >= reached)]
             long_play = float(good["step"].iloc[0]) if len(good) else np.nan
         rows.append({"job_id": job, "delta": runs.value(job, DELTA), "eta": runs.value(job, ETA),
                      "seed": runs.value(job, SEED), "budget": float(config.get("total_steps", np.nan)),

@@ -12,7 +12,7 @@ from stable_baselines3 import PPO
 from agents.config import JobConfig
 from agents.job import Job
 from agents.rollout import collect_rollout
-from results.records import TOPIC_FIELDS, read_log_dir
+from runlog.format import TOPIC_FIELDS, read_log_dir
 from test_agents_job import PEAK_MEMORY_LIMIT_KB, train_measuring_memory
 
 REPO = Path(__file__).resolve().parents[1]

@@ -2,13 +2,16 @@
 
 from __future__ import annotations
 
+import copy
 import subprocess
 import sys
+import tomllib
 from pathlib import Path
 
 import pytest
 
 from agents.config import PRESETS, JobConfig
+from runlog.layout import MOVED_KEYS
 
 
 def test_presets_set_the_documented_update():
@@ -36,32 +39,32 @@ def test_to_dict_round_trips_and_overrides_apply():
     c = JobConfig.from_dict({"name": "t", "mode": "2v2", "env": {"reward": "shaped", "shaping": {"own_region_bonus": 0.01}},
                              "ppo": {"preset": "fast", "n_epochs": 3}})
     assert JobConfig.from_dict(c.to_dict()) == c
-    d = c.with_overrides({"curriculum.delta": 800, "env.eta": 4, "seed": 7})
-    assert (d.curriculum.delta, d.env.eta, d.seed) == (800.0, 4.0, 7)
+    d = c.with_overrides({"curriculum.delta": 800, "curriculum.eta": 4, "seed": 7})
+    assert (d.curriculum.delta, d.curriculum.eta, d.seed) == (800.0, 4.0, 7)
     assert d.env.shaping.own_region_bonus == 0.01 and d.ppo.kwargs["n_epochs"] == 3
 
 
 def test_load_names_the_file(tmp_path):
     f = tmp_path / "myjob.toml"
-    f.write_text('mode = "1v1"\n[env]\neta = 30\n')
-    with pytest.raises(ValueError, match=r"myjob\.toml: key 'env\.eta' = 30.0 is out of range \(0, 24\]"):
+    f.write_text('mode = "1v1"\n[curriculum]\neta = 30\n')
+    with pytest.raises(ValueError, match=r"myjob\.toml: key 'curriculum\.eta' = 30.0 is out of range \(0, 24\]"):
         JobConfig.load(f)
     with pytest.raises(FileNotFoundError, match="missing.toml does not exist"):
         JobConfig.load(tmp_path / "missing.toml")
-    f.write_text('mode = "1v1"\n[env]\neta = 3\n')
+    f.write_text('mode = "1v1"\n[curriculum]\neta = 3\n')
     assert JobConfig.load(f).name == "myjob"
 
 
 @pytest.mark.parametrize("d, message", [
     ({"totl_steps": 5}, r"key 'totl_steps' is unknown; did you mean 'total_steps'\?"),
-    ({"env": {"init_dept": 1}}, r"key 'env.init_dept' is unknown; did you mean 'init_depth'\?"),
+    ({"curriculum": {"init_dept": 1}}, r"key 'curriculum.init_dept' is unknown; did you mean 'init_depth'\?"),
     ({"ppo": {"batch_sise": 64}}, r"key 'ppo.batch_sise' is unknown; did you mean 'batch_size'\?"),
     ({"curriculum": {"delta": 0}}, r"key 'curriculum.delta' = 0.0 is out of range \(0, 3000\]"),
     ({"curriculum": {"delta": 3001}}, r"key 'curriculum.delta' = 3001.0 is out of range \(0, 3000\]"),
-    ({"env": {"eta": 0}}, r"key 'env.eta' = 0.0 is out of range \(0, 24\]"),
-    ({"env": {"eta": 24.5}}, r"key 'env.eta' = 24.5 is out of range"),
-    ({"env": {"init_depth": -1}}, r"key 'env.init_depth' = -1.0 is out of range \[0, 24\]"),
-    ({"env": {"init_depth": 25}}, r"key 'env.init_depth' = 25.0 is out of range \[0, 24\]"),
+    ({"curriculum": {"eta": 0}}, r"key 'curriculum.eta' = 0.0 is out of range \(0, 24\]"),
+    ({"curriculum": {"eta": 24.5}}, r"key 'curriculum.eta' = 24.5 is out of range"),
+    ({"curriculum": {"init_depth": -1}}, r"key 'curriculum.init_depth' = -1.0 is out of range \[0, 24\]"),
+    ({"curriculum": {"init_depth": 25}}, r"key 'curriculum.init_depth' = 25.0 is out of range \[0, 24\]"),
     ({"total_steps": 0}, r"key 'total_steps' = 0 is out of range"),
     ({"total_steps": -10}, r"key 'total_steps' = -10 is out of range"),
     ({"checkpoint_every": 0}, r"key 'checkpoint_every' = 0 is out of range"),
@@ -131,3 +134,45 @@ def test_rollout_advantage_normalization_is_ppo1_s():
 def test_shipped_job_files_are_valid(job_file):
     config = JobConfig.load(job_file)
     assert config.name == job_file.stem and JobConfig.from_dict(config.to_dict()) == config
+
+
+@pytest.mark.parametrize("old, new", sorted(MOVED_KEYS.items()))
+def test_a_moved_key_is_refused_naming_its_new_place(old, new):
+    table, key = old.split(".")
+    with pytest.raises(ValueError, match=rf"job\.toml: key '{old}' has moved: write it as '{new}'"):
+        JobConfig.from_dict({"name": "t", table: {key: 1.0 if key == "eta" else True}}, source="job.toml")
+
+
+def test_a_resolved_config_crosses_without_being_resolved_again():
+    config = JobConfig.from_dict({"name": "t", "mode": "2v2", "curriculum": {"eta": 4.0}, "ppo": {"preset": "fast"}})
+    d = config.to_dict()
+    assert JobConfig.from_resolved(d) == config
+    # A resolved config is complete: a missing or an extra key is not silently defaulted.
+    missing = copy.deepcopy(d)
+    del missing["curriculum"]["delta"]
+    with pytest.raises(ValueError, match="key 'curriculum.delta' is missing"):
+        JobConfig.from_resolved(missing)
+    extra = copy.deepcopy(d)
+    extra["env"]["colour"] = "red"
+    with pytest.raises(ValueError, match="key 'env.colour' is unknown"):
+        JobConfig.from_resolved(extra)
+    # Values are checked by the dataclasses they build (the curriculum its ranges) ...
+    bad = copy.deepcopy(d)
+    bad["curriculum"]["eta"] = 30.0
+    with pytest.raises(ValueError, match=r"eta = 30.0 is out of range \(0, 24\]"):
+        JobConfig.from_resolved(bad)
+    # ... and a resolved config written before the keys moved reads in the new layout.
+    before = copy.deepcopy(d)
+    before["env"].update({k: before["curriculum"].pop(k) for k in ("init_depth", "incremental", "stuck", "eta")})
+    assert JobConfig.from_resolved(before) == config
+
+
+def test_the_docstring_example_is_the_defaults():
+    """The module docstring's job file shows every default of a 1v1 thesis job."""
+    import agents.config
+
+    text = agents.config.__doc__.split("A job file, with every default of a 1v1 job of the ``thesis`` preset::")[1]
+    example = "\n".join(line[4:] for line in text.splitlines() if line.startswith("    "))
+    example = example.replace("# n_games = 16", "n_games = 1")
+    written = JobConfig.from_dict(tomllib.loads(example)).to_dict()
+    assert written == JobConfig.from_dict({"name": "smoke-1v1"}).to_dict()

@@ -15,7 +15,7 @@ from stable_baselines3 import PPO
 from agents.checkpoint import CorruptCheckpointError, list_checkpoints, load_checkpoint, save_checkpoint
 from agents.config import JobConfig
 from agents.job import run_job
-from results.records import TOPIC_FIELDS, read_log_dir
+from runlog.format import TOPIC_FIELDS, read_log_dir
 
 REPO = Path(__file__).resolve().parents[1]
 PEAK_MEMORY_LIMIT_KB = 1024 * 1024  # a job's peak resident memory stays under 1 GB

@@ -13,7 +13,7 @@ from stable_baselines3 import PPO
 from agents.job import run_job
 from envs import ENV_ID
 from envs.vec_env import SlimeVolleyVecEnv
-from results.records import AGENT_NAMES
+from runlog.format import AGENT_NAMES
 from test_agents_job import small_job
 
 MORE_STEPS = 256  # a few hundred steps of training after the load

@@ -15,12 +15,12 @@ from stable_baselines3 import PPO
 
 from agents.checkpoint import list_checkpoints
 from agents.config import JobConfig
-from results.records import read_log_dir
+from runlog.format import read_log_dir
 
 JOB_1V1 = {
     "name": "resume-1v1", "mode": "1v1", "seed": 3, "total_steps": 20_480, "checkpoint_every": 4_096,
-    "env": {"n_games": 16, "eta": 2.0},
-    "curriculum": {"delta": 50.0, "eval_every": 6_000, "eval_episodes": 6},
+    "env": {"n_games": 16},
+    "curriculum": {"eta": 2.0, "delta": 50.0, "eval_every": 6_000, "eval_episodes": 6},
     "selfplay": {"champion_threshold": -9.0},
     "ppo": {"preset": "parallel", "n_steps": 128, "batch_size": 256},
 }
@@ -28,8 +28,8 @@ JOB_1V1 = {
 # 2v2 with the shaped reward and turn-based training: two PPOs, the turn counter resumed too.
 JOB_2V2 = {
     "name": "resume-2v2", "mode": "2v2", "seed": 5, "total_steps": 12_288, "checkpoint_every": 2_048,
-    "env": {"n_games": 8, "eta": 2.0, "reward": "shaped"},
-    "curriculum": {"delta": 50.0, "eval_every": 3_000, "eval_episodes": 4},
+    "env": {"n_games": 8, "reward": "shaped"},
+    "curriculum": {"eta": 2.0, "delta": 50.0, "eval_every": 3_000, "eval_episodes": 4},
     "selfplay": {"champion_threshold": -9.0},
     "ppo": {"preset": "parallel", "n_steps": 128, "batch_size": 256},
     "turn_based": {"enabled": True, "swap_every": 3},

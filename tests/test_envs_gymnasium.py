@@ -12,8 +12,8 @@ from gymnasium.utils.env_checker import check_env
 from gymnasium.vector import AutoresetMode
 
 import envs
+from envs.drawing import count_frames
 from envs.gym_vector_env import SlimebotVolleyVectorEnv
-from results.render import count_frames
 
 
 def mirror_opponent(obs: np.ndarray) -> np.ndarray:

@@ -151,3 +151,11 @@ def test_a_sigkilled_worker_s_job_resumes_and_logs_every_step_once(tmp_path):
     assert "killed by SIGKILL" in row.error
     for job_id in ("job0", "job1"):
         assert logged_steps(tmp_path / job_id) == list(range(1, 201))
+
+
+def test_both_backends_offer_the_backend_interface():
+    from orchestrator.backend import Backend
+    from orchestrator.dask_backend import DaskBackend
+
+    assert isinstance(LocalBackend(workers=1), Backend) and isinstance(DaskBackend(address="local"), Backend)
+    assert not isinstance(object(), Backend)

@@ -18,7 +18,7 @@ import psutil
 import pytest
 
 from orchestrator.queue import JobQueue
-from results.records import AGENT_NAMES, read_log_dir
+from runlog.format import AGENT_NAMES, read_log_dir
 
 ROOT = Path(__file__).resolve().parent.parent
 TINY = """

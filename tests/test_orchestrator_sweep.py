@@ -22,7 +22,7 @@ total_steps = 4096
 eval_every = 4096
 [grid]
 "curriculum.delta" = [500, 1500]
-env.eta = [1.0, 4.0]
+curriculum.eta = [1.0, 4.0]
 seed = [3]
 [[jobs]]
 name = "long"
@@ -43,7 +43,7 @@ def test_grid_and_explicit_jobs_expand_with_stable_readable_ids(tmp_path):
         "delta500-eta1-seed3", "delta500-eta4-seed3", "delta1500-eta1-seed3", "delta1500-eta4-seed3", "long"]
     assert read_sweep_file(write(tmp_path, GOOD, "again.toml")).job_ids == ids  # same file, same ids
     first = sweep.jobs[3].config
-    assert (first["curriculum"]["delta"], first["env"]["eta"], first["seed"], first["name"]) == (1500.0, 4.0, 3, ids[3])
+    assert (first["curriculum"]["delta"], first["curriculum"]["eta"], first["seed"], first["name"]) == (1500.0, 4.0, 3, ids[3])
     assert sweep.jobs[4].config["total_steps"] == 8192 and sweep.jobs[4].config["curriculum"]["delta"] == 1500.0
     changed = read_sweep_file(write(tmp_path, GOOD.replace("total_steps = 4096", "total_steps = 2048"), "changed.toml"))
     assert set(changed.job_ids[:4]).isdisjoint(ids)  # any change of a job's config is a new job
@@ -60,7 +60,7 @@ def test_shipped_sweeps_are_valid(name, jobs):
     if name == "thesis-incremental":
         configs = [job.config for job in sweep.jobs]
         assert {c["total_steps"] for c in configs} == {20_000_000}
-        assert {(c["curriculum"]["delta"], c["env"]["eta"]) for c in configs} == {
+        assert {(c["curriculum"]["delta"], c["curriculum"]["eta"]) for c in configs} == {
             (d, e) for d in (500.0, 800.0, 1500.0, 2500.0) for e in (1.0, 4.0, 12.0)}
         assert sorted({c["seed"] for c in configs}) == list(range(10))
     if name == "smoke":
@@ -73,7 +73,7 @@ BAD = [
     ("unknown [sweep] key", GOOD.replace('name = "grid"', 'name = "grid"\nworkers = 2'), ["workers", "allowed", "description"]),
     ("unknown base key", GOOD.replace("total_steps = 4096", "total_step = 4096"), ["total_step", "total_steps"]),
     ("wrong type", GOOD.replace("total_steps = 4096", 'total_steps = "many"'), ["total_steps", "integer"]),
-    ("impossible value", GOOD.replace("env.eta = [1.0, 4.0]", "env.eta = [1.0, -4.0]"), ["env.eta", "range"]),
+    ("impossible value", GOOD.replace("curriculum.eta = [1.0, 4.0]", "curriculum.eta = [1.0, -4.0]"), ["curriculum.eta", "range"]),
     ("axis not a list", GOOD.replace("seed = [3]", "seed = 3"), ["[grid] seed", "list"]),
     ("empty axis", GOOD.replace("seed = [3]", "seed = []"), ["[grid] seed", "empty"]),
     ("unknown axis key", GOOD.replace("seed = [3]", '"curriculum.deltaa" = [3]'), ["curriculum.deltaa", "delta"]),

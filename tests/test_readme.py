@@ -26,7 +26,7 @@ README = REPO / "README.md"
 SNIPPET_TIMEOUT_S = 120  # "in seconds", with room for a machine busy with other work
 BLOCK = re.compile(r"(?:<!-- readme-test: (?P<mark>[\w-]+)(?P<why>[^>]*)-->\n)?```python\n(?P<code>.*?)```", re.S)
 # a path inside the repository, as the docs write one: a top-level folder, then a name
-REPO_PATH = re.compile(r"(?<![\w./<>-])((?:envs|agents|orchestrator|results|sweeps|tools|tests|docs|shared)/[\w./-]*)")
+REPO_PATH = re.compile(r"(?<![\w./<>-])((?:runlog|envs|agents|orchestrator|results|sweeps|tools|tests|docs|shared)/[\w./-]*)")
 
 
 def python_blocks() -> list[tuple[str, str | None, str]]:
@@ -75,7 +75,7 @@ def _doc_texts() -> dict[str, str]:
     texts.update({str(p.relative_to(REPO)): p.read_text() for p in sorted((REPO / "docs").glob("*.md"))})
     for path in sorted(REPO.glob("*/**/*.py")):
         rel = str(path.relative_to(REPO))
-        if rel.split("/")[0] in {"envs", "agents", "orchestrator", "results", "tools", "tests"}:
+        if rel.split("/")[0] in {"runlog", "envs", "agents", "orchestrator", "results", "tools", "tests"}:
             texts[rel] = ast.get_docstring(ast.parse(path.read_text())) or ""
     return texts
 

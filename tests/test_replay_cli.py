@@ -20,8 +20,8 @@ from mcap_protobuf.decoder import DecoderFactory
 from agents.config import JobConfig
 from agents.job import run_job
 from agents.replay import replay
+from envs.drawing import count_frames, ffmpeg_executable
 from orchestrator.cli import main as slimebot
-from results.render import count_frames, ffmpeg_executable
 
 REPO = Path(__file__).resolve().parents[1]
 SMOKE_1V1 = REPO / "sweeps" / "jobs" / "smoke-1v1.toml"

@@ -13,8 +13,9 @@ from PIL import Image
 from envs.actions import random_buttons
 from envs.core import GameConfig, SlimeVolleyCore
 from envs.curriculum import DepthCurriculum
-from results.render import (BALL, FLOOR, OUTSIDE_DEPTH, SEAT_COLOURS, TRAIL, FrameDrawer, Layout, Trajectory, count_frames,
-                            ffmpeg_executable, video_path, write_video)
+from envs.drawing import (BALL, FLOOR, OUTSIDE_DEPTH, SEAT_COLOURS, TRAIL, FrameDrawer, Layout, Trajectory, count_frames,
+                          ffmpeg_executable, video_path, write_video)
+from test_runlog import PROJECT, loaded_packages
 
 
 def random_trajectory(mode: str, depth: float, steps: int, seed: int = 3) -> Trajectory:
@@ -105,7 +106,7 @@ def test_video_suffix_is_checked():
 
 def test_mp4_falls_back_to_gif_without_ffmpeg(tmp_path):
     # imageio-ffmpeg finds no binary when IMAGEIO_FFMPEG_EXE points at a missing file
-    code = ("import sys, numpy as np; from results.render import Trajectory, write_video;"
+    code = ("import sys, numpy as np; from envs.drawing import Trajectory, write_video;"
             "z = np.zeros; tr = Trajectory('1v1', 0.0, z((4, 2, 3)), z((4, 3)), z((4, 2)), np.arange(4), z(4));"
             "print(write_video(tr, sys.argv[1]))")
     env = {**os.environ, "IMAGEIO_FFMPEG_EXE": str(tmp_path / "no-ffmpeg")}
@@ -120,15 +121,9 @@ def test_trajectory_shapes_are_checked():
         Trajectory("2v2", 0.0, np.zeros((3, 2, 3)), np.zeros((3, 3)), np.zeros((3, 2)), np.arange(3), np.zeros(3))
 
 
-def test_court_constants_agree_with_the_game():
-    # results/ does not import the game, so render.py repeats the court's sizes: keep them equal
-    import envs.core as core
-    import envs.curriculum as curriculum
-    import results.render as render
-
-    for name in ("COURT_HALF_LENGTH", "NET_HALF_WIDTH", "NET_HEIGHT", "STUB_RADIUS", "PLAYER_RADIUS", "BALL_RADIUS", "DT"):
-        assert getattr(render, name) == getattr(core, name), name
-    assert render.MAX_DEPTH == curriculum.MAX_DEPTH
+def test_drawing_needs_only_the_game():
+    # the env's rgb_array frames are drawn here: envs/ imports nothing of the project but envs
+    assert loaded_packages("envs.drawing", "envs.render") & PROJECT == {"envs"}
 
 
 def test_the_ball_leaves_a_short_path_that_stops_at_a_serve():

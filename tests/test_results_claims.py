@@ -4,6 +4,7 @@ where it does not, and where the logs are too short or too few to say."""
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -70,16 +71,24 @@ def depth0_control(sweep, budget=4 * M):
 
 # --------------------------------------------------------------------------- 8.1.1
 
+
+def assert_verdicts(claim: str, holds: Path, fails: Path, short: Path):
+    """The claim holds on ``holds``, does not on ``fails``, lacks data on ``short``; the last result."""
+    assert verdict(holds, claim).verdict == HOLDS
+    assert verdict(fails, claim).verdict == DOES_NOT_HOLD
+    result = verdict(short, claim)
+    assert result.verdict == NOT_ENOUGH
+    return result
+
+
 def test_depth0_learned(tmp_path):
     holds, fails, short = tmp_path / "a", tmp_path / "b", tmp_path / "c"
     for seed in range(3):
         stationary(holds, 0.0, seed, 4 * M, learned_at=M * (seed + 1))
         stationary(fails, 0.0, seed, 4 * M, learned_at=None if seed else M)   # 1 of 3
         stationary(short, 0.0, seed, M, learned_at=None if seed else M)       # the rest could still learn by 4M
-    assert verdict(holds, "depth-0-learned").verdict == HOLDS
-    assert verdict(fails, "depth-0-learned").verdict == DOES_NOT_HOLD
-    result = verdict(short, "depth-0-learned")
-    assert result.verdict == NOT_ENOUGH and result.reason.startswith("steps") and "budget" in result.reason
+    result = assert_verdicts("depth-0-learned", holds, fails, short)
+    assert result.reason.startswith("steps") and "budget" in result.reason
     one = tmp_path / "d"
     stationary(one, 0.0, 0, 4 * M, learned_at=M)
     assert verdict(one, "depth-0-learned").reason.startswith("seeds")
@@ -94,9 +103,7 @@ def test_depth24_no_progress_needs_a_depth0_control(tmp_path):
         stationary(fails, 24.0, seed, 4 * M, learned_at=2 * M, plateau=1500.0)
         stationary(short, 24.0, seed, M)
         stationary(no_control, 24.0, seed, 4 * M)
-    assert verdict(holds, "depth-24-no-progress").verdict == HOLDS
-    assert verdict(fails, "depth-24-no-progress").verdict == DOES_NOT_HOLD
-    assert verdict(short, "depth-24-no-progress").verdict == NOT_ENOUGH
+    assert_verdicts("depth-24-no-progress", holds, fails, short)
     result = verdict(no_control, "depth-24-no-progress")
     assert result.verdict == NOT_ENOUGH and "control" in result.reason
 
@@ -110,9 +117,7 @@ def test_wider_is_slower(tmp_path):
             stationary(fails, depth, seed, 4 * M, learned_at=at)
         for depth, at in ((0.0, M), (4.0, None), (6.0, None)):      # 4 and 6 both beyond the last step
             stationary(short, depth, seed, 4 * M, learned_at=at)
-    assert verdict(holds, "wider-is-slower").verdict == HOLDS
-    assert verdict(fails, "wider-is-slower").verdict == DOES_NOT_HOLD
-    assert verdict(short, "wider-is-slower").verdict == NOT_ENOUGH
+    assert_verdicts("wider-is-slower", holds, fails, short)
 
 
 def test_depth8_barely(tmp_path):
@@ -123,9 +128,7 @@ def test_depth8_barely(tmp_path):
         stationary(holds, 8.0, seed, 4 * M, learned_at=M, plateau=1500.0)   # progress, but not solved
         stationary(fails, 8.0, seed, 4 * M, learned_at=M)
         stationary(short, 8.0, seed, M, learned_at=M, plateau=1500.0)
-    assert verdict(holds, "depth-8-barely").verdict == HOLDS
-    assert verdict(fails, "depth-8-barely").verdict == DOES_NOT_HOLD
-    assert verdict(short, "depth-8-barely").verdict == NOT_ENOUGH
+    assert_verdicts("depth-8-barely", holds, fails, short)
 
 
 # --------------------------------------------------------------------------- 8.1.2
@@ -137,10 +140,8 @@ def test_incremental_reaches_24(tmp_path):
         incremental(holds, 500.0, 1.0, seed, 20 * M, steps)
         incremental(fails, 500.0, 1.0, seed, 20 * M, steps[:10])
         incremental(short, 500.0, 1.0, seed, 4 * M, steps[:6])
-    assert verdict(holds, "incremental-reaches-24").verdict == HOLDS
-    assert verdict(fails, "incremental-reaches-24").verdict == DOES_NOT_HOLD
-    result = verdict(short, "incremental-reaches-24")
-    assert result.verdict == NOT_ENOUGH and "20M" in result.reason
+    result = assert_verdicts("incremental-reaches-24", holds, fails, short)
+    assert "20M" in result.reason
 
 
 def test_incremental_beats_stationary_24(tmp_path):
@@ -152,9 +153,7 @@ def test_incremental_beats_stationary_24(tmp_path):
         stationary(holds, 24.0, seed, 4 * M)
         stationary(fails, 24.0, seed, 4 * M, learned_at=M, plateau=2000.0)
         stationary(short, 24.0, seed, 4 * M)
-    assert verdict(holds, "incremental-beats-stationary-24").verdict == HOLDS
-    assert verdict(fails, "incremental-beats-stationary-24").verdict == DOES_NOT_HOLD
-    assert verdict(short, "incremental-beats-stationary-24").verdict == NOT_ENOUGH
+    assert_verdicts("incremental-beats-stationary-24", holds, fails, short)
 
 
 def test_eta1_fastest_at_delta500(tmp_path):
@@ -168,9 +167,7 @@ def test_eta1_fastest_at_delta500(tmp_path):
         for eta in (1.0, 4.0, 12.0):                 # half their budget done: still running
             job(running, f"delta500-eta{eta:g}-seed{seed}", budget=budget, delta=500.0, eta=eta, seed=seed,
                 lengths=[1000] * (budget // 2000))
-    assert verdict(holds, "eta-1-fastest-at-delta-500").verdict == HOLDS
-    assert verdict(fails, "eta-1-fastest-at-delta-500").verdict == DOES_NOT_HOLD
-    assert verdict(running, "eta-1-fastest-at-delta-500").verdict == NOT_ENOUGH
+    assert_verdicts("eta-1-fastest-at-delta-500", holds, fails, running)
 
 
 def test_eta12_fails_after_its_first_increment(tmp_path):
@@ -179,9 +176,7 @@ def test_eta12_fails_after_its_first_increment(tmp_path):
         incremental(holds, 500.0, 12.0, seed, 20 * M, [M])
         incremental(fails, 500.0, 12.0, seed, 20 * M, [M, 3 * M])
         incremental(short, 500.0, 12.0, seed, 4 * M, [M])
-    assert verdict(holds, "eta-12-fails-at-delta-500").verdict == HOLDS
-    assert verdict(fails, "eta-12-fails-at-delta-500").verdict == DOES_NOT_HOLD
-    assert verdict(short, "eta-12-fails-at-delta-500").verdict == NOT_ENOUGH
+    assert_verdicts("eta-12-fails-at-delta-500", holds, fails, short)
 
 
 def test_higher_delta_less_sensitive(tmp_path):
@@ -197,10 +192,8 @@ def test_higher_delta_less_sensitive(tmp_path):
         for delta in (500.0, 2500.0):     # the same outcome at both deltas: no difference to find
             incremental(same, delta, 1.0, seed, 20 * M, [])
             incremental(same, delta, 12.0, seed, 20 * M, [M])
-    assert verdict(holds, "higher-delta-less-sensitive").verdict == HOLDS
-    assert verdict(fails, "higher-delta-less-sensitive").verdict == DOES_NOT_HOLD
-    result = verdict(same, "higher-delta-less-sensitive")
-    assert result.verdict == NOT_ENOUGH and "interval" in result.reason
+    result = assert_verdicts("higher-delta-less-sensitive", holds, fails, same)
+    assert "interval" in result.reason
     result = verdict(short, "higher-delta-less-sensitive")   # the final depths at 4M may still change
     assert result.verdict == NOT_ENOUGH and "20M" in result.reason
 
@@ -212,10 +205,8 @@ def test_spread_over_seeds(tmp_path):
         incremental(fails, 500.0, 12.0, seed, 10 * M, [narrow // 2, narrow])
         if seed < 2:
             incremental(few, 500.0, 12.0, seed, 10 * M, [wide // 2, wide])
-    assert verdict(holds, "spread-over-seeds-wide").verdict == HOLDS
-    assert verdict(fails, "spread-over-seeds-wide").verdict == DOES_NOT_HOLD
-    result = verdict(few, "spread-over-seeds-wide")
-    assert result.verdict == NOT_ENOUGH and result.reason.startswith("seeds")
+    result = assert_verdicts("spread-over-seeds-wide", holds, fails, few)
+    assert result.reason.startswith("seeds")
 
 
 def test_dip_past_the_players_diameter(tmp_path):
@@ -225,9 +216,7 @@ def test_dip_past_the_players_diameter(tmp_path):
         dip_job(holds / f"eta1-seed{seed}", seed, increments, lambda s: 500 if s > 4 * M else 1000)
         dip_job(fails / f"eta1-seed{seed}", seed, increments, lambda s: 1000)
         dip_job(short / f"eta1-seed{seed}", seed, increments[:2], lambda s: 1000)   # never past depth 3
-    assert verdict(holds, "dip-past-diameter").verdict == HOLDS
-    assert verdict(fails, "dip-past-diameter").verdict == DOES_NOT_HOLD
-    assert verdict(short, "dip-past-diameter").verdict == NOT_ENOUGH
+    assert_verdicts("dip-past-diameter", holds, fails, short)
 
 
 def dip_job(job_dir, seed, increments, length_at, budget=6 * M, every=10_000):

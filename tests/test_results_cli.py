@@ -42,6 +42,7 @@ def test_figures_command_writes_every_supported_figure_and_a_report(tmp_path, ca
     assert "![fig-8.08](fig-8.08.png)" in report and "[PDF](fig-8.08.pdf)" in report
     assert "## Problems in the logs" in report and "delta500-eta1-seed1" in report
     assert "fig-8.02 (Fig. 8.2): needs stationary 1v1 jobs" in report
+    assert "(#fig-808): Fig. 8.8: Incremental training, delta 500: one panel per eta" in report   # the table's words
     assert "| delta | eta | seeds |" in report
     # the damaged job is still in the figures, with what could be read
     assert "`delta500-eta1-seed1`" in report.split("## fig-8.08")[1].split("##")[0]

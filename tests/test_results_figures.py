@@ -5,7 +5,9 @@ import pytest
 
 from results.curves import Curve, on_grid, rolling_mean, seed_band, values_at
 from results.figure_data import FigureData, Skipped
-from results.figures import FigureOptions, build_figures
+from results.experiments import INCREMENTAL, TEAM_3D
+from results.figures import (EXPERIMENT_FIGURES, THESIS_DELTAS, THESIS_ETAS, THESIS_FIGURES, FigureOptions, build_figures,
+                             figure_order, thesis_figure)
 from results.loaders import load_sweep
 from results.synthetic import job_config, scripted_run, write_job
 
@@ -87,7 +89,7 @@ def test_evaluation_means_can_be_drawn_instead_or_as_well(incremental_sweep):
 def test_figures_the_logs_cannot_support_are_skipped_with_a_reason(incremental_sweep):
     figures = _by_stem(build_figures(incremental_sweep))
     assert isinstance(figures["fig-8.10"], Skipped) and "curriculum.delta = 800" in figures["fig-8.10"].reason
-    assert isinstance(figures["fig-B.03"], Skipped) and "env.eta = 12" in figures["fig-B.03"].reason
+    assert isinstance(figures["fig-B.03"], Skipped) and "curriculum.eta = 12" in figures["fig-B.03"].reason
     assert isinstance(figures["fig-8.02"], Skipped) and "stationary" in figures["fig-8.02"].reason
     assert isinstance(figures["fig-8.16"], Skipped) and "2v2" in figures["fig-8.16"].reason
     numbers = {item.number for item in figures.values()}
@@ -125,4 +127,21 @@ def test_stationary_figures_and_extra_grid_values(tmp_path):
     # a delta outside the thesis grid still gets figures of the same form
     extra = figures["fig-extra-delta300-eta2-seeds"]
     assert extra.panels[0].markers[0].x.tolist() == [2000]
+    assert extra.title.startswith("In the form of Fig. B.1: ")
     assert isinstance(figures["fig-8.08"], Skipped)
+
+
+def test_one_table_numbers_names_and_orders_the_thesis_figures():
+    numbers = [f.number for f in THESIS_FIGURES]
+    assert len(set(numbers)) == len(numbers) == 32
+    stems = [f.stem for f in THESIS_FIGURES]
+    assert stems[:2] == ["fig-8.02", "fig-8.04"] and stems[-1] == "fig-B.12" and stems == sorted(stems)
+    assert THESIS_DELTAS == (500, 800, 1500, 2500) and THESIS_ETAS == (1, 4, 12)
+    # looked up by what they show (config values may be floats), not computed from their place
+    assert thesis_figure(INCREMENTAL, "eta-means", delta=1500.0).number == "8.13"
+    assert thesis_figure(INCREMENTAL, "seeds", delta=800, eta=4.0).number == "B.5"
+    assert thesis_figure(TEAM_3D, "team-behaviour", reward="shaped").number == "8.25"
+    assert thesis_figure(INCREMENTAL, "eta-panels", delta=300) is None
+    assert all(f.drawn_by is EXPERIMENT_FIGURES[f.experiment] for f in THESIS_FIGURES)
+    ordered = sorted(["fig-extra-delta300-etas", "fig-B.01", "fig-8.10_ppo.preset-fast", "fig-8.10", "fig-8.09"], key=figure_order)
+    assert ordered == ["fig-8.09", "fig-8.10", "fig-8.10_ppo.preset-fast", "fig-B.01", "fig-extra-delta300-etas"]

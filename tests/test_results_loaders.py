@@ -1,14 +1,16 @@
 """Loading a sweep's MCAP logs (written through RunLog) into DataFrames."""
 
 import re
+import tomllib
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from results.experiments import INCREMENTAL, STATIONARY, TEAM_2D, TEAM_3D, experiment_of, facet_keys, flatten_config
-from results.loaders import CHAMPION, EPISODE, EVAL, INCREMENT, INT_FIELDS, UPDATE, find_sweeps, load_sweep
+from results.loaders import ProblemKind, find_sweeps, load_sweep
 from results.synthetic import job_config, scripted_run, write_job
+from runlog.format import CHAMPION, EPISODE, EVAL, INCREMENT, INT_FIELDS, UPDATE
 
 
 def _incremental_job(sweep: Path, delta, eta, seed, lengths, **kwargs) -> Path:
@@ -23,13 +25,13 @@ def test_topics_become_tidy_frames_with_grid_columns(tmp_path):
     _incremental_job(sweep, 800, 4, 1, [200] * 10)
     data = load_sweep(sweep, workers=1, topics=[EPISODE, EVAL, INCREMENT, "/selfplay/champion", "/ppo/update"])
 
-    assert data.grid_keys[:3] == ["curriculum.delta", "env.eta", "seed"]
+    assert data.grid_keys[:3] == ["curriculum.delta", "curriculum.eta", "seed"]
     episodes = data.episodes
     assert len(episodes) == 35
     first = episodes[episodes["job_id"] == "delta500-eta1-seed0"]
     assert first["step"].tolist() == list(range(100, 2501, 100))
     assert first["reward.learner"].tolist() == list(range(25))
-    assert set(first["curriculum.delta"]) == {500.0} and set(first["env.eta"]) == {1.0}
+    assert set(first["curriculum.delta"]) == {500.0} and set(first["curriculum.eta"]) == {1.0}
     # 2500 steps closed every 1000 steps: three segments
     assert sorted(first["segment"].unique()) == [1, 2, 3]
     evals = data.evals
@@ -92,8 +94,13 @@ def test_corrupt_and_missing_segments_are_reported_and_the_rest_still_loads(tmp_
     (gappy / "log" / "segment-00002.mcap").unlink()            # lost
 
     data = load_sweep(sweep, workers=2)
-    assert any("segment-00002.mcap is unreadable" in p and "delta500-eta1-seed0" in p for p in data.problems)
-    assert any("segment-00002.mcap missing" in p and "delta500-eta1-seed1" in p for p in data.problems)
+    # each problem once, by kind and file (the unreadable segment is not also "missing")
+    assert [(p.kind, p.path, p.segments) for p in data.problems] == [
+        (ProblemKind.SEGMENT_UNREADABLE, segment, (2,)),
+        (ProblemKind.SEGMENTS_MISSING, gappy / "log", (2,))]
+    unreadable, missing = map(str, data.problems)
+    assert "segment-00002.mcap is unreadable" in unreadable and "delta500-eta1-seed0" in unreadable
+    assert "segment-00002.mcap missing" in missing and "delta500-eta1-seed1" in missing
     counts = data.episodes.groupby("job_id", observed=True).size()
     assert counts["delta500-eta1-seed2"] == 30
     assert counts["delta500-eta1-seed0"] == 20 and counts["delta500-eta1-seed1"] == 20   # segments 1 and 3
@@ -106,7 +113,8 @@ def test_config_falls_back_to_the_job_message_when_job_toml_is_lost(tmp_path):
     (job / "job.toml").write_text("this is [not toml")
     data = load_sweep(tmp_path / "sw", workers=1)
     assert data.jobs["curriculum.delta"].tolist() == [1500.0]
-    assert any("job.toml is unreadable" in p for p in data.problems)
+    assert [p.kind for p in data.problems] == [ProblemKind.CONFIG_UNREADABLE, ProblemKind.CONFIG_FROM_LOG]
+    assert "job.toml is unreadable" in str(data.problems[0])
 
 
 def test_sweep_discovery_and_clear_errors(tmp_path):
@@ -139,30 +147,7 @@ def test_experiments_and_facets_come_from_the_configs():
             c = job_config(seed=seed, name=f"job{seed}{preset}")
             c["ppo"] = {"preset": preset, "seed": seed}        # ppo.seed follows the seed: not a facet
             configs.append(flatten_config(c))
-    assert facet_keys(configs, ["curriculum.delta", "env.eta"]) == ["ppo.preset"]
-
-
-def test_fast_segment_reader_matches_the_reference_reader(tmp_path):
-    from results.loaders import segment_payloads
-    from results.records import CorruptSegmentError, read_segment
-
-    job = _incremental_job(tmp_path / "sw", 500, 4, 0, [100, 200, 300] * 5, evals=[(900, 0.0, 450.5)],
-                           increments=[(900, 0.0, 4.0)])
-    segment = job / "log" / "segment-00001.mcap"
-    topics = ["/job", EPISODE, EVAL, INCREMENT]
-    fast = segment_payloads(segment, topics)
-    reference: dict = {}
-    for record in read_segment(segment, topics):
-        times, payloads = reference.setdefault(record.topic, ([], []))
-        times.append(record.log_time_ns)
-        payloads.append(record.payload)
-    assert fast == reference and len(fast[EPISODE][1]) == 5
-
-    data = bytearray(segment.read_bytes())
-    data[data.index(b"zstd") + 4 + 8 + 20] ^= 0xFF                # one flipped byte in the compressed messages
-    segment.write_bytes(bytes(data))
-    with pytest.raises(CorruptSegmentError, match="segment-00001.mcap is unreadable"):
-        segment_payloads(segment, topics)
+    assert facet_keys(configs, ["curriculum.delta", "curriculum.eta"]) == ["ppo.preset"]
 
 
 def test_cached_segments_give_the_same_frames_and_a_rewritten_segment_is_decoded_again(tmp_path):
@@ -178,3 +163,21 @@ def test_cached_segments_give_the_same_frames_and_a_rewritten_segment_is_decoded
     write_job(job, config, scripted_run([100] * 10 + [200] * 10))
     rewritten = load_sweep(sweep, workers=1, cache_dir=cache)
     assert rewritten.episodes["length"].tolist() == [100] * 10 + [200] * 10
+
+
+def test_a_job_written_before_the_curriculum_keys_moved_loads_in_the_new_layout(tmp_path):
+    """job.toml of a pre-0.2.0 job kept eta, init_depth, incremental and stuck under [env]."""
+    import tomli_w
+
+    from runlog.layout import MOVED_KEYS
+
+    sweep = tmp_path / "sw"
+    job = _incremental_job(sweep, 500, 4, 0, [100] * 5)
+    config = tomllib.loads((job / "job.toml").read_text())
+    for old in MOVED_KEYS:
+        key = old.split(".")[1]
+        config["env"][key] = config["curriculum"].pop(key)
+    (job / "job.toml").write_text(tomli_w.dumps(config))
+    data = load_sweep(sweep, workers=1)
+    assert data.configs[job.name]["curriculum"]["eta"] == 4.0 and "eta" not in data.configs[job.name]["env"]
+    assert set(data.episodes["curriculum.eta"]) == {4.0} and data.jobs["experiment"].tolist() == ["incremental"]

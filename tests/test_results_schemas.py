@@ -13,7 +13,7 @@ from mcap.reader import make_reader
 from test_agents_job import small_job
 
 from agents.job import run_job
-from results.records import TOPIC_FIELDS, closed_segments, read_log_dir, topic_schema
+from runlog.format import TOPIC_FIELDS, closed_segments, read_log_dir, topic_schema
 
 REPO = Path(__file__).resolve().parents[1]
 

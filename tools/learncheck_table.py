@@ -27,9 +27,10 @@ import pandas as pd
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from orchestrator.queue import QUEUE_FILENAME, JobQueue  # noqa: E402
 from results.claims import first_step_reaching  # noqa: E402
-from results.loaders import EVAL, find_sweeps, load_sweep  # noqa: E402
+from results.loaders import find_sweeps, load_sweep  # noqa: E402
+from runlog.format import EVAL  # noqa: E402
 
-GROUP_KEYS = ("ppo.preset", "env.action_space", "env.init_depth")
+GROUP_KEYS = ("ppo.preset", "env.action_space", "curriculum.init_depth")
 
 
 def job_rows(results: Path, length: float) -> pd.DataFrame:
@@ -43,7 +44,7 @@ def job_rows(results: Path, length: float) -> pd.DataFrame:
             config = sweep.configs[job["job_id"]]
             evals = sweep.job_topic(EVAL, job["job_id"])
             flat = {"ppo.preset": config["ppo"]["preset"], "env.action_space": config["env"]["action_space"],
-                    "env.init_depth": config["env"]["init_depth"]}
+                    "curriculum.init_depth": config["curriculum"]["init_depth"]}
             rows.append({
                 "sweep": sweep.name, **flat, "seed": config["seed"], "job_id": job["job_id"],
                 "state": states.get(job["job_id"], "?"), "steps_done": int(job["steps_done"]),

@@ -1,7 +1,7 @@
 """Replays: watch trained agents play, as a video (top and side views) and a 3D MCAP scene.
 
 :func:`replay` is what ``slimebot replay`` runs: find the models (:mod:`.models`), play
-the episodes (:mod:`.play`), draw the video (:mod:`results.render`) and record the scene
+the episodes (:mod:`.play`), draw the video (:mod:`envs.drawing`) and record the scene
 (:mod:`.scene`). Every input is checked before the first step is played.
 """
 
@@ -13,7 +13,7 @@ from pathlib import Path
 from agents.replay.models import Side, champion_side, final_depth, job_config, job_folder, load_side
 from agents.replay.play import play
 from agents.replay.scene import write_scene
-from results.render import Trajectory, video_path, write_video
+from envs.drawing import Trajectory, video_path, write_video
 
 OPPONENTS = ("champion", "random")
 

@@ -27,8 +27,8 @@ from agents.replay.models import Side
 from agents.replay.play import play
 from agents.replay.scene import write_scene
 from envs.core import GameConfig
+from envs.drawing import FrameDrawer, ffmpeg_executable, write_video
 from envs.spaces import action_space, observation_space
-from results.render import FrameDrawer, ffmpeg_executable, write_video
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

@@ -26,13 +26,10 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.policies import BasePolicy
 
 from agents.champions import ChampionStore
-from agents.config import JobConfig
+from agents.config import JobConfig, read_toml
 from envs.actions import N_BUTTONS, N_DISCRETE, random_buttons, to_buttons
-from results.records import AGENT_NAMES, read_log_dir
+from runlog.format import AGENT_NAMES, CHAMPIONS_DIR, FINAL_DIR, INCREMENT, JOB_TOML, LOG_DIR, read_log_dir
 
-JOB_TOML = "job.toml"
-FINAL_DIR = "final"
-CHAMPIONS_DIR = "champions"
 OBS_DIM_TO_MODE = {18: "1v1", 30: "2v2"}
 
 
@@ -153,14 +150,14 @@ def champion_side(job: Path) -> Side:
 
 
 def job_config(job: Path) -> JobConfig:
-    return JobConfig.load(job / JOB_TOML)
+    return JobConfig.from_resolved(read_toml(job / JOB_TOML, JOB_TOML), source=str(job / JOB_TOML))
 
 
 def final_depth(job: Path, config: JobConfig) -> float:
     """The depth a job ended at: its last logged increment, else its starting depth."""
-    depth = config.env.init_depth if config.env.incremental else 24.0
+    depth = config.curriculum.start_depth
     last_step = -1
-    for record in read_log_dir(job / "log", ["/curriculum/increment"]):
+    for record in read_log_dir(job / LOG_DIR, [INCREMENT]):
         if record.payload["step"] >= last_step:
             last_step, depth = record.payload["step"], float(record.payload["new_depth"])
     return depth

@@ -19,7 +19,7 @@ import torch
 from agents.replay.models import Side
 from envs.core import GameConfig, SlimeVolleyCore, bodies_from_observation
 from envs.curriculum import MAX_DEPTH, DepthCurriculum
-from results.render import Trajectory
+from envs.drawing import Trajectory
 
 
 def play(right: Side, left: Side, mode: str, depth: float, episodes: int = 1, max_steps: int | None = None,

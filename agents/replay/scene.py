@@ -31,8 +31,9 @@ from foxglove_schemas_protobuf.Vector3_pb2 import Vector3
 from google.protobuf.timestamp_pb2 import Timestamp
 from mcap_protobuf.writer import Writer
 
-from results.render import (BALL, BALL_RADIUS, COURT_HALF_LENGTH, DT, FLOOR, MAX_DEPTH, NET, NET_HALF_WIDTH,
-                            NET_HEIGHT, OUTSIDE_DEPTH, PLAYER_RADIUS, SEAT_COLOURS, STUB_RADIUS, WALL, Trajectory)
+from envs.core import BALL_RADIUS, COURT_HALF_LENGTH, DT, NET_HALF_WIDTH, NET_HEIGHT, PLAYER_RADIUS, STUB_RADIUS
+from envs.curriculum import MAX_DEPTH
+from envs.drawing import BALL, FLOOR, NET, OUTSIDE_DEPTH, SEAT_COLOURS, WALL, Trajectory
 
 FRAME_ID = "court"
 COURT_TOPIC = "/court"

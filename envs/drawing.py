@@ -1,7 +1,7 @@
 """Drawing a replay: a top view and a side view of the court per step, written as MP4 or GIF.
 
 A :class:`Trajectory` is what a replay recorded: the positions of the players and the
-ball, the lives and the step, one row per frame. :func:`draw_frame` turns one row into
+ball, the lives and the step, one row per frame. :class:`FrameDrawer` turns one row into
 a picture with PIL (no matplotlib: a frame costs about a millisecond), and
 :func:`write_video` streams the pictures to ffmpeg (the binary that ships inside the
 ``imageio-ffmpeg`` wheel) or, where there is none, into a GIF.
@@ -11,7 +11,9 @@ the top view (x along the court, the depth z downwards: the near side is at the 
 where the side view's camera stands), and the side view (x along the court, height y up).
 The right team is the learners' (seat 0, and 1 in 2v2), drawn in warm colours; the left
 team in blue; dots behind the ball show its path since the last serve (0.4 s at most).
-This module needs neither torch nor the trainer.
+The game's sizes come from :mod:`envs.core`; this module needs neither torch nor the
+trainer, and it is imported only where something is drawn (``slimebot replay``, an env
+made with a ``render_mode``), so PIL loads only then.
 """
 
 from __future__ import annotations
@@ -24,16 +26,10 @@ from pathlib import Path
 import numpy as np
 from PIL import Image, ImageDraw, ImageFont
 
-# The court (envs/core.py; repeated here because results/ does not import the game).
-COURT_HALF_LENGTH = 24.0
-MAX_DEPTH = 24.0
-NET_HALF_WIDTH = 0.5
-NET_HEIGHT = 2.0
-STUB_RADIUS = 0.5
-PLAYER_RADIUS = 1.5
-BALL_RADIUS = 0.5
-DT = 1.0 / 30.0
-FPS = 30  # one frame per game step: the video plays in real time
+from envs.core import BALL_RADIUS, COURT_HALF_LENGTH, DT, NET_HALF_WIDTH, NET_HEIGHT, PLAYER_RADIUS, STUB_RADIUS
+from envs.curriculum import MAX_DEPTH
+
+FPS = round(1.0 / DT)  # one frame per game step: the video plays in real time
 SIDE_VIEW_HEIGHT = 24.0  # the side view shows y in [0, 24]; a higher ball is marked at the top
 TRAIL_FRAMES = 12  # the ball's path over the last 0.4 s
 

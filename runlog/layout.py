@@ -1,0 +1,54 @@
+"""The job config's layout as files hold it: dotted keys, and the keys that moved between versions.
+
+A job config is a TOML table of tables (``agents.config.JobConfig.to_dict``); a sweep's grid,
+a checkpoint comparison and the results' columns all name its entries with dotted keys
+(``"curriculum.delta"``). Configs are stored in ``job.toml``, in each log's ``/job`` record,
+in checkpoints and in a sweep's queue, so a results folder written by an older version still
+holds the old layout: :func:`upgrade_moved_keys` reads it in the new one. Files people write
+(job and sweep files) are refused instead when they use an old place (``agents.config``).
+"""
+
+from __future__ import annotations
+
+import copy
+from typing import Any
+
+#: Keys that moved between tables (in 0.2.0, Algorithm 6.3's settings joined delta in
+#: ``[curriculum]``): the old place -> the new one.
+MOVED_KEYS: dict[str, str] = {
+    "env.init_depth": "curriculum.init_depth",
+    "env.incremental": "curriculum.incremental",
+    "env.stuck": "curriculum.stuck",
+    "env.eta": "curriculum.eta",
+}
+
+
+def upgrade_moved_keys(config: dict[str, Any]) -> dict[str, Any]:
+    """A copy of a config dict with the keys of :data:`MOVED_KEYS` in their new places."""
+    config = copy.deepcopy(config)
+    for old, new in MOVED_KEYS.items():
+        (table, key), (new_table, new_key) = old.split("."), new.split(".")
+        if isinstance(config.get(table), dict) and key in config[table]:
+            config.setdefault(new_table, {})[new_key] = config[table].pop(key)
+    return config
+
+
+def dotted_items(table: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+    """``{"curriculum": {"eta": 1}}`` -> ``{"curriculum.eta": 1}``; an empty table gives no key."""
+    flat: dict[str, Any] = {}
+    for key, value in table.items():
+        if isinstance(value, dict):
+            flat.update(dotted_items(value, f"{prefix}{key}."))
+        else:
+            flat[prefix + str(key)] = value
+    return flat
+
+
+def set_dotted(table: dict[str, Any], dotted: str, value: Any) -> None:
+    """``set_dotted(d, "curriculum.delta", 500)``: ``d["curriculum"]["delta"] = 500``."""
+    *parents, last = dotted.split(".")
+    for part in parents:
+        table = table.setdefault(part, {})
+        if not isinstance(table, dict):
+            raise ValueError(f"key {dotted!r}: {part!r} is not a table")
+    table[last] = copy.deepcopy(value)
