@@ -231,6 +231,25 @@ def test_a_changed_grid_is_refused_unless_allowed(tmp_path):
     assert {k: after[k]["attempts"] for k in before} == {k: 1 for k in before}  # the old job did not rerun
 
 
+
+def test_a_sweep_folder_made_before_the_curriculum_keys_moved_is_refused_with_the_reason(tmp_path):
+    """Its queue holds configs with eta, init_depth, incremental and stuck under [env], and
+    ids hashed from that layout: every job id changed, so the folder cannot resume."""
+    from orchestrator.sweep import read_sweep_file
+    from runlog.layout import MOVED_KEYS
+
+    sweep = read_sweep_file(tiny_sweep(tmp_path, [0]))
+    old = sweep.jobs[0].config
+    for key in (moved.split(".")[1] for moved in MOVED_KEYS):
+        old["env"][key] = old["curriculum"].pop(key)
+    (tmp_path / "runs" / "tiny").mkdir(parents=True)
+    with JobQueue(tmp_path / "runs" / "tiny" / "queue.sqlite", create=True) as queue:
+        queue.add_jobs([("seed0-0123abcd", old)])
+    refused = run_sweep(tiny_sweep(tmp_path, [0]), tmp_path / "runs", "--workers", "1")
+    assert refused.returncode == 2 and len(refused.stderr.strip().splitlines()) == 1
+    assert "made before slimebot 0.2.0 moved env.init_depth" in refused.stderr
+    assert "finish it with the version that made it" in refused.stderr
+
 # ---- Dask: a real scheduler and workers on 127.0.0.1 ------------------------------------------
 
 
