@@ -20,7 +20,7 @@ A job file, with every default of a 1v1 job of the ``thesis`` preset::
 
     [env]                     # the game
     training = true
-    action_space = "multibinary"  # its trainer's MultiBinary(5); "discrete": the thesis's 18 actions
+    action_space = "discrete" # the thesis's 18 actions; "multibinary": its trainer's MultiBinary(5)
     # n_games = 16            # games stepped together; default: the preset's
     reward = "common"         # 2v2: "common" | "shaped"
     region_axis = "auto"      # 2v2 regions: "x" (front/back), "z" (left/right); auto: x
@@ -65,7 +65,7 @@ from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
-from envs.actions import ACTION_SPACES, DEFAULT_ACTION_SPACE
+from envs.actions import ACTION_SPACES
 from envs.core import ShapingConfig
 from envs.curriculum import Curriculum, CurriculumError
 from runlog.layout import MOVED_KEYS, set_dotted, upgrade_moved_keys
@@ -78,6 +78,10 @@ else:  # pragma: no cover
 MODES = ("1v1", "2v2")
 REWARDS = ("common", "shaped")
 REGION_AXES = ("auto", "x", "z")
+# A job plays the 18 actions the thesis describes (section 7.4.1, Table 7.1); its trainer's
+# MultiBinary(5), which the envs' adapters keep as their default, left random play at
+# depth 0 less often at the thesis's recipe (docs/learning-checks.md).
+JOB_ACTION_SPACE = "discrete"
 
 # The defaults that follow the mode (the rest are the dataclasses' own): 2v2 evaluates
 # fewer episodes (two learners play each), and a 2v2 team becomes champion by any win.
@@ -162,7 +166,7 @@ def read_toml(path: Path, kind: str) -> dict[str, Any]:
 @dataclass(frozen=True)
 class EnvSettings:
     training: bool = True
-    action_space: str = DEFAULT_ACTION_SPACE
+    action_space: str = JOB_ACTION_SPACE
     n_games: int = 1  # resolved from the preset
     reward: str = "common"  # 2v2 only: "common" | "shaped"
     region_axis: str = "auto"  # 2v2 shaping: "x" (front/back), "z" (left/right), or auto

@@ -12,8 +12,8 @@ import numpy as np
 N_BUTTONS = 5
 FORWARD, BACKWARD, JUMP, RIGHT, LEFT = range(N_BUTTONS)
 ACTION_SPACES = ("multibinary", "discrete")
-#: The thesis's trainer's encoding, MultiBinary(5); its text describes the 18 actions
-#: (docs/learning-checks.md compares how often each learns).
+#: The adapters' default: the encoding of the thesis's trainer and its env, MultiBinary(5).
+#: A training job's default is the 18 actions of the thesis's text (agents.config).
 DEFAULT_ACTION_SPACE = "multibinary"
 
 
