@@ -61,14 +61,14 @@ from __future__ import annotations
 import difflib
 import math
 import sys
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field, fields, is_dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, get_type_hints
 
 from envs.actions import ACTION_SPACES
 from envs.core import ShapingConfig
 from envs.curriculum import Curriculum, CurriculumError
-from runlog.layout import MOVED_KEYS, set_dotted, upgrade_moved_keys
+from runlog.layout import moved_keys_in, set_dotted, upgrade_moved_keys
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -300,11 +300,12 @@ def _rebuild(cls: type, d: dict[str, Any], source: str, prefix: str) -> Any:
         odd = sorted(set(d) ^ set(names))
         raise ValueError(f"{source}: not a resolved job config (key {prefix + odd[0]!r} "
                          f"{'is unknown' if odd[0] in d else 'is missing'})")
+    hints = get_type_hints(cls)
     values = {}
     for f in fields(cls):
-        value = d[f.name]
-        kind = _DATACLASS_FIELDS.get((cls, f.name))
-        values[f.name] = _rebuild(kind, value, source, f"{prefix}{f.name}.") if kind and isinstance(value, dict) else value
+        value, kind = d[f.name], hints[f.name]
+        nested = is_dataclass(kind) and isinstance(value, dict)
+        values[f.name] = _rebuild(kind, value, source, f"{prefix}{f.name}.") if nested else value
     return cls(**values)
 
 
@@ -391,10 +392,10 @@ class _Validator:
         return config
 
     def check_moved(self, d: dict[str, Any]) -> None:
-        for old, new in MOVED_KEYS.items():
-            table, key = old.split(".")
-            if isinstance(d.get(table), dict) and key in d[table]:
-                raise self.fail(old, f"has moved: write it as {new!r} (the [{new.split('.')[0]}] table)")
+        moved = moved_keys_in(d)
+        if moved:
+            old, new = moved[0]
+            raise self.fail(old, f"has moved: write it as {new!r} (the [{new.split('.')[0]}] table)")
 
     def env(self, d: dict[str, Any], preset: str) -> EnvSettings:
         p, default = "env.", EnvSettings()
@@ -505,10 +506,4 @@ def _fmt(x: Any) -> str:
 
 
 _JOB = JobConfig(name="defaults")  # the top-level keys' defaults, for the validator
-# The nested dataclasses of each config class, for JobConfig.from_resolved.
-_DATACLASS_FIELDS: dict[tuple[type, str], type] = {
-    (JobConfig, "env"): EnvSettings, (JobConfig, "curriculum"): CurriculumSettings,
-    (JobConfig, "selfplay"): SelfPlaySettings, (JobConfig, "turn_based"): TurnBasedSettings,
-    (EnvSettings, "shaping"): ShapingConfig,
-}
 

@@ -80,7 +80,7 @@ from typing import Any, Callable, Sequence
 
 from orchestrator.local import LocalBackend
 from orchestrator.queue import QUEUE_FILENAME, JobQueue, JobRow, new_owner_id
-from orchestrator.worker import PROGRESS_INTERVAL_S, run_claimed_job
+from orchestrator.worker import queue_writes_per_s, run_claimed_job
 
 MINUTE_S = 60.0
 HOUR_S = 3600.0
@@ -234,20 +234,20 @@ def measure_queue_overhead(n_jobs: int, folder: Path) -> dict:
     with JobQueue(db, create=True) as queue:
         queue.add_jobs((f"job{i:05d}", {"total_steps": 1}) for i in range(n_jobs))
         started = time.perf_counter()
-        while (job := queue.claim(owner, 60.0, 3)) is not None:
-            run_claimed_job(queue, job, folder, owner, 60.0, 3, _no_work)
+        while (job := queue.claim(owner, DEFAULT_LEASE_S, 3)) is not None:
+            run_claimed_job(queue, job, folder, owner, DEFAULT_LEASE_S, 3, _no_work)
         per_job = (time.perf_counter() - started) / n_jobs
 
         queue.add_jobs([("progress", {})])
-        queue.claim(owner, 60.0, 3, job_id="progress")
+        queue.claim(owner, DEFAULT_LEASE_S, 3, job_id="progress")
         progress = {"steps_done": 1, "steps_total": 2, "depth": 0.0, "last_eval_length": 400.0,
                     "champion_generation": 1, "steps_per_s": 1000.0, "checkpoint_step": 0}
         started = time.perf_counter()
         for _ in range(n_jobs):
             queue.report_progress("progress", owner, progress)
-            queue.renew("progress", owner, 60.0)
+            queue.renew("progress", owner, DEFAULT_LEASE_S)
         per_write = (time.perf_counter() - started) / (2 * n_jobs)
-    writes_per_minute = MINUTE_S / PROGRESS_INTERVAL_S + MINUTE_S / (60.0 / 4)  # progress + heartbeats
+    writes_per_minute = MINUTE_S * queue_writes_per_s(DEFAULT_LEASE_S)  # progress + heartbeats
     minute_job = per_job + writes_per_minute * per_write
     return {"per_job_s": per_job, "per_write_s": per_write, "writes_per_minute_job": writes_per_minute,
             "minute_job_overhead_s": minute_job, "minute_job_overhead_percent": 100.0 * minute_job / MINUTE_S}
@@ -372,7 +372,7 @@ class ClusterRates:
     task_overhead_s: float  # a worker's time per Dask task beyond its job's
     fs_checkpoints_per_s: float  # checkpoint writes a second the shared filesystem takes
     # A running job's queue writes a second: progress (once a second) and renewals (4 a lease).
-    queue_writes_per_job_s: float = 1.0 / PROGRESS_INTERVAL_S + 4.0 / DEFAULT_LEASE_S
+    queue_writes_per_job_s: float = queue_writes_per_s(DEFAULT_LEASE_S)
 
 
 def program_jobs(sweep_files: Sequence[Path]) -> list[ProgramJob]:

@@ -90,7 +90,7 @@ from typing import Any, Callable, Iterator
 
 from orchestrator.local import describe_exit, sigterm_as_interrupt
 from orchestrator.queue import JobQueue, new_owner_id
-from orchestrator.worker import DEFAULT_JOB_FUNCTION
+from orchestrator.worker import DEFAULT_JOB_FUNCTION, RENEWALS_PER_LEASE
 
 TICK_S = 0.5
 # Every task's key is (TASK_PREFIX, job id, token): one key prefix, so that the scheduler's
@@ -260,7 +260,7 @@ class _Session:
                 self._settle(job_id, task)
                 del self.tasks[job_id]
                 self.stop_jobs.discard(job_id)
-        if time.monotonic() - self.last_renewal >= self.backend.lease_s / 4:
+        if time.monotonic() - self.last_renewal >= self.backend.lease_s / RENEWALS_PER_LEASE:
             self._renew()
             self.last_renewal = time.monotonic()
         if stopping:

@@ -30,7 +30,7 @@ from orchestrator.backend import Backend
 from orchestrator.queue import QUEUE_FILENAME, JobQueue
 from orchestrator.status import find_sweeps, format_table, job_status, totals
 from orchestrator.sweep import Sweep, read_sweep_file
-from runlog.layout import MOVED_KEYS, upgrade_moved_keys
+from runlog.layout import MOVED_KEYS, moved_keys_in
 
 EXIT_INTERRUPTED = 130
 EXIT_FAILED = 1
@@ -196,7 +196,7 @@ def _prepare_queue(sweep: Sweep, sweep_dir: Path, db_path: Path, allow_changes: 
 def _layout_hint(queue: JobQueue) -> str:
     """Why every id changed when the folder was made before the job config's keys moved."""
     rows = queue.jobs()
-    if rows and upgrade_moved_keys(rows[0].config) != rows[0].config:
+    if rows and moved_keys_in(rows[0].config):
         return (f" (the folder was made before slimebot 0.2.0 moved {', '.join(MOVED_KEYS)} to [curriculum], "
                 "which changed every job id; finish it with the version that made it)")
     return ""

@@ -28,6 +28,14 @@ from orchestrator.queue import JobQueue, JobRow, new_owner_id
 
 DEFAULT_JOB_FUNCTION = "orchestrator.training:run_training_job"
 PROGRESS_INTERVAL_S = 1.0  # how often a job's progress is written to the queue, at most
+# Leases are renewed this many times within their length, so a late or failed renewal or
+# two never lets a live job's lease run out.
+RENEWALS_PER_LEASE = 4
+
+
+def queue_writes_per_s(lease_s: float) -> float:
+    """The queue writes a second of one running job: its progress reports and its renewals."""
+    return 1.0 / PROGRESS_INTERVAL_S + RENEWALS_PER_LEASE / lease_s
 
 JobFunction = Callable[[dict, Path, str, Callable[[dict], None]], str]
 
@@ -77,7 +85,7 @@ class _Heartbeat(threading.Thread):
     def run(self) -> None:
         queue = JobQueue(self.db_path)
         try:
-            while not self._halt.wait(self.lease_s / 4):
+            while not self._halt.wait(self.lease_s / RENEWALS_PER_LEASE):
                 state = queue.renew(self.job_id, self.owner, self.lease_s)
                 if state != "running":
                     self.lost = state or "lost"

@@ -23,13 +23,22 @@ MOVED_KEYS: dict[str, str] = {
 }
 
 
+def moved_keys_in(config: dict[str, Any]) -> list[tuple[str, str]]:
+    """The ``(old, new)`` pairs of :data:`MOVED_KEYS` whose old place ``config`` still uses."""
+    in_old_place = []
+    for old, new in MOVED_KEYS.items():
+        table, key = old.split(".")
+        if isinstance(config.get(table), dict) and key in config[table]:
+            in_old_place.append((old, new))
+    return in_old_place
+
+
 def upgrade_moved_keys(config: dict[str, Any]) -> dict[str, Any]:
     """A copy of a config dict with the keys of :data:`MOVED_KEYS` in their new places."""
     config = copy.deepcopy(config)
-    for old, new in MOVED_KEYS.items():
+    for old, new in moved_keys_in(config):
         (table, key), (new_table, new_key) = old.split("."), new.split(".")
-        if isinstance(config.get(table), dict) and key in config[table]:
-            config.setdefault(new_table, {})[new_key] = config[table].pop(key)
+        config.setdefault(new_table, {})[new_key] = config[table].pop(key)
     return config
 
 
