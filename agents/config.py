@@ -16,7 +16,9 @@ A job file, with every default of a 1v1 job of the ``thesis`` preset::
     seed = 0
     total_steps = 20_000_000
     checkpoint_every = 500_000
-    torch_threads = 1
+    torch_threads = 1         # part of the job's identity: 1 and 2 threads give other bits
+    portable_floats = false   # true: the same bits on any x86-64 CPU with AVX2, slower
+                              # (agents.portable_floats)
 
     [env]                     # the game
     training = true
@@ -217,6 +219,7 @@ class JobConfig:
     total_steps: int = 20_000_000
     checkpoint_every: int = 500_000
     torch_threads: int = 1
+    portable_floats: bool = False
     env: EnvSettings = field(default_factory=EnvSettings)
     curriculum: CurriculumSettings = field(default_factory=CurriculumSettings)
     selfplay: SelfPlaySettings = field(default_factory=SelfPlaySettings)
@@ -363,7 +366,8 @@ class _Validator:
         d = self.table(d, "<top level>")
         self.check_moved(d)
         tables = ["env", "curriculum", "selfplay", "ppo", "turn_based"]
-        self.check_keys(d, ["name", "mode", "seed", "total_steps", "checkpoint_every", "torch_threads", *tables], "")
+        self.check_keys(d, ["name", "mode", "seed", "total_steps", "checkpoint_every", "torch_threads", "portable_floats",
+                                  *tables], "")
         mode = self.value(d, "mode", "", "1v1", str, choices=MODES)
         name = self.value(d, "name", "", Path(self.source).stem, str)
         if not name:
@@ -377,6 +381,7 @@ class _Validator:
             total_steps=self.value(d, "total_steps", "", _JOB.total_steps, int, low=0, low_open=True),
             checkpoint_every=self.value(d, "checkpoint_every", "", _JOB.checkpoint_every, int, low=0, low_open=True),
             torch_threads=self.value(d, "torch_threads", "", _JOB.torch_threads, int, low=1, high=256),
+            portable_floats=self.value(d, "portable_floats", "", _JOB.portable_floats, bool),
             env=env,
             curriculum=self.curriculum(self.table(d.get("curriculum"), "curriculum"), mode),
             selfplay=self.selfplay(self.table(d.get("selfplay"), "selfplay"), mode),

@@ -50,6 +50,7 @@ from agents.checkpoint import load_latest, save_checkpoint, write_atomic
 from agents.config import JobConfig
 from agents.evaluation import EvalResult, evaluate, evaluation_seed
 from agents.learners import WALL_KEYS, Learner, Opponent, frozen_copy, make_learners
+from agents.portable_floats import check_process, float_state
 from agents.rollout import GameStream, collect_rollout
 from envs.core import GameConfig, SlimeVolleyCore
 from envs.curriculum import DepthCurriculum
@@ -62,7 +63,8 @@ CHECKPOINT_FORMAT = 1
 TRAIN_SEED_STRIDE = 1_000_003
 RECENT_EPISODES = 100  # SB3's stats window for rollout/ep_len_mean and rollout/ep_rew_mean
 # Keys that may change between a run and its resume: they change no step's outcome.
-RESUMABLE_CHANGES = ("total_steps", "checkpoint_every", "torch_threads")
+# (torch_threads does: torch's and MKL's sums split by thread, see agents.portable_floats.)
+RESUMABLE_CHANGES = ("total_steps", "checkpoint_every")
 
 
 class JobInterrupted(Exception):
@@ -158,6 +160,7 @@ class Job:
         self.champions = ChampionStore(out_dir / CHAMPIONS_DIR)
         self.counters = Counters(next_eval_step=config.curriculum.eval_every)
 
+        check_process(config.portable_floats, config.name)
         torch.set_num_threads(config.torch_threads)
         torch.manual_seed(config.seed)
         np.random.seed(config.seed)  # SB3's minibatch shuffling draws from numpy's global generator
@@ -318,7 +321,8 @@ class Job:
             self._check_same_job(state["config"], path)
         self.out_dir.mkdir(parents=True, exist_ok=True)
         write_atomic(self.out_dir / JOB_TOML, tomli_w.dumps(self.config.to_dict()).encode())
-        payload = {"config": self.config.to_dict(), "versions": package_versions(), "wall": {"host": socket.gethostname()}}
+        payload = {"config": self.config.to_dict(), "versions": package_versions(),
+                   "wall": {"host": socket.gethostname(), "floats": float_state()}}
         if loaded is None:
             self.log = RunLog.resume(self.out_dir / LOG_DIR, self.job_id, payload, closed=0)
             self.champions.discard_after(0)

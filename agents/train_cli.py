@@ -12,6 +12,7 @@ import sys
 from pathlib import Path
 
 from agents.config import JobConfig
+from agents.portable_floats import pin_this_process
 from agents.progress import ProgressLine
 
 EXIT_CODES = {"SIGINT": 130, "SIGTERM": 143}
@@ -26,6 +27,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def main(args: argparse.Namespace) -> int:
     config = JobConfig.load(args.job)  # bad input fails here, before any work
+    if config.portable_floats:
+        pin_this_process()  # read when torch loads, so before the import below
     from agents.job import JobInterrupted, run_job  # torch is imported only once the config is good
 
     progress = None if args.quiet else ProgressLine(sys.stderr)

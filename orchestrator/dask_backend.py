@@ -88,6 +88,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Iterator
 
+from agents.portable_floats import portable_environment
 from orchestrator.local import describe_exit, sigterm_as_interrupt
 from orchestrator.queue import JobQueue, new_owner_id
 from orchestrator.worker import DEFAULT_JOB_FUNCTION, RENEWALS_PER_LEASE
@@ -413,6 +414,7 @@ def run_task(config: dict, out_dir: str, job_id: str, token: str, control_name: 
         process = subprocess.Popen(
             [sys.executable, "-m", "orchestrator.job_process", str(write_fd)],
             stdin=subprocess.PIPE, stderr=stderr, pass_fds=(write_fd,),
+            env=portable_environment() if config.get("portable_floats") else None,
             start_new_session=True,  # a terminal's Ctrl-C is for the launcher; the job gets SIGTERM from us
         )
         os.close(write_fd)

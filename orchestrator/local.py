@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import contextlib
 import multiprocessing
+import os
 import signal
 import threading
 import time
@@ -23,7 +24,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Iterator
 
-from orchestrator.queue import JobQueue, new_owner_id
+from agents.portable_floats import PORTABLE_ENVIRONMENT
+from orchestrator.queue import FINISHED_STATES, JobQueue, new_owner_id
 from orchestrator.worker import DEFAULT_JOB_FUNCTION, worker_loop
 
 TICK_S = 0.5
@@ -56,6 +58,35 @@ def sigterm_as_interrupt() -> Iterator[None]:
         signal.signal(signal.SIGTERM, previous)
 
 
+def workers_need_portable_floats(queue: JobQueue) -> bool:
+    """Whether the unfinished jobs ask for portable floats. A worker process runs every job
+    it claims under one setting (torch reads it when it loads), so they must agree: a
+    ``ValueError`` names two jobs that differ."""
+    kinds: dict[bool, str] = {}
+    for row in queue.jobs():
+        if row.state not in FINISHED_STATES:
+            kinds.setdefault(bool(row.config.get("portable_floats", False)), row.id)
+    if len(kinds) > 1:
+        raise ValueError(f"jobs {kinds[True]} (portable_floats = true) and {kinds[False]} (false) cannot share "
+                         "local workers: put them in two sweeps, or run this one on Dask (--dask local)")
+    return True in kinds
+
+
+@contextlib.contextmanager
+def _environment(variables: dict[str, str]) -> Iterator[None]:
+    """``variables`` in this process's environment for the duration, then as before."""
+    saved = {k: os.environ.get(k) for k in variables}
+    os.environ.update(variables)
+    try:
+        yield
+    finally:
+        for key, value in saved.items():
+            if value is None:
+                os.environ.pop(key, None)
+            else:
+                os.environ[key] = value
+
+
 @dataclass
 class LocalBackend:
     """Runs a sweep's queue on ``workers`` local processes."""
@@ -66,6 +97,7 @@ class LocalBackend:
     job_function: str = DEFAULT_JOB_FUNCTION
     _processes: dict[str, multiprocessing.Process] = field(default_factory=dict, init=False)
     _stopping: bool = field(default=False, init=False)  # the workers were told to stop
+    _portable_floats: bool = field(default=False, init=False)  # workers start with agents.portable_floats' settings
 
     def describe(self) -> str:
         return f"{self.workers} local worker process{'es' if self.workers > 1 else ''}"
@@ -75,6 +107,7 @@ class LocalBackend:
         them). Returns ``True`` if it was interrupted (Ctrl-C / SIGTERM)."""
         context = multiprocessing.get_context("spawn")
         queue = JobQueue(db_path)
+        self._portable_floats = workers_need_portable_floats(queue)
         try:
             with sigterm_as_interrupt():
                 return self._supervise(queue, context, db_path, sweep_dir, on_tick)
@@ -116,7 +149,8 @@ class LocalBackend:
                 target=worker_loop,
                 args=(str(db_path), str(sweep_dir), token, self.lease_s, self.max_attempts, self.job_function),
             )
-            process.start()
+            with _environment(PORTABLE_ENVIRONMENT if self._portable_floats else {}):
+                process.start()  # a spawned process inherits the environment as it is now
             # The same id the worker makes for itself: it names the worker's pid.
             self._processes[new_owner_id("worker", pid=process.pid, token=token)] = process
 

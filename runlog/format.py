@@ -97,7 +97,7 @@ _SECTION = {"type": "object", "additionalProperties": True}  # a job.toml table;
 #: ``agents.config.JobConfig`` owns their keys (and ``ppo`` takes any stable-baselines3 keyword).
 _CONFIG = _object({
     "name": _STR, "mode": {"type": "string", "enum": ["1v1", "2v2"]}, "seed": _INT, "total_steps": _INT,
-    "checkpoint_every": _INT, "torch_threads": _INT,
+    "checkpoint_every": _INT, "torch_threads": _INT, "portable_floats": {"type": "boolean"},
     "env": _SECTION, "curriculum": _SECTION, "selfplay": _SECTION, "ppo": _SECTION, "turn_based": _SECTION,
 }, others=True, description="the resolved job config, as job.toml holds it")
 
@@ -141,7 +141,8 @@ TOPIC_EXTRA_FIELDS: dict[str, dict[str, dict]] = {
 
 # topic -> the wall-clock values under "wall" (the only fields a resumed job may write differently)
 WALL_FIELDS: dict[str, dict[str, dict]] = {
-    JOB: {"host": _STR},
+    JOB: {"host": _STR, "floats": _object({}, others=_STR, description="what decided this process's floating point: "
+                                           "the CPU, torch's kernels, MKL's mode, threads, portable (yes/no)")},
     EVAL: {"seconds": _NUM},
     UPDATE: {"fps": _NUM, "collect_s": _NUM, "train_s": _NUM, "time/fps": _NUM, "time/time_elapsed": _NUM},
 }

@@ -23,6 +23,11 @@ MOVED_KEYS: dict[str, str] = {
 }
 
 
+#: Keys added in a later version, with the value every config written before ran with
+#: (in 0.3.0, ``portable_floats``: jobs ran with the machine's own floating point).
+ADDED_KEYS: dict[str, Any] = {"portable_floats": False}
+
+
 def moved_keys_in(config: dict[str, Any]) -> list[tuple[str, str]]:
     """The ``(old, new)`` pairs of :data:`MOVED_KEYS` whose old place ``config`` still uses."""
     in_old_place = []
@@ -34,11 +39,14 @@ def moved_keys_in(config: dict[str, Any]) -> list[tuple[str, str]]:
 
 
 def upgrade_moved_keys(config: dict[str, Any]) -> dict[str, Any]:
-    """A copy of a config dict with the keys of :data:`MOVED_KEYS` in their new places."""
+    """A copy of a config dict that slimebot wrote, in this version's layout: the keys of
+    :data:`MOVED_KEYS` in their new places, those of :data:`ADDED_KEYS` filled in."""
     config = copy.deepcopy(config)
     for old, new in moved_keys_in(config):
         (table, key), (new_table, new_key) = old.split("."), new.split(".")
         config.setdefault(new_table, {})[new_key] = config[table].pop(key)
+    for key, value in ADDED_KEYS.items():
+        config.setdefault(key, value)
     return config
 
 

@@ -1,28 +1,38 @@
-"""The central findings, guarded: the claims-smoke sweep (real jobs, real PPO, a few minutes on
-2 cores) must keep deciding them as the reproduction run did. Jobs are deterministic, so a
-verdict that flips means the game, the trainer or the checks changed."""
+"""The central findings decided from real training logs, the same on every machine.
+
+``tests/fixtures/claims-smoke/`` holds the logs of ``sweeps/claims-smoke.toml`` (real jobs,
+real PPO, 9.6M steps), run once and committed (``python tools/claims_smoke_fixture.py``
+makes them again; the sweep sets ``portable_floats``, so any x86-64 machine with AVX2
+makes the same ones). The claims are decided from those logs on every change: a verdict
+that moves means the loaders or the checks changed, never the machine or a seed's luck.
+After a deliberate change of a check, update the expected verdicts here and say so in
+the reproduction report's history.
+"""
 
 from __future__ import annotations
 
-import subprocess
-import sys
 from pathlib import Path
 
-from results.claims import HOLDS, check_claims
+from results.claims import HOLDS, NOT_ENOUGH, check_claims
 from results.loaders import load_sweep
 
-REPO = Path(__file__).resolve().parents[1]
+FIXTURE = Path(__file__).resolve().parent / "fixtures" / "claims-smoke"
+
+# What the fixture's logs decide (seed 0 of depth 0 passes 2,500 at 0.803M; seed 8 does not
+# within its 1M steps, so "learned" needs more steps; depth 24 from scratch stays at random
+# play for twice that; incremental training plays 2.7x longer at depth 24).
 CENTRAL = {
-    "depth-0-learned": HOLDS,                    # Fig. 8.4
+    "depth-0-learned": NOT_ENOUGH,               # Fig. 8.4
     "depth-24-no-progress": HOLDS,               # Fig. 8.2, against the depth-0 seeds as control
     "incremental-beats-stationary-24": HOLDS,    # Fig. 8.7a against Fig. 8.2
 }
 
 
-def test_the_central_findings_keep_their_verdicts(tmp_path):
-    proc = subprocess.run([sys.executable, "-m", "orchestrator.cli", "sweep", "run", str(REPO / "sweeps" / "claims-smoke.toml"),
-                           "--results", str(tmp_path), "--workers", "2"], capture_output=True, text=True, timeout=1200)
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    results = {r.id: r for r in check_claims(load_sweep(tmp_path / "claims-smoke"))}
+def test_the_central_findings_keep_their_verdicts_on_the_committed_logs():
+    sweep = load_sweep(FIXTURE)
+    assert not sweep.problems and len(sweep.jobs) == 6
+    results = {r.id: r for r in check_claims(sweep)}
     got = {claim: results[claim].verdict for claim in CENTRAL}
     assert got == CENTRAL, "\n".join(f"{c}: {results[c].verdict} ({results[c].reason}); {results[c].measured}" for c in CENTRAL)
+    assert "1 of 2 seeds reach an evaluation mean > 2500" in results["depth-0-learned"].measured
+    assert "ratio 2.70" in results["incremental-beats-stationary-24"].measured
