@@ -190,6 +190,8 @@ def _prepare_queue(sweep: Sweep, sweep_dir: Path, db_path: Path, allow_changes: 
         if fresh:
             queue.set_meta("sweep", {"name": sweep.name, "description": sweep.description})
     shutil.copyfile(sweep.source, sweep_dir / "sweep.toml")
+    from results.registry import register   # the claims this program will be judged under, fixed at its launch
+    register(sweep_dir)
     return len(new)
 
 

@@ -16,7 +16,8 @@ from typing import Protocol
 import pandas as pd
 
 from results import replay_section
-from results.claims import VERDICTS, check_claims, claims_json
+from results import registry
+from results.claims import VERDICTS, claims_json
 from results.experiments import INCREMENTAL, TEAM_3D
 from results.figure_data import FigureData, Skipped
 from results.figures import LENGTH_SOURCES, FigureOptions, build_figures, experiment_runs, figure_order
@@ -133,7 +134,9 @@ def make_figures(sweep_dir: Path, out_dir: Path, options: FigureOptions = Figure
         report.tables.append(table)
         items.append(curves)
         log(f"table  {table.stem}.md, .csv")
-    report.claims = check_claims(sweep)
+    registered = registry.load(sweep_dir)
+    report.claims, report.history = registry.decide_registered(sweep, registered)
+    report.digests = (registered["digest"] if registered else "", registry.current_digest())
     (out_dir / CLAIMS_JSON).write_text(json.dumps(claims_json(report.claims), indent=1) + "\n")
     log(f"claims {CLAIMS_JSON}: " + ", ".join(f"{sum(c.verdict == v for c in report.claims)} {v}" for v in VERDICTS))
     items.sort(key=lambda item: figure_order(item.stem))   # the thesis's order (THESIS_FIGURES), then the rest

@@ -24,6 +24,7 @@ from results.curves import DEFAULT_WINDOW, GRID_POINTS, Curve, episode_curve, ev
 from results.experiments import (DELTA, ETA, EXPERIMENTS, INCREMENTAL, INIT_DEPTH, REWARD, SEED, STATIONARY, TEAM_2D,
                                  TEAM_3D, facet_keys, flatten_config)
 from results.figure_data import FigureData, Markers, Panel, Series, Skipped
+from results.jobfacts import final_depth, step_reaching_depth
 from results.loaders import Sweep
 from runlog.format import AGENT_NAMES, EPISODE, EVAL, INCREMENT
 
@@ -214,21 +215,18 @@ class Runs:
             return "nothing logged yet (no closed segment)"
         if start >= MAX_DEPTH:
             return f"depth {MAX_DEPTH:g} from the start"
-        if len(rows) and rows["new_depth"].max() >= MAX_DEPTH:
-            at = int(rows.loc[rows["new_depth"] >= MAX_DEPTH, "step"].iloc[0])
+        at = self.reached_full_at(job_id)
+        if np.isfinite(at):
             return f"depth {MAX_DEPTH:g} at {millions(at)} steps ({len(rows)} increments)"
-        depth = rows["new_depth"].max() if len(rows) else start
-        return f"final depth {depth:g} ({len(rows)} increments)"
+        return f"final depth {self.final_depth(job_id):g} ({len(rows)} increments)"
 
     def reached_full_at(self, job_id: str) -> float:
-        rows = self.sweep.job_topic(INCREMENT, job_id)
-        if len(rows) and rows["new_depth"].max() >= MAX_DEPTH:
-            return float(rows.loc[rows["new_depth"] >= MAX_DEPTH, "step"].iloc[0])
-        return np.inf
+        """The step it reached depth 24 (:func:`results.jobfacts.step_reaching_depth`); inf if never (it sorts last)."""
+        at = step_reaching_depth(self.sweep.job_topic(INCREMENT, job_id), float(self.value(job_id, INIT_DEPTH) or 0.0))
+        return np.inf if np.isnan(at) else at
 
     def final_depth(self, job_id: str) -> float:
-        rows = self.sweep.job_topic(INCREMENT, job_id)
-        return float(rows["new_depth"].max()) if len(rows) else float(self.value(job_id, INIT_DEPTH) or 0.0)
+        return final_depth(self.sweep.job_topic(INCREMENT, job_id), float(self.value(job_id, INIT_DEPTH) or 0.0))
 
 
 def millions(step: float) -> str:

@@ -55,6 +55,8 @@ class SweepReport:
     extra_sections: list[ReportSection] = field(default_factory=list)
     settings: dict[str, str] = field(default_factory=dict)
     claims: list[ClaimResult] = field(default_factory=list)
+    history: list[str] = field(default_factory=list)       # results.registry.decide_registered's lines
+    digests: tuple[str, str] = ("", "")                    # the registered digest ("": none), the current one
 
 
 def _jobs_text(jobs: list[str]) -> str:
@@ -96,9 +98,18 @@ def render(report: SweepReport) -> str:
                 "Every other job, and whatever of these jobs could be read, is still plotted.", ""]
 
     if report.claims:
+        registered, current = report.digests
+        under = (f"Decided under the claims registered when the sweep was launched (`claims-registered.json`, "
+                 f"digest `{registered}`); the current code's digest is `{current}`"
+                 + (" (the same)." if registered == current else ": the History section names what changed.")
+                 if registered else f"The sweep registered no claims at launch; decided under the current code's "
+                                    f"(digest `{current}`).")
         out += ["## The thesis's claims, checked against these logs", "",
                 "Each finding of chapter 8 as a test the logs decide (`claims.json` holds the same, with the numbers "
-                "behind each). Jobs not started yet are not counted.", "", claims_markdown(report.claims), ""]
+                "behind each and the thesis's sentence it tests). Jobs not started yet are not counted. " + under, "",
+                claims_markdown(report.claims), "", "## History", "",
+                "Which claims changed after the sweep was launched, and what each change did to the verdict:", "",
+                *report.history, ""]
         out += ["## What this budget cannot decide", "", *undecided_lines(report.claims), "",
                 "What the thesis's full program would take at the rates these jobs ran:", "",
                 projection_markdown(sweep), ""]

@@ -11,8 +11,8 @@ counted, never dropped. A job still running that has not got there yet is counte
 *running* (its time is unknown, not censored at its budget).
 
 For each (delta, eta): over the seeds that got there, the mean, the sample standard
-deviation and a bootstrap 95% interval of the mean (percentile method, 10,000 resamples
-of the seeds, a fixed random seed so the table is reproducible); plus the mean with
+deviation and a bootstrap 95% interval of the mean (:func:`results.stats.bootstrap_interval`:
+percentile method, 10,000 resamples of the seeds, a fixed random seed); plus the mean with
 censored runs counted at their budget, a lower bound of the true mean, which the heatmap
 colours.
 """
@@ -27,10 +27,11 @@ from envs.curriculum import MAX_DEPTH
 from results.experiments import DELTA, ETA, SEED
 from results.figure_data import FigureData, Heatmap, Panel
 from results.figures import Runs, fmt, millions
+from results.jobfacts import first_eval_reaching, step_reaching_depth
+from results.stats import bootstrap_interval
 from runlog.format import EVAL, INCREMENT
 
 DEFAULT_THRESHOLD = 2500.0     # "close to the optimal episode length of 3000" (section 8.1.2)
-BOOTSTRAP_RESAMPLES = 10_000
 MEASURES = {
     "full_depth": "steps to reach full depth",
     "long_play": "steps to reach full depth and then a mean evaluation length >= {threshold:g}",
@@ -46,30 +47,13 @@ def job_times(runs: Runs, threshold: float = DEFAULT_THRESHOLD) -> pd.DataFrame:
         increments = runs.sweep.job_topic(INCREMENT, job)
         evals = runs.sweep.job_topic(EVAL, job)
         init = float(config.get("curriculum", {}).get("init_depth", 0.0))
-        if init >= MAX_DEPTH:
-            reached = 0.0
-        else:
-            hits = increments.loc[increments["new_depth"] >= MAX_DEPTH, "step"] if len(increments) else []
-            reached = float(hits.iloc[0]) if len(hits) else np.nan
-        long_play = np.nan
-        if not np.isnan(reached) and len(evals):
-            good = evals[(evals["depth"] >= MAX_DEPTH) & (evals["mean_length"] >= threshold) & (evals["step"] >= reached)]
-            long_play = float(good["step"].iloc[0]) if len(good) else np.nan
+        reached = step_reaching_depth(increments, init)
+        long_play = np.nan if np.isnan(reached) else first_eval_reaching(evals, threshold, MAX_DEPTH, after=reached)
         rows.append({"job_id": job, "delta": runs.value(job, DELTA), "eta": runs.value(job, ETA),
                      "seed": runs.value(job, SEED), "budget": float(config.get("total_steps", np.nan)),
                      "finished": bool(jobs.loc[job, "finished"]), "steps_done": int(jobs.loc[job, "steps_done"]),
                      "full_depth": reached, "long_play": long_play})
     return pd.DataFrame(rows)
-
-
-def bootstrap_interval(values: np.ndarray, resamples: int = BOOTSTRAP_RESAMPLES, seed: int = 0) -> tuple[float, float]:
-    """Percentile bootstrap 95% interval of the mean of ``values``."""
-    values = np.asarray(values, dtype=float)
-    if len(values) == 0:
-        return np.nan, np.nan
-    rng = np.random.default_rng(seed)
-    means = values[rng.integers(0, len(values), (resamples, len(values)))].mean(axis=1)
-    return float(np.percentile(means, 2.5)), float(np.percentile(means, 97.5))
 
 
 def summarize(times: pd.DataFrame, measure: str) -> pd.DataFrame:

@@ -1,5 +1,8 @@
 """The claims table: every finding of chapter 8 decided from synthetic logs where it holds,
-where it does not, and where the logs are too short or too few to say."""
+where it does not, and where the logs are too short or too few to say.
+
+A share of seeds decides only where its 95% Clopper-Pearson interval clears one half: six
+seeds all saying yes hold (lower bound 0.54), all saying no fail; three of six decide nothing."""
 
 from __future__ import annotations
 
@@ -9,15 +12,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from results.claims import CLAIMS, DOES_NOT_HOLD, HOLDS, NOT_ENOUGH, check_claims, claims_markdown
+from results.claims import CLAIMS, DOES_NOT_HOLD, HOLDS, NOT_ENOUGH, check_claims, claims_markdown, share_verdict
 from results.loaders import load_sweep
 from results.synthetic import job_config, scripted_run, write_job
 
 M = 1_000_000
+SEEDS = range(6)       # the fewest seeds whose unanimous share decides at level 1/2
 
 
 def job(sweep, name, *, budget, evals=(), increments=(), mode="1v1", seed=0, stuck=False, init_depth=0.0,
-        delta=500.0, eta=1.0, reward="common", lengths=None, contacts=None, region=None):
+        delta=500.0, eta=1.0, reward="common", lengths=None, contacts=None, region=None, rewards=None):
     """One synthetic job folder. Evaluations are (step, depth, mean length); without
     ``lengths`` the training episodes are ten of budget/10 steps each, so the log's last
     step is the budget (the job ended)."""
@@ -26,9 +30,11 @@ def job(sweep, name, *, budget, evals=(), increments=(), mode="1v1", seed=0, stu
     n = len(lengths)
     config = job_config(mode=mode, seed=seed, total_steps=budget, delta=delta, eta=eta, init_depth=init_depth,
                         stuck=stuck, reward=reward, checkpoint_every=budget)
-    run = scripted_run(lengths, agents=agents, evals=evals, increments=increments,
-                       contacts=None if contacts is None else np.tile(contacts, (n, 1)),
-                       region_steps=None if region is None else np.tile(region, (n, 1)))
+
+    def per_episode(values):
+        return None if values is None else np.tile(values, (n, 1))
+    run = scripted_run(lengths, agents=agents, evals=evals, increments=increments, contacts=per_episode(contacts),
+                       region_steps=per_episode(region), reward=per_episode(rewards))
     write_job(sweep / name, config, run)
 
 
@@ -37,24 +43,24 @@ def evals_every(budget, depth, length_at, every=M // 2):
     return [(s, depth, float(length_at(s))) for s in range(every, budget + 1, every)]
 
 
-def stationary(sweep, depth, seed, budget, learned_at=None, plateau=2600.0, before=450.0):
+def stationary(sweep, depth, seed, budget, learned_at=None, plateau=2600.0, before=450.0, every=M // 2):
     """A stationary job whose evaluation jumps from ``before`` to ``plateau`` at ``learned_at``."""
     job(sweep, f"depth{depth:g}-seed{seed}", budget=budget, stuck=True, init_depth=depth, seed=seed,
-        evals=evals_every(budget, depth, lambda s: plateau if learned_at is not None and s >= learned_at else before))
+        evals=evals_every(budget, depth, lambda s: plateau if learned_at is not None and s >= learned_at else before, every))
 
 
-def incremental(sweep, delta, eta, seed, budget, depths_at=(), final_length=2800.0):
-    """An incremental job whose depth grows by eta at each step of ``depths_at``."""
+def incremental(sweep, delta, eta, seed, budget, depths_at=(), final_length=2800.0, between=800.0):
+    """An incremental job whose depth grows by eta at each step of ``depths_at``; its evaluations
+    are ``between`` long until depth 24, ``final_length`` there."""
     increments, depth = [], 0.0
     for step in depths_at:
         increments.append((step, depth, min(24.0, depth + eta)))
         depth = min(24.0, depth + eta)
 
     def depth_at(s):
-        return sum(eta for t in depths_at if t < s)
+        return min(24.0, sum(eta for t in depths_at if t < s))
 
-    evals = [(s, min(24.0, depth_at(s)), final_length if min(24.0, depth_at(s)) >= 24 else 800.0)
-             for s in range(M // 2, budget + 1, M // 2)]
+    evals = [(s, depth_at(s), final_length if depth_at(s) >= 24 else between) for s in range(M // 2, budget + 1, M // 2)]
     job(sweep, f"delta{delta:g}-eta{eta:g}-seed{seed}", budget=budget, delta=delta, eta=eta, seed=seed,
         evals=evals, increments=increments)
 
@@ -69,38 +75,60 @@ def depth0_control(sweep, budget=4 * M):
         stationary(sweep, 0.0, seed, budget, learned_at=M)
 
 
+def assert_verdicts(claim: str, holds: Path, fails: Path, short: Path):
+    """The claim holds on ``holds``, does not on ``fails``, lacks data on ``short``; the last result."""
+    got = [verdict(sweep, claim) for sweep in (holds, fails, short)]
+    assert [r.verdict for r in got] == [HOLDS, DOES_NOT_HOLD, NOT_ENOUGH], [f"{r.verdict}: {r.reason}; {r.measured}" for r in got]
+    return got[2]
+
+
+# --------------------------------------------------------------------------- the share rule
+
+@pytest.mark.parametrize("yes, no, undecided, expected, kind", [
+    (10, 0, 0, HOLDS, ""), (9, 1, 0, HOLDS, ""), (8, 2, 0, NOT_ENOUGH, "seeds"),
+    (1, 9, 0, DOES_NOT_HOLD, ""), (2, 8, 0, NOT_ENOUGH, "seeds"), (0, 10, 0, DOES_NOT_HOLD, ""),
+    (3, 3, 0, NOT_ENOUGH, "seeds"), (6, 0, 0, HOLDS, ""), (5, 0, 0, NOT_ENOUGH, "seeds"),
+    (8, 0, 2, NOT_ENOUGH, "steps"),    # 10 of 10 would hold, 8 of 10 would not: the undecided decide
+    (9, 0, 1, HOLDS, ""),              # holds whatever the undecided seed does
+    (2, 7, 1, NOT_ENOUGH, "seeds"),    # 2 or 3 of 10: neither decides
+])
+def test_a_share_decides_only_where_its_interval_clears_the_level(yes, no, undecided, expected, kind):
+    outcomes = {f"j{i}": v for i, v in enumerate([True] * yes + [False] * no + [None] * undecided)}
+    got, reason = share_verdict(outcomes, 0.5)
+    assert got == expected and reason.startswith(kind)
+
+
+def test_each_share_claim_says_which_counts_of_ten_decide_it():
+    for claim in CLAIMS:
+        if "level" in claim.params:
+            assert "Decided with 10 seeds at 9-10 of 10 (holds) and 0-1 of 10 (does not hold)" in claim.test_text()
+        assert claim.quote.startswith(claim.section), claim.id   # the thesis's sentence, with its section
+
+
 # --------------------------------------------------------------------------- 8.1.1
 
 
-def assert_verdicts(claim: str, holds: Path, fails: Path, short: Path):
-    """The claim holds on ``holds``, does not on ``fails``, lacks data on ``short``; the last result."""
-    assert verdict(holds, claim).verdict == HOLDS
-    assert verdict(fails, claim).verdict == DOES_NOT_HOLD
-    result = verdict(short, claim)
-    assert result.verdict == NOT_ENOUGH
-    return result
-
-
 def test_depth0_learned(tmp_path):
-    holds, fails, short = tmp_path / "a", tmp_path / "b", tmp_path / "c"
-    for seed in range(3):
-        stationary(holds, 0.0, seed, 4 * M, learned_at=M * (seed + 1))
-        stationary(fails, 0.0, seed, 4 * M, learned_at=None if seed else M)   # 1 of 3
+    holds, fails, short, few = (tmp_path / n for n in "abcd")
+    for seed in SEEDS:
+        stationary(holds, 0.0, seed, 4 * M, learned_at=M * (1 + seed % 3))
+        stationary(fails, 0.0, seed, 4 * M)
         stationary(short, 0.0, seed, M, learned_at=None if seed else M)       # the rest could still learn by 4M
+        stationary(few, 0.0, seed, 4 * M, learned_at=M if seed % 2 else None)  # 3 of 6: the interval spans 1/2
     result = assert_verdicts("depth-0-learned", holds, fails, short)
     assert result.reason.startswith("steps") and "budget" in result.reason
-    one = tmp_path / "d"
-    stationary(one, 0.0, 0, 4 * M, learned_at=M)
-    assert verdict(one, "depth-0-learned").reason.startswith("seeds")
+    result = verdict(few, "depth-0-learned")
+    assert result.verdict == NOT_ENOUGH and result.reason.startswith("seeds")
+    assert "3 of 6 seeds" in result.measured and "95% CI" in result.measured
 
 
 def test_depth24_no_progress_needs_a_depth0_control(tmp_path):
     holds, fails, short, no_control = (tmp_path / n for n in "abcd")
     for sweep in (holds, fails, short):
         depth0_control(sweep)                        # learned by 1M: the test needs 2M at depth 24
-    for seed in range(3):
+    for seed in SEEDS:
         stationary(holds, 24.0, seed, 4 * M)
-        stationary(fails, 24.0, seed, 4 * M, learned_at=2 * M, plateau=1500.0)
+        stationary(fails, 24.0, seed, 4 * M, learned_at=M, plateau=1500.0)
         stationary(short, 24.0, seed, M)
         stationary(no_control, 24.0, seed, 4 * M)
     assert_verdicts("depth-24-no-progress", holds, fails, short)
@@ -108,27 +136,32 @@ def test_depth24_no_progress_needs_a_depth0_control(tmp_path):
     assert result.verdict == NOT_ENOUGH and "control" in result.reason
 
 
-def test_wider_is_slower(tmp_path):
-    holds, fails, short = tmp_path / "a", tmp_path / "b", tmp_path / "c"
-    for seed in range(2):
-        for depth, at in ((0.0, M), (4.0, 2 * M), (6.0, 3 * M)):
-            stationary(holds, depth, seed, 4 * M, learned_at=at)
-        for depth, at in ((0.0, 3 * M), (4.0, 2 * M), (6.0, M)):
-            stationary(fails, depth, seed, 4 * M, learned_at=at)
-        for depth, at in ((0.0, M), (4.0, None), (6.0, None)):      # 4 and 6 both beyond the last step
+def test_wider_is_slower_needs_the_shrunk_depths_learned_and_a_significant_order(tmp_path):
+    holds, fails, never, short = (tmp_path / n for n in "abcd")
+    for seed in SEEDS:
+        for depth, at in ((0.0, M + seed * 100_000), (4.0, 5 * M + seed * 100_000), (6.0, 9 * M + seed * 100_000)):
+            stationary(holds, depth, seed, 20 * M, learned_at=at, every=100_000 if depth == 0 else M // 2)
+        for depth, at in ((0.0, 9 * M), (4.0, 5 * M), (6.0, M)):            # the reverse order
+            stationary(fails, depth, seed, 20 * M, learned_at=at)
+        for depth, at in ((0.0, M), (4.0, 5 * M), (6.0, None)):             # depth 6 never learned in 20M
+            stationary(never, depth, seed, 20 * M, learned_at=at)
+        for depth, at in ((0.0, M), (4.0, None), (6.0, None)):              # 4 and 6 could still learn by 20M
             stationary(short, depth, seed, 4 * M, learned_at=at)
     assert_verdicts("wider-is-slower", holds, fails, short)
+    result = verdict(never, "wider-is-slower")
+    assert result.verdict == DOES_NOT_HOLD and "log-rank p" in result.measured   # a depth never learned is not "slower"
 
 
-def test_depth8_barely(tmp_path):
-    holds, fails, short = tmp_path / "a", tmp_path / "b", tmp_path / "c"
-    for sweep in (holds, fails, short):
-        depth0_control(sweep)
-    for seed in range(2):
-        stationary(holds, 8.0, seed, 4 * M, learned_at=M, plateau=1500.0)   # progress, but not solved
-        stationary(fails, 8.0, seed, 4 * M, learned_at=M)
-        stationary(short, 8.0, seed, M, learned_at=M, plateau=1500.0)
+def test_depth8_barely_is_progress_without_solving(tmp_path):
+    holds, fails, none, short = (tmp_path / n for n in "abcd")
+    for seed in SEEDS:
+        stationary(holds, 8.0, seed, 20 * M, learned_at=M, plateau=1500.0, every=M)  # progress, not solved
+        stationary(fails, 8.0, seed, 20 * M, learned_at=M, every=M)                  # solved
+        stationary(none, 8.0, seed, 20 * M, every=M)                                 # random play: no progress
+        stationary(short, 8.0, seed, 4 * M, learned_at=M, plateau=1500.0)
     assert_verdicts("depth-8-barely", holds, fails, short)
+    result = verdict(none, "depth-8-barely")
+    assert result.verdict == DOES_NOT_HOLD and "solved" in result.measured
 
 
 # --------------------------------------------------------------------------- 8.1.2
@@ -136,7 +169,7 @@ def test_depth8_barely(tmp_path):
 def test_incremental_reaches_24(tmp_path):
     holds, fails, short = tmp_path / "a", tmp_path / "b", tmp_path / "c"
     steps = [int(0.5 * M) * (i + 1) for i in range(24)]            # depth 24 at 12M
-    for seed in range(3):
+    for seed in SEEDS:
         incremental(holds, 500.0, 1.0, seed, 20 * M, steps)
         incremental(fails, 500.0, 1.0, seed, 20 * M, steps[:10])
         incremental(short, 500.0, 1.0, seed, 4 * M, steps[:6])
@@ -146,138 +179,187 @@ def test_incremental_reaches_24(tmp_path):
 
 def test_incremental_beats_stationary_24(tmp_path):
     holds, fails, short = tmp_path / "a", tmp_path / "b", tmp_path / "c"
-    for seed in range(2):
+    for seed in SEEDS:
         for sweep in (holds, fails):
-            incremental(sweep, 500.0, 12.0, seed, 4 * M, [M, 2 * M])
+            incremental(sweep, 500.0, 12.0, seed, 4 * M, [M, 2 * M], final_length=2600.0 + 50 * seed)
         incremental(short, 500.0, 12.0, seed, 4 * M, [M])            # never at depth 24
-        stationary(holds, 24.0, seed, 4 * M)
-        stationary(fails, 24.0, seed, 4 * M, learned_at=M, plateau=2000.0)
+        stationary(holds, 24.0, seed, 4 * M, before=420.0 + 10 * seed)
+        stationary(fails, 24.0, seed, 4 * M, learned_at=M, plateau=2000.0 + 50 * seed)
         stationary(short, 24.0, seed, 4 * M)
     assert_verdicts("incremental-beats-stationary-24", holds, fails, short)
+    assert "[" in verdict(holds, "incremental-beats-stationary-24").measured   # the ratio's interval
 
 
-def test_eta1_fastest_at_delta500(tmp_path):
-    holds, fails, running = tmp_path / "a", tmp_path / "b", tmp_path / "c"
-    budget = 4 * M
-    for seed in range(2):
-        for sweep, by_eta in ((holds, {1.0: 2000, 4.0: 1000, 12.0: 500}), (fails, {1.0: 500, 4.0: 2000, 12.0: 1000})):
-            for eta, length in by_eta.items():   # training episodes of this length, back to back
-                job(sweep, f"delta500-eta{eta:g}-seed{seed}", budget=budget, delta=500.0, eta=eta, seed=seed,
-                    lengths=[length] * (budget // length))
-        for eta in (1.0, 4.0, 12.0):                 # half their budget done: still running
-            job(running, f"delta500-eta{eta:g}-seed{seed}", budget=budget, delta=500.0, eta=eta, seed=seed,
-                lengths=[1000] * (budget // 2000))
-    assert_verdicts("eta-1-fastest-at-delta-500", holds, fails, running)
+def area_jobs(sweep, delta, by_eta, seeds=SEEDS, budget=4 * M, done=1.0):
+    """Jobs whose training episodes have one length per eta (plus a little per seed), back to back;
+    ``done``: the share of the budget logged (below 1: still running)."""
+    for seed in seeds:
+        for eta, length in by_eta.items():
+            length += 10 * seed
+            job(sweep, f"delta{delta:g}-eta{eta:g}-seed{seed}", budget=budget, delta=delta, eta=eta, seed=seed,
+                lengths=[length] * int(done * budget // length + (done == 1.0)))
 
 
-def test_eta12_fails_after_its_first_increment(tmp_path):
+def test_eta1_fastest_at_delta500_by_a_permutation_test(tmp_path):
+    holds, fails, few, running = (tmp_path / n for n in "abcd")
+    area_jobs(holds, 500.0, {1.0: 2000, 4.0: 1000, 12.0: 500})
+    area_jobs(fails, 500.0, {1.0: 500, 4.0: 2000, 12.0: 1000})
+    area_jobs(few, 500.0, {1.0: 2000, 4.0: 1000, 12.0: 500}, seeds=range(2))   # p >= 1/6 with two seeds a side
+    area_jobs(running, 500.0, {1.0: 2000, 4.0: 1000, 12.0: 500}, done=0.5)
+    result = assert_verdicts("eta-1-fastest-at-delta-500", holds, fails, running)
+    assert result.reason.startswith("steps")
+    assert "permutation p" in verdict(holds, "eta-1-fastest-at-delta-500").measured
+    result = verdict(few, "eta-1-fastest-at-delta-500")
+    assert result.verdict == NOT_ENOUGH and result.reason.startswith("seeds")
+
+
+def test_eta12_fails_means_no_play_above_random_at_the_new_depth(tmp_path):
     holds, fails, short = tmp_path / "a", tmp_path / "b", tmp_path / "c"
-    for seed in range(3):
-        incremental(holds, 500.0, 12.0, seed, 20 * M, [M])
-        incremental(fails, 500.0, 12.0, seed, 20 * M, [M, 3 * M])
-        incremental(short, 500.0, 12.0, seed, 4 * M, [M])
+    for seed in SEEDS:
+        # a second increment fired at 3M on lengths near 500, never a rally at depth 12 or 24: it did not adapt
+        incremental(holds, 500.0, 12.0, seed, 20 * M, [M, 3 * M], between=510.0, final_length=520.0)
+        incremental(fails, 500.0, 12.0, seed, 20 * M, [M], between=1200.0)      # rallies at depth 12
+        incremental(short, 500.0, 12.0, seed, 4 * M, [M], between=510.0)
     assert_verdicts("eta-12-fails-at-delta-500", holds, fails, short)
 
 
-def test_higher_delta_less_sensitive(tmp_path):
+def test_higher_delta_less_sensitive_on_the_curve_areas(tmp_path):
     holds, fails, same, short = (tmp_path / n for n in "abcd")
-    for seed in range(3):
-        # final depths: at delta 500, eta 1 -> 24 and eta 12 -> 12; at delta 2500 both reach 24
-        for sweep, (low, high), budget in ((holds, (500.0, 2500.0), 20 * M), (fails, (2500.0, 500.0), 20 * M),
-                                           (short, (500.0, 2500.0), 4 * M)):
-            incremental(sweep, low, 1.0, seed, budget, [int(0.1 * M) * (i + 1) for i in range(24)])
-            incremental(sweep, low, 12.0, seed, budget, [M])
-            incremental(sweep, high, 1.0, seed, budget, [int(0.1 * M) * (i + 1) for i in range(24)])
-            incremental(sweep, high, 12.0, seed, budget, [M, 2 * M])
-        for delta in (500.0, 2500.0):     # the same outcome at both deltas: no difference to find
-            incremental(same, delta, 1.0, seed, 20 * M, [])
-            incremental(same, delta, 12.0, seed, 20 * M, [M])
+    budget = 20 * M
+    for sweep, low, high in ((holds, {1.0: 2500, 12.0: 500}, {1.0: 2500, 12.0: 2400}),
+                             (fails, {1.0: 2500, 12.0: 2400}, {1.0: 2500, 12.0: 500}),
+                             (same, {1.0: 2500, 12.0: 1500}, {1.0: 2500, 12.0: 1500})):
+        area_jobs(sweep, 500.0, low, budget=budget)
+        area_jobs(sweep, 2500.0, high, budget=budget)
+    area_jobs(short, 500.0, {1.0: 2500, 12.0: 500})
+    area_jobs(short, 2500.0, {1.0: 2500, 12.0: 2400})
     result = assert_verdicts("higher-delta-less-sensitive", holds, fails, same)
     assert "interval" in result.reason
-    result = verdict(short, "higher-delta-less-sensitive")   # the final depths at 4M may still change
+    result = verdict(short, "higher-delta-less-sensitive")   # at 4M the curves may still meet
     assert result.verdict == NOT_ENOUGH and "20M" in result.reason
 
 
-def test_spread_over_seeds(tmp_path):
-    holds, fails, few = tmp_path / "a", tmp_path / "b", tmp_path / "c"
-    for seed, (wide, narrow) in enumerate(((2 * M, 5 * M), (3 * M, 6 * M), (8 * M, 7 * M))):
-        incremental(holds, 500.0, 12.0, seed, 10 * M, [wide // 2, wide])
-        incremental(fails, 500.0, 12.0, seed, 10 * M, [narrow // 2, narrow])
+def to_24_by(step):
+    """Increments of eta 1 every 0.1M steps, the 24th at ``step``."""
+    return [step - (23 - i) * 100_000 for i in range(24)]
+
+
+def test_spread_over_seeds_in_the_thesis_cell(tmp_path):
+    holds, fails, few, other_cell = (tmp_path / n for n in "abcd")
+    cases = ((to_24_by(3 * M), to_24_by(5 * M)), (to_24_by(4 * M), to_24_by(6 * M)), ([M, 2 * M], to_24_by(7 * M)))
+    for seed, (wide, narrow) in enumerate(cases):
+        incremental(holds, 500.0, 1.0, seed, 10 * M, wide)            # the last seed never gets there: >= 10M / 3M
+        incremental(fails, 500.0, 1.0, seed, 10 * M, narrow)          # every seed at 24, within 1.4x
+        incremental(other_cell, 800.0, 1.0, seed, 10 * M, wide)
         if seed < 2:
-            incremental(few, 500.0, 12.0, seed, 10 * M, [wide // 2, wide])
-    result = assert_verdicts("spread-over-seeds-wide", holds, fails, few)
-    assert result.reason.startswith("seeds")
+            incremental(few, 500.0, 1.0, seed, 10 * M, wide)
+    assert verdict(holds, "spread-over-seeds-wide").verdict == HOLDS
+    assert verdict(fails, "spread-over-seeds-wide").verdict == DOES_NOT_HOLD
+    assert verdict(few, "spread-over-seeds-wide").reason.startswith("seeds")
+    assert verdict(other_cell, "spread-over-seeds-wide").reason.startswith("seeds")   # not pooled over cells
 
 
 def test_dip_past_the_players_diameter(tmp_path):
     holds, fails, short = tmp_path / "a", tmp_path / "b", tmp_path / "c"
     increments = [M, 2 * M, 3 * M, 4 * M]    # depths 1, 2, 3, then 4: past the diameter
-    for seed in range(2):
+    for seed in SEEDS:
         dip_job(holds / f"eta1-seed{seed}", seed, increments, lambda s: 500 if s > 4 * M else 1000)
         dip_job(fails / f"eta1-seed{seed}", seed, increments, lambda s: 1000)
-        dip_job(short / f"eta1-seed{seed}", seed, increments[:2], lambda s: 1000)   # never past depth 3
+        dip_job(short / f"eta1-seed{seed}", seed, increments[:2], lambda s: 1000, close_last=False)   # running
     assert_verdicts("dip-past-diameter", holds, fails, short)
 
 
-def dip_job(job_dir, seed, increments, length_at, budget=6 * M, every=10_000):
+def dip_job(job_dir, seed, increments, length_at, budget=6 * M, every=10_000, close_last=True):
     """An eta-1 job whose training episodes end every ``every`` steps with length ``length_at(step)``."""
     from results.synthetic import SyntheticRun
 
-    steps = np.arange(every, budget + 1, every)
+    steps = np.arange(every, (budget if close_last else budget // 2) + 1, every)
     n = len(steps)
     run = SyntheticRun(episode_step=steps, episode_length=np.array([length_at(s) for s in steps]),
                        episode_depth=np.zeros(n), episode_reward=np.zeros((n, 1)), episode_contacts=np.zeros((n, 1)),
                        episode_region_steps=np.zeros((n, 1)), eval_step=np.zeros(0, dtype=np.int64),
                        eval_depth=np.zeros(0), eval_lengths=np.zeros((0, 4)),
                        increments=[(s, float(i), float(i + 1), 0.0) for i, s in enumerate(increments)])
-    write_job(job_dir, job_config(seed=seed, total_steps=budget, eta=1.0, checkpoint_every=budget), run)
+    write_job(job_dir, job_config(seed=seed, total_steps=budget, eta=1.0, checkpoint_every=M), run, close_last=close_last)
 
 
 # --------------------------------------------------------------------------- 8.2
 
-def team(sweep, reward, seed, contacts, region, length=2800, budget=2 * M):
+def team(sweep, reward, seed, contacts, region, length=2800, budget=2 * M, evals=(), rewards=None):
     job(sweep, f"team2d-{reward}-seed{seed}", budget=budget, mode="2v2", stuck=True, reward=reward, seed=seed,
-        lengths=[length] * (budget // length), contacts=contacts, region=region)
+        lengths=[length] * (budget // length), contacts=contacts, region=region, evals=evals, rewards=rewards)
 
 
 @pytest.mark.parametrize("claim, reward, good, bad", [
-    ("common-contacts-diverge", "common", ([40, 15], [10, 800]), ([20, 19], [10, 800])),
+    ("common-contacts-diverge", "common", ([40, 15], [10, 800]), ([20, 14], [10, 800])),   # 1.43x: not "lazy"
     ("common-one-stops-visiting", "common", ([40, 15], [10, 800]), ([40, 15], [700, 800])),
     ("shaped-contacts-close", "shaped", ([20, 19], [10, 20]), ([40, 15], [10, 20])),
     ("shaped-region-visits-vanish", "shaped", ([20, 19], [10, 20]), ([20, 19], [300, 20])),
 ])
 def test_team_2d_behaviour(tmp_path, claim, reward, good, bad):
     holds, fails, random_play, learning = (tmp_path / n for n in "abcd")
-    for seed in range(2):
+    for seed in SEEDS:
         team(holds, reward, seed, *good)
         team(fails, reward, seed, *bad)
         team(random_play, reward, seed, *good, length=450)
         team(learning, reward, seed, *bad, length=1500)   # rallies, not yet near-optimal: still learning
     assert verdict(holds, claim).verdict == HOLDS
     assert verdict(fails, claim).verdict == DOES_NOT_HOLD
-    assert verdict(random_play, claim).verdict == NOT_ENOUGH
-    assert verdict(learning, claim).verdict == NOT_ENOUGH
+    result = verdict(learning, claim)
+    assert verdict(random_play, claim).verdict == NOT_ENOUGH and result.verdict == NOT_ENOUGH
+    assert "6 undecided" in result.measured and "20M" in result.reason   # the 2D teams' horizon is 20M (8.2.1)
 
 
-def team3d(sweep, reward, budget, full_at=None, length_at_24=2000.0):
+def test_team_2d_plays_near_optimally_within_20M(tmp_path):
+    holds, fails, short = tmp_path / "a", tmp_path / "b", tmp_path / "c"
+    for seed in SEEDS:
+        team(holds, "common", seed, [20, 20], [0, 0], evals=[(M, 0.0, 2700.0)])
+        team(fails, "common", seed, [20, 20], [0, 0], budget=20 * M, length=20 * M // 40, evals=[(M, 0.0, 900.0)])
+        team(short, "common", seed, [20, 20], [0, 0], evals=[(M, 0.0, 900.0)])
+    assert_verdicts("team-2d-common-optimal", holds, fails, short)
+    assert verdict(holds, "team-2d-shaped-optimal").reason.startswith("seeds")   # no shaped jobs here
+
+
+def team3d(sweep, reward, seed, budget, full_at=None, length_at_24=2000.0, contacts=(14, 14), rewards=(0, 0),
+           region=(0, 0)):
     incs = [(full_at, 23.0, 24.0)] if full_at else []
     evals = [(s, 24.0 if full_at and s > full_at else 0.0, length_at_24 if full_at and s > full_at else 900.0)
              for s in range(M, budget + 1, M)]
-    job(sweep, f"team3d-{reward}", budget=budget, mode="2v2", reward=reward, delta=1200.0, eta=1.0,
-        evals=evals, increments=incs)
+    job(sweep, f"team3d-{reward}-seed{seed}", budget=budget, mode="2v2", reward=reward, delta=1200.0, eta=1.0,
+        evals=evals, increments=incs, contacts=list(contacts), rewards=list(rewards), region=list(region))
 
 
-def test_team_3d(tmp_path):
+def test_team_3d_is_decided_per_condition(tmp_path):
     a, b, c, d = (tmp_path / n for n in "abcd")
-    for reward in ("common", "shaped"):
-        team3d(a, reward, 40 * M, full_at=10 * M)                      # reaches 24, stays at 2000: both hold
-        team3d(b, reward, 40 * M)                                      # never reaches 24
-        team3d(c, reward, 6 * M)                                       # too short to say
-        team3d(d, reward, 6 * M, full_at=3 * M, length_at_24=2900.0)   # reaches 24 and plays near-optimal
-    assert verdict(a, "team-reaches-24").verdict == HOLDS and verdict(a, "team-below-optimal").verdict == HOLDS
-    assert verdict(b, "team-reaches-24").verdict == DOES_NOT_HOLD
-    assert verdict(c, "team-reaches-24").verdict == NOT_ENOUGH and verdict(c, "team-below-optimal").verdict == NOT_ENOUGH
-    assert verdict(d, "team-reaches-24").verdict == HOLDS and verdict(d, "team-below-optimal").verdict == DOES_NOT_HOLD
+    for seed in SEEDS:
+        team3d(a, "common", seed, 40 * M, full_at=10 * M)                     # reaches 24, stays at 2000: both hold
+        team3d(a, "shaped", seed, 6 * M)                                      # shaped: too short to say
+        team3d(b, "common", seed, 40 * M)                                     # never reaches 24
+        team3d(c, "common", seed, 6 * M)                                      # too short to say
+        team3d(d, "common", seed, 6 * M, full_at=3 * M, length_at_24=2900.0)  # reaches 24 and plays near-optimal
+    assert verdict(a, "team-3d-common-reaches-24").verdict == HOLDS
+    assert verdict(a, "team-3d-common-below-optimal").verdict == HOLDS
+    assert verdict(a, "team-3d-shaped-reaches-24").verdict == NOT_ENOUGH     # not pooled with the common runs
+    assert verdict(b, "team-3d-common-reaches-24").verdict == DOES_NOT_HOLD
+    assert verdict(c, "team-3d-common-reaches-24").verdict == NOT_ENOUGH
+    assert verdict(c, "team-3d-common-below-optimal").verdict == NOT_ENOUGH
+    assert verdict(d, "team-3d-common-reaches-24").verdict == HOLDS
+    assert verdict(d, "team-3d-common-below-optimal").verdict == DOES_NOT_HOLD
+
+
+@pytest.mark.parametrize("claim, reward, good, bad", [
+    ("team-3d-common-lazy-selfish", "common", dict(contacts=(30, 10)), dict(contacts=(14, 12))),
+    ("team-3d-shaped-contacts-equal", "shaped", dict(contacts=(14, 13)), dict(contacts=(14, 3))),
+    ("team-3d-shaped-visits-vanish", "shaped", dict(region=(10, 20)), dict(region=(300_000, 20))),   # of 0.8M
+    ("team-3d-shaped-rewards-similar", "shaped", dict(rewards=(-0.2, 0.1)), dict(rewards=(0.0, -6.0))),
+])
+def test_team_3d_behaviour(tmp_path, claim, reward, good, bad):
+    holds, fails, learning = (tmp_path / n for n in "abc")
+    for seed in SEEDS:
+        team3d(holds, reward, seed, 8 * M, full_at=4 * M, **good)
+        team3d(fails, reward, seed, 8 * M, full_at=4 * M, **bad)
+        team3d(learning, reward, seed, 8 * M, **bad)            # not at depth 24 yet: undecided
+    assert_verdicts(claim, holds, fails, learning)
 
 
 # --------------------------------------------------------------------------- the table
@@ -286,9 +368,11 @@ def test_every_claim_has_a_verdict_and_the_figures_command_writes_them(tmp_path)
     import subprocess
     import sys
 
+    from results import registry
+
     sweep = tmp_path / "runs" / "mixed"
-    depth0_control(sweep)
-    for seed in range(3):
+    for seed in SEEDS:
+        stationary(sweep, 0.0, seed, 4 * M, learned_at=M)
         stationary(sweep, 24.0, seed, 4 * M)
         incremental(sweep, 500.0, 12.0, seed, 4 * M, [M, 2 * M])
     results = check_claims(load_sweep(sweep, workers=1))
@@ -300,12 +384,36 @@ def test_every_claim_has_a_verdict_and_the_figures_command_writes_them(tmp_path)
     table = claims_markdown(results)
     assert table.count("\n| 8.") == len(CLAIMS)
 
+    # registered at launch with one threshold changed since: decided under the registered one, both shown
+    registered = registry.registration()
+    depth0 = next(d for d in registered["claims"] if d["id"] == "depth-0-learned")
+    depth0["params"]["by"] = 500_000                                 # nothing had learned by 0.5M
+    (sweep / registry.REGISTRATION).write_text(json.dumps(registered))
+
     out = tmp_path / "fig"
     proc = subprocess.run([sys.executable, "-m", "orchestrator.cli", "figures", "--results", str(sweep), "--out", str(out),
                            "--format", "png", "--workers", "1"], capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
-    written = json.loads((out / "claims.json").read_text())
-    assert {c["id"]: c["verdict"] for c in written} == {r.id: r.verdict for r in results}
+    written = {c["id"]: c for c in json.loads((out / "claims.json").read_text())}
+    assert written["depth-0-learned"]["verdict"] == DOES_NOT_HOLD and written["depth-0-learned"]["current"] == HOLDS
+    assert "by 500000 -> 4000000" in written["depth-0-learned"]["changes"]
+    assert {i: c["verdict"] for i, c in written.items() if i != "depth-0-learned"} == \
+        {r.id: r.verdict for r in results if r.id != "depth-0-learned"}
     report = (out / "report.md").read_text()
     assert "## The thesis's claims, checked against these logs" in report and "table-km" in report
+    assert f"digest `{registered['digest']}`" in report and "## History" in report
+    assert "`depth-0-learned`: changed since the launch" in report
     assert (out / "fig-km.png").is_file()
+
+
+def test_a_sweep_registers_its_claims_at_launch_and_keeps_them(tmp_path):
+    from results import registry
+
+    first = registry.register(tmp_path)
+    saved = json.loads(first.read_text())
+    assert saved["digest"] == registry.current_digest() == registry.digest(saved["claims"])
+    assert {d["id"] for d in saved["claims"]} == {c.id for c in CLAIMS}
+    saved["digest"] = "launched-earlier"
+    first.write_text(json.dumps(saved))
+    registry.register(tmp_path)                                        # a resume keeps the launch's
+    assert registry.load(tmp_path)["digest"] == "launched-earlier"

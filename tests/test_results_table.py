@@ -6,7 +6,8 @@ import pytest
 from results.figures import FigureOptions, experiment_runs
 from results.loaders import load_sweep
 from results.synthetic import job_config, scripted_run, write_job
-from results.table import bootstrap_interval, heatmap_figure, job_times, summarize, table_markdown
+from results.stats import bootstrap_interval
+from results.table import heatmap_figure, job_times, summarize, table_markdown
 
 BUDGET = 20_000
 

@@ -1,0 +1,41 @@
+"""Facts about one job, each defined once: the claims, the eq. 6.4 table and the figures read them here.
+
+Every function takes the job's decoded topics (``increment``, ``eval``) and its starting
+depth, and returns a step or a depth; NaN where the job has not got there (yet).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from envs.curriculum import MAX_DEPTH
+
+
+def final_depth(increments: pd.DataFrame, init_depth: float) -> float:
+    """The depth the job last played at: its last increment's new depth, else the depth it started at
+    (the curriculum only ever widens the court, so the last increment is also the deepest)."""
+    return float(increments["new_depth"].iloc[-1]) if len(increments) else float(init_depth)
+
+
+def step_reaching_depth(increments: pd.DataFrame, init_depth: float, depth: float = MAX_DEPTH) -> float:
+    """The step of the increment that took the job to ``depth`` or deeper (0 if it started there)."""
+    if init_depth >= depth:
+        return 0.0
+    hits = increments.loc[increments["new_depth"] >= depth, "step"] if len(increments) else []
+    return float(hits.iloc[0]) if len(hits) else np.nan
+
+
+def first_eval_reaching(evals: pd.DataFrame, length: float, min_depth: float | None = None,
+                     after: float | None = None) -> float:
+    """The step of the job's first evaluation with a mean length of at least ``length`` (at
+    ``min_depth`` or deeper, and at step ``after`` or later, if given): the one meaning of
+    "its evaluation passed a length" in the claims, the eq. 6.4 table and the figures."""
+    if not len(evals):
+        return np.nan
+    hit = evals["mean_length"] >= length
+    if min_depth is not None:
+        hit &= evals["depth"] >= min_depth
+    if after is not None:
+        hit &= evals["step"] >= after
+    return float(evals.loc[hit, "step"].iloc[0]) if hit.any() else np.nan

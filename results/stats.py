@@ -1,0 +1,114 @@
+"""The statistics behind every verdict and band: one of each kind, used everywhere.
+
+- :func:`share_interval`: the Clopper-Pearson (exact binomial) 95% interval of a share of
+  seeds, ``k`` of ``n``;
+- :func:`bootstrap_interval`: the percentile bootstrap 95% interval of a statistic of seeds,
+  resampling the seeds with replacement within each stratum (one stratum: the plain
+  bootstrap of a mean); the eq. 6.4 table, the claims and the figures' bands all use it;
+- :func:`logrank_p`: the log-rank test that two groups' times to an event (right-censored:
+  a seed that never got there counts as censored at its last step) come from one curve;
+- :func:`permutation_p`: the one-sided permutation test that one group's values exceed
+  another's, by the difference of their means.
+
+Every random draw has a fixed seed, so a report made twice from the same logs is the same.
+"""
+
+from __future__ import annotations
+
+import itertools
+from typing import Callable, Mapping
+
+import numpy as np
+from scipy.stats import beta
+
+CONFIDENCE = 0.95
+RESAMPLES = 10_000          # bootstrap resamples and random permutations
+SEED = 0
+
+
+def share_interval(k: int, n: int, confidence: float = CONFIDENCE) -> tuple[float, float]:
+    """Clopper-Pearson interval of a share ``k / n`` (two-sided, ``confidence``): (0, 1) for n = 0."""
+    if n == 0:
+        return 0.0, 1.0
+    a = (1 - confidence) / 2
+    low = 0.0 if k == 0 else float(beta.ppf(a, k, n - k + 1))
+    high = 1.0 if k == n else float(beta.ppf(1 - a, k + 1, n - k))
+    return low, high
+
+
+def deciding_counts(level: float, n: int) -> tuple[list[int], list[int]]:
+    """Which counts of ``n`` seeds make a share test at ``level`` hold (the interval above it) and
+    which make it fail (below it): ``(holds, fails)``; every other count is undecided."""
+    holds = [k for k in range(n + 1) if share_interval(k, n)[0] > level]
+    fails = [k for k in range(n + 1) if share_interval(k, n)[1] < level]
+    return holds, fails
+
+
+def bootstrap_interval(samples: np.ndarray | Mapping[object, np.ndarray],
+                       statistic: Callable | None = None, resamples: int = RESAMPLES,
+                       seed: int = SEED) -> tuple[float, float]:
+    """Percentile bootstrap 95% interval of ``statistic`` (default: the mean of one sample).
+
+    ``samples`` is one array of per-seed values, or a mapping stratum -> array (the cells of
+    a grid): each resample draws every stratum's seeds with replacement, keeping its size,
+    and ``statistic`` gets the resampled mapping. (NaN, NaN) where a stratum is empty."""
+    rng = np.random.default_rng(seed)
+    if not isinstance(samples, Mapping):
+        values = np.asarray(samples, dtype=float)
+        if len(values) == 0:
+            return np.nan, np.nan
+        if statistic is None:      # the mean of one sample: all resamples at once
+            draws = values[rng.integers(0, len(values), (resamples, len(values)))].mean(axis=1)
+        else:
+            draws = np.array([statistic(values[rng.integers(0, len(values), len(values))]) for _ in range(resamples)])
+    else:
+        strata = {key: np.asarray(v, dtype=float) for key, v in samples.items()}
+        if any(len(v) == 0 for v in strata.values()) or statistic is None:
+            return np.nan, np.nan
+        draws = np.array([statistic({key: v[rng.integers(0, len(v), len(v))] for key, v in strata.items()})
+                          for _ in range(resamples)])
+    low, high = np.percentile(draws, [100 * (1 - CONFIDENCE) / 2, 100 * (1 + CONFIDENCE) / 2])
+    return float(low), float(high)
+
+
+def logrank_p(durations_a, observed_a, durations_b, observed_b) -> float:
+    """Two-sided log-rank p-value that groups a and b share one time-to-event curve (NaN: a group is empty)."""
+    from lifelines.statistics import logrank_test
+
+    if not len(durations_a) or not len(durations_b):
+        return np.nan
+    result = logrank_test(np.asarray(durations_a, float), np.asarray(durations_b, float),
+                          event_observed_A=np.asarray(observed_a, bool), event_observed_B=np.asarray(observed_b, bool))
+    p = float(result.p_value)
+    return 1.0 if np.isnan(p) else p   # no event in either group: nothing tells them apart
+
+
+def permutation_p(a, b, resamples: int = RESAMPLES, seed: int = SEED) -> float:
+    """One-sided p-value that the values of ``a`` are larger than ``b``'s: the share of relabellings
+    of the pooled seeds whose difference of means is at least the observed one (every relabelling
+    when there are few enough, else ``resamples`` random ones)."""
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    if not len(a) or not len(b):
+        return np.nan
+    pooled, n = np.concatenate([a, b]), len(a)
+    observed = a.mean() - b.mean()
+    combinations = itertools.combinations(range(len(pooled)), n)
+    if _binomial(len(pooled), n) <= resamples:
+        diffs = []
+        for chosen in combinations:
+            mask = np.zeros(len(pooled), bool)
+            mask[list(chosen)] = True
+            diffs.append(pooled[mask].mean() - pooled[~mask].mean())
+        diffs = np.asarray(diffs)
+    else:
+        rng = np.random.default_rng(seed)
+        perms = np.argsort(rng.random((resamples, len(pooled))), axis=1)
+        shuffled = pooled[perms]
+        diffs = shuffled[:, :n].mean(axis=1) - shuffled[:, n:].mean(axis=1)
+    return float(np.mean(diffs >= observed - 1e-12))
+
+
+def _binomial(n: int, k: int) -> int:
+    from math import comb
+
+    return comb(n, k)
