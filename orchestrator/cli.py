@@ -26,6 +26,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "sweep": ("orchestrator.sweep_cli", "run, inspect, retry or cancel a sweep of jobs"),
     "figures": ("results.cli", "regenerate the thesis's figures and tables from a sweep's logs"),
     "replay": ("agents.replay_cli", "watch trained agents play: video and 3D MCAP scene"),
+    "eval": ("agents.eval_cli", "evaluate a finished job's final policy at chosen depths (no forgetting)"),
 }
 
 # bench target -> (module, one-line help)

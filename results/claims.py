@@ -55,7 +55,7 @@ from results.loaders import Sweep
 from results.stats import bootstrap_interval, deciding_counts, logrank_p, permutation_p, share_interval
 from results.survival import durations, kaplan_meier
 from results.table import DEFAULT_THRESHOLD, job_times
-from runlog.format import EPISODE, EVAL, INCREMENT
+from runlog.format import EPISODE, EVAL, INCREMENT, RECALL
 
 HOLDS, DOES_NOT_HOLD, NOT_ENOUGH = "holds", "does not hold", "not enough data"
 VERDICTS = (HOLDS, DOES_NOT_HOLD, NOT_ENOUGH)
@@ -206,6 +206,11 @@ class Facts:
 
     def increments(self, job: str) -> pd.DataFrame:
         return self.sweep.job_topic(INCREMENT, job)
+
+    def recalls(self, job: str) -> pd.DataFrame:
+        """``slimebot eval``'s evaluations of the final policy (the latest run's at each depth)."""
+        return self.sweep.job_topic(RECALL, job).drop_duplicates("depth", keep="last") if RECALL in self.sweep.loaded \
+            else pd.DataFrame()
 
     def init_depth(self, job: str) -> float:
         return float(self.flat[job].get("curriculum.init_depth", 0.0))
@@ -686,6 +691,37 @@ def dip_past_diameter(f: Facts, p):
     extra = "; after/before ratio at depth 4 / control: " + ", ".join(shown) if shown else ""
     return share_claim(f, p, outcomes, f"dip at depth {p.past:g} below 1 and below the control", 0, extra,
                        why="not past depth 4 yet")
+
+
+@claim("no-forgetting", "6.3", "(none: chapter 8 does not measure it)",
+       statement="A policy trained incrementally to depth 24 still plays the earlier depths: no forgetting.",
+       quote="6.3: \"when the agent moves to a new task, it will still experience MDPs of previously solved tasks. This "
+             "approach has the benefit to allow adaptation on previously unseen transitions while preventing catastrophic "
+             "forgetting\"; 9.1: \"an optimal policy at the final and main task that generalizes over all previous "
+             "sub-tasks in the sequence\".",
+       test="Each incremental job at delta {delta}, eta {eta} that reached depth 24, its final policy evaluated by "
+            "`slimebot eval` at depths {depths} against its last champion: it has not forgotten where every earlier "
+            "depth's mean length is at least {keep:.0%} of its mean length at depth 24 (a narrower court is no harder). "
+            "Jobs playing below {random} at depth 24 are left out (nothing to forget). More than {level:.0%} of the "
+            "seeds have not forgotten.",
+       level=MOST, delta=500.0, eta=1.0, depths=(0.0, 4.0, 8.0, 12.0, 16.0, 20.0), keep=0.8, random=LEFT_RANDOM_PLAY)
+def no_forgetting(f: Facts, p):
+    outcomes, shown, missing = {}, [], 0
+    for j in cell_jobs(f, p.delta, p.eta):
+        if math.isnan(f.reached_24_at(j)):
+            continue
+        recall = f.recalls(j).set_index("depth")["mean_length"] if len(f.recalls(j)) else pd.Series(dtype=float)
+        if MAX_DEPTH not in recall or any(d not in recall for d in p.depths):
+            outcomes[j], missing = None, missing + 1
+            continue
+        if recall[MAX_DEPTH] < p.random:
+            continue
+        worst = float(min(recall[d] for d in p.depths))
+        outcomes[j] = worst >= p.keep * recall[MAX_DEPTH]
+        shown.append(f"{worst:.0f}/{recall[MAX_DEPTH]:.0f}")
+    extra = "; worst earlier depth / depth 24: " + ", ".join(shown) if shown else ""
+    return share_claim(f, p, outcomes, "keep every earlier depth", 0, extra,
+                       why=f"{missing} job(s) at depth 24 not evaluated at every depth yet: run `slimebot eval JOB_DIR`")
 
 
 # ----------------------------------------------------------------------------- 8.2

@@ -46,13 +46,14 @@ except ModuleNotFoundError:  # Python 3.10
 
 from results.experiments import experiment_of, flatten_config, grid_keys
 from results.parallel import pool_map
-from runlog.format import (AGENT_NAMES, CHAMPION, EPISODE, EVAL, FINAL_DIR, INCREMENT, INT_FIELDS, JOB, JOB_TOML, LOG_DIR,
+from runlog.format import (AFTER_TRAINING, AGENT_NAMES, CHAMPION, EPISODE, EVAL, FINAL_DIR, INCREMENT, INT_FIELDS, JOB,
+                           JOB_TOML, LOG_DIR, RECALL, RECALL_DIR,
                            TOPIC_FIELDS, UPDATE, CorruptSegmentError, closed_segments, read_segment, segment_number, segment_path)
 from runlog.layout import upgrade_moved_keys
 
 
 # what the figures and the table read; /ppo/update is the bulk of a log and plots nothing
-FIGURE_TOPICS = (EPISODE, EVAL, INCREMENT, CHAMPION)
+FIGURE_TOPICS = (EPISODE, EVAL, INCREMENT, CHAMPION, RECALL)
 
 
 class ProblemKind(enum.Enum):
@@ -310,6 +311,14 @@ def load_job(job_dir: Path | str, topics: Iterable[str] = FIGURE_TOPICS, cache_d
 
     numbers: list[int] = []
     parts: dict[str, list[tuple[int, dict]]] = {t: [] for t in topics}
+    after = [t for t in topics if t in AFTER_TRAINING]   # in recall/, beside the training log: numbered on their own
+    for path in closed_segments(job_dir / RECALL_DIR) if after else []:
+        try:
+            for topic, columns in decode_segment(path, after, agents)["columns"].items():
+                parts[topic].append((segment_number(path), columns))
+        except CorruptSegmentError as err:
+            problems.append(Problem(ProblemKind.SEGMENT_UNREADABLE, path, str(err), ()))
+    topics = [t for t in topics if t not in AFTER_TRAINING]
     for path in segments:
         number = segment_number(path)
         decoded = cache.get(path, agents, topics) if cache else None

@@ -51,6 +51,7 @@ EVAL = "/eval"
 INCREMENT = "/curriculum/increment"
 CHAMPION = "/selfplay/champion"
 UPDATE = "/ppo/update"
+RECALL = "/eval/recall"   # `slimebot eval`: the final policy evaluated at chosen depths, after training
 
 #: the learning agents, in the order of every per-agent list of a payload
 AGENT_NAMES = {"1v1": ["learner"], "2v2": ["teammate-1", "teammate-2"]}
@@ -61,6 +62,7 @@ LOG_DIR = "log"                # the MCAP segments
 CHECKPOINTS_DIR = "checkpoints"
 CHAMPIONS_DIR = "champions"    # gen-NNNN/, the frozen opponents
 FINAL_DIR = "final"            # the models at the end
+RECALL_DIR = "recall"          # the MCAP segments of `slimebot eval` (one per run), beside log/
 
 SEGMENT_GLOB = "segment-*.mcap"
 PART_SUFFIX = ".part"
@@ -112,6 +114,11 @@ SB3_VALUES = _object({
     "time/iterations": _INT, "time/total_timesteps": _INT,
 }, others=_NUM, description="the stable-baselines3 logger's values of this update")
 
+_EVAL_FIELDS = {
+    "step": _INT, "depth": _NUM, "n_episodes": _INT, "mean_length": _NUM,
+    "std_length": _NUM, "mean_score": _NUM, "lengths": _list(_INT, "per episode"),
+}
+
 # topic -> required fields with their JSON Schemas
 TOPIC_FIELDS: dict[str, dict[str, dict]] = {
     JOB: {"job_id": _STR, "segment": _INT, "config": _CONFIG,
@@ -121,14 +128,14 @@ TOPIC_FIELDS: dict[str, dict[str, dict]] = {
         "reward": _list(_NUM, _PER_AGENT), "contacts": _list(_NUM, _PER_AGENT),
         "region_steps": _list(_NUM, _PER_AGENT + "; steps in the teammate's region, 0 in 1v1"),
     },
-    EVAL: {
-        "step": _INT, "depth": _NUM, "n_episodes": _INT, "mean_length": _NUM,
-        "std_length": _NUM, "mean_score": _NUM, "lengths": _list(_INT, "per episode"),
-    },
+    EVAL: _EVAL_FIELDS,
     INCREMENT: {"step": _INT, "old_depth": _NUM, "new_depth": _NUM, "eval_mean_length": _NUM},
     CHAMPION: {"step": _INT, "generation": _INT, "score": _NUM},
     UPDATE: {"step": _INT, "agent": _STR, "values": SB3_VALUES},
+    RECALL: {**_EVAL_FIELDS, "trained_depth": {"type": "number", "description": "the depth the job's training ended at"}},
 }
+#: topics written after training, into RECALL_DIR (a training job's log/ holds every other one)
+AFTER_TRAINING = (RECALL,)
 
 # topic -> fields the trainer writes that older logs may lack
 TOPIC_EXTRA_FIELDS: dict[str, dict[str, dict]] = {
@@ -139,10 +146,13 @@ TOPIC_EXTRA_FIELDS: dict[str, dict[str, dict]] = {
     },
 }
 
+TOPIC_EXTRA_FIELDS[RECALL] = TOPIC_EXTRA_FIELDS[EVAL]     # an evaluation like any other
+
 # topic -> the wall-clock values under "wall" (the only fields a resumed job may write differently)
 WALL_FIELDS: dict[str, dict[str, dict]] = {
     JOB: {"host": _STR},
     EVAL: {"seconds": _NUM},
+    RECALL: {"seconds": _NUM},
     UPDATE: {"fps": _NUM, "collect_s": _NUM, "train_s": _NUM, "time/fps": _NUM, "time/time_elapsed": _NUM},
 }
 
@@ -154,6 +164,7 @@ TOPIC_DESCRIPTIONS = {
     INCREMENT: "each depth increment (Algorithm 6.3)",
     CHAMPION: "each new self-play champion",
     UPDATE: "each PPO update of one learning agent",
+    RECALL: "each evaluation of the final policy at a chosen depth, against the final champion (slimebot eval)",
 }
 
 

@@ -12,7 +12,7 @@ from stable_baselines3 import PPO
 from agents.config import JobConfig
 from agents.job import Job
 from agents.rollout import collect_rollout
-from runlog.format import TOPIC_FIELDS, read_log_dir
+from runlog.format import AFTER_TRAINING, TOPIC_FIELDS, read_log_dir
 from test_agents_job import PEAK_MEMORY_LIMIT_KB, train_measuring_memory
 
 REPO = Path(__file__).resolve().parents[1]
@@ -25,7 +25,7 @@ def test_smoke_2v2_end_to_end(tmp_path):
     assert proc.returncode == 0, proc.stderr
     assert 0 < peak_kb < PEAK_MEMORY_LIMIT_KB
     records = list(read_log_dir(out / "log"))
-    assert set(Counter(r.topic for r in records)) == set(TOPIC_FIELDS)
+    assert set(Counter(r.topic for r in records)) == set(TOPIC_FIELDS) - set(AFTER_TRAINING)
     by = lambda t: [r.payload for r in records if r.topic == t]
     episodes = by("/train/episode")
     assert episodes and all(len(e[k]) == 2 for e in episodes for k in ("reward", "contacts", "region_steps"))

@@ -15,7 +15,7 @@ from stable_baselines3 import PPO
 from agents.checkpoint import CorruptCheckpointError, list_checkpoints, load_checkpoint, save_checkpoint
 from agents.config import JobConfig
 from agents.job import run_job
-from runlog.format import TOPIC_FIELDS, read_log_dir
+from runlog.format import AFTER_TRAINING, TOPIC_FIELDS, read_log_dir
 
 REPO = Path(__file__).resolve().parents[1]
 PEAK_MEMORY_LIMIT_KB = 1024 * 1024  # a job's peak resident memory stays under 1 GB
@@ -37,7 +37,8 @@ def test_smoke_1v1_end_to_end(tmp_path):
     assert "steps 24,576/24,576 (100.0%)" in proc.stderr  # the progress line
     records = list(read_log_dir(out / "log"))
     topics = Counter(r.topic for r in records)
-    assert set(topics) == set(TOPIC_FIELDS), f"missing topics: {set(TOPIC_FIELDS) - set(topics)}"
+    written = set(TOPIC_FIELDS) - set(AFTER_TRAINING)   # /eval/recall comes later, from slimebot eval
+    assert set(topics) == written, f"missing topics: {written - set(topics)}"
     by = lambda t: [r.payload for r in records if r.topic == t]
 
     increments = by("/curriculum/increment")

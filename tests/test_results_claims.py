@@ -382,7 +382,7 @@ def test_every_claim_has_a_verdict_and_the_figures_command_writes_them(tmp_path)
     assert by_id["incremental-beats-stationary-24"].verdict == HOLDS
     assert by_id["common-contacts-diverge"].verdict == NOT_ENOUGH   # no team-2d jobs at all
     table = claims_markdown(results)
-    assert table.count("\n| 8.") == len(CLAIMS)
+    assert sum(line.startswith(("| 6.", "| 8.")) for line in table.splitlines()) == len(CLAIMS)
 
     # registered at launch with one threshold changed since: decided under the registered one, both shown
     registered = registry.registration()
@@ -417,3 +417,29 @@ def test_a_sweep_registers_its_claims_at_launch_and_keeps_them(tmp_path):
     first.write_text(json.dumps(saved))
     registry.register(tmp_path)                                        # a resume keeps the launch's
     assert registry.load(tmp_path)["digest"] == "launched-earlier"
+
+
+# --------------------------------------------------------------------------- no forgetting (slimebot eval's logs)
+
+def recall(job_dir, lengths_by_depth):
+    """What ``slimebot eval`` writes: one /eval/recall message per depth, in recall/segment-00001.mcap."""
+    from runlog.format import RECALL, RECALL_DIR, RunLog
+
+    log = RunLog(job_dir / RECALL_DIR, job_dir.name, {"config": {}, "versions": {}})
+    for depth, length in lengths_by_depth.items():
+        log.write(RECALL, {"step": 4 * M, "depth": depth, "n_episodes": 4, "mean_length": length, "std_length": 0.0,
+                           "mean_score": 0.0, "lengths": [int(length)] * 4, "trained_depth": 24.0})
+    log.close_segment()
+
+
+def test_no_forgetting_from_the_final_policys_evaluations(tmp_path):
+    holds, fails, missing = tmp_path / "a", tmp_path / "b", tmp_path / "c"
+    earlier = (0.0, 4.0, 8.0, 12.0, 16.0, 20.0)
+    for seed in SEEDS:
+        for sweep in (holds, fails, missing):
+            incremental(sweep, 500.0, 1.0, seed, 4 * M, [100_000 * (i + 1) for i in range(24)])
+        name = f"delta500-eta1-seed{seed}"
+        recall(holds / name, {**{d: 2900.0 for d in earlier}, 24.0: 2600.0})
+        recall(fails / name, {**{d: 2900.0 for d in earlier}, 4.0: 600.0, 24.0: 2600.0})   # depth 4 forgotten
+    result = assert_verdicts("no-forgetting", holds, fails, missing)
+    assert "slimebot eval" in result.reason

@@ -13,7 +13,7 @@ from mcap.reader import make_reader
 from test_agents_job import small_job
 
 from agents.job import run_job
-from runlog.format import TOPIC_FIELDS, closed_segments, read_log_dir, topic_schema
+from runlog.format import AFTER_TRAINING, TOPIC_FIELDS, closed_segments, read_log_dir, topic_schema
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -42,7 +42,7 @@ def test_every_logged_message_validates_against_its_full_schema(job_log):
     by_topic = defaultdict(list)
     for record in read_log_dir(job_log):
         by_topic[record.topic].append(record.payload)
-    assert set(by_topic) == set(TOPIC_FIELDS)  # every topic was written, so every schema is checked
+    assert set(by_topic) == set(TOPIC_FIELDS) - set(AFTER_TRAINING)  # every training topic was written: each schema checked
     for topic, payloads in by_topic.items():
         jsonschema.Draft202012Validator.check_schema(topic_schema(topic))
         strict = jsonschema.Draft202012Validator(closed(topic_schema(topic)))

@@ -1,0 +1,98 @@
+"""``slimebot eval JOB_DIR --depths 0 4 8 12 16 20 24 [--episodes N]``: a trained job's final
+policy evaluated at chosen depths, as the job's own evaluation does it.
+
+The thesis assumes no forgetting (section 6.3: a policy that moved on to a wider court still
+plays the earlier ones); chapter 8 never measures it. This command measures it: the job's
+final models (``final/``) play ``N`` games at each depth (default: the job's
+``curriculum.eval_episodes``) against the job's last champion (random buttons if it never
+had one, as its first evaluations did), with :func:`agents.evaluation.evaluate`, the same
+unshaped scoring and stochastic actions. Each depth's result is one ``/eval/recall``
+message (the fields of ``/eval``, and ``trained_depth``: where the job's training ended), in
+a new segment under ``JOB_DIR/recall/`` (``docs/log-format.md``); the loaders read it and the
+``no-forgetting`` claim uses it. The games are seeded from the job's seed and the depth's
+place in the list, apart from the training's and the evaluations' games, so a rerun gives
+the same numbers.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+from stable_baselines3 import PPO
+
+from agents.champions import ChampionStore
+from agents.config import read_toml
+from agents.evaluation import evaluate, evaluation_seed
+from agents.job import package_versions
+from agents.learners import Learner, Opponent, _CaptureFormat
+from agents.replay.models import final_depth, job_config
+from envs.core import GameConfig
+from envs.curriculum import MAX_DEPTH
+from runlog.format import AGENT_NAMES, CHAMPIONS_DIR, FINAL_DIR, JOB_TOML, RECALL, RECALL_DIR, RunLog, closed_segments
+
+RECALL_EVAL_INDEX = 1_000_000   # evaluation numbers far past any job's own (their games' seeds differ)
+DEFAULT_DEPTHS = (0.0, 4.0, 8.0, 12.0, 16.0, 20.0, 24.0)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("job_dir", type=Path, metavar="JOB_DIR", help="a job folder with final/ (a finished job)")
+    parser.add_argument("--depths", type=float, nargs="+", default=list(DEFAULT_DEPTHS),
+                        help=f"depths to evaluate at (default: {' '.join(f'{d:g}' for d in DEFAULT_DEPTHS)})")
+    parser.add_argument("--episodes", type=int, default=None,
+                        help="games per depth (default: the job's curriculum.eval_episodes)")
+
+
+def main(args: argparse.Namespace) -> int:
+    for payload in evaluate_saved(args.job_dir, args.depths, args.episodes):
+        print(f"depth {payload['depth']:g}: mean length {payload['mean_length']:.0f} over {payload['n_episodes']} games "
+              f"(mean score {payload['mean_score']:+.2f})")
+    return 0
+
+
+def evaluate_saved(job_dir: Path | str, depths, episodes: int | None = None) -> list[dict]:
+    """Evaluate ``job_dir``'s final policy at each depth; log and return the ``/eval/recall`` payloads."""
+    job_dir = Path(job_dir)
+    if not (job_dir / FINAL_DIR).is_dir():
+        raise FileNotFoundError(f"{job_dir} has no final model ({FINAL_DIR}/): only a finished job can be evaluated")
+    config = job_config(job_dir)
+    names = AGENT_NAMES[config.mode]
+    missing = [n for n in names if not (job_dir / FINAL_DIR / f"{n}.zip").is_file()]
+    if missing:
+        raise FileNotFoundError(f"{job_dir} has no final model for {', '.join(missing)} in {FINAL_DIR}/: "
+                                "only a finished job can be evaluated")
+    bad = [d for d in depths if not 0.0 <= d <= MAX_DEPTH]
+    if bad or (episodes is not None and episodes < 1):
+        raise ValueError(f"depths must lie in [0, {MAX_DEPTH:g}] and --episodes be at least 1 (got {bad or episodes})")
+    models = [PPO.load(job_dir / FINAL_DIR / f"{n}.zip", device="cpu") for n in names]
+    learners = [Learner(name=n, seat=seat, ppo=ppo, capture=_CaptureFormat()) for seat, (n, ppo) in enumerate(zip(names, models))]
+    step = int(models[0].num_timesteps)
+    store = ChampionStore(job_dir / CHAMPIONS_DIR)
+    generation = max(store.generations(), default=0)
+    champion = [PPO.load(store.path(generation) / f"{n}.zip", device="cpu").policy for n in names] if generation else None
+    env = config.env
+    game_config = GameConfig(mode=config.mode, training=env.training, reward=env.reward, regions=config.region_axis,
+                             shaping=env.shaping)
+    n = episodes or config.curriculum.eval_episodes
+    trained = final_depth(job_dir, config)
+
+    log_dir = job_dir / RECALL_DIR
+    log = RunLog(log_dir, job_dir.name, {"config": read_toml(job_dir / JOB_TOML, JOB_TOML), "versions": package_versions()},
+                 next_segment=len(closed_segments(log_dir)) + 1)
+    payloads = []
+    for i, depth in enumerate(depths):
+        index = RECALL_EVAL_INDEX + i
+        opponent = Opponent(env.action_space, np.random.default_rng([config.seed, index]), champion)
+        seed = evaluation_seed(config.seed, index, n)
+        torch.manual_seed(seed)   # the policies sample their actions from torch's generator
+        t0 = time.perf_counter()
+        result = evaluate(learners, opponent, game_config, float(depth), n, seed, env.action_space)
+        payload = {**result.payload(step), "trained_depth": trained, "champion_generation": generation,
+                   "wall": {"seconds": time.perf_counter() - t0}}
+        log.write(RECALL, payload)
+        payloads.append(payload)
+    log.close_segment()
+    return payloads
