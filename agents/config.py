@@ -25,6 +25,8 @@ A job file, with every default of a 1v1 job of the ``thesis`` preset::
     reward = "common"         # 2v2: "common" | "shaped"
     region_axis = "auto"      # 2v2 regions: "x" (front/back), "z" (left/right); auto: x
                               # when the depth stays 0 (stuck at 0), else z
+    region_line = "shared"    # z regions: who owns z = 0 (all of a court with no depth):
+                              # "shared", "thesis" (teammate-2), "reference" (docs/environment.md)
 
     [env.shaping]             # 2v2 shaped reward (envs.core.ShapingConfig), thesis 2D defaults
     own_region_bonus = 0.001
@@ -66,7 +68,7 @@ from pathlib import Path
 from typing import Any, get_type_hints
 
 from envs.actions import ACTION_SPACES
-from envs.core import ShapingConfig
+from envs.core import REGION_LINES, ShapingConfig
 from envs.curriculum import Curriculum, CurriculumError
 from runlog.layout import moved_keys_in, set_dotted, upgrade_moved_keys
 
@@ -170,6 +172,7 @@ class EnvSettings:
     n_games: int = 1  # resolved from the preset
     reward: str = "common"  # 2v2 only: "common" | "shaped"
     region_axis: str = "auto"  # 2v2 shaping: "x" (front/back), "z" (left/right), or auto
+    region_line: str = "shared"  # z regions: who owns z = 0 (envs.core.REGION_LINES)
     shaping: ShapingConfig = field(default_factory=ShapingConfig)  # 2v2 shaped reward's constants
 
 
@@ -406,6 +409,7 @@ class _Validator:
             n_games=self.value(d, "n_games", p, PRESETS[preset]["n_games"], int, low=1, high=4096),
             reward=self.value(d, "reward", p, default.reward, str, choices=REWARDS),
             region_axis=self.value(d, "region_axis", p, default.region_axis, str, choices=REGION_AXES),
+            region_line=self.value(d, "region_line", p, default.region_line, str, choices=REGION_LINES),
             shaping=self.shaping(self.table(d.get("shaping"), "env.shaping")),
         )
 

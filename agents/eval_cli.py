@@ -75,7 +75,7 @@ def evaluate_saved(job_dir: Path | str, depths, episodes: int | None = None) -> 
     champion = [PPO.load(store.path(generation) / f"{n}.zip", device="cpu").policy for n in names] if generation else None
     env = config.env
     game_config = GameConfig(mode=config.mode, training=env.training, reward=env.reward, regions=config.region_axis,
-                             shaping=env.shaping)
+                             region_line=env.region_line, shaping=env.shaping)
     n = episodes or config.curriculum.eval_episodes
     trained = final_depth(job_dir, config)
 

@@ -58,7 +58,8 @@ def evaluate(learners: Sequence[Learner], opponent: Opponent, game_config: GameC
              n_episodes: int, seed: int, action_space_name: str) -> EvalResult:
     """Play one episode in each of ``n_episodes`` games; the learners against ``opponent``."""
     unshaped = GameConfig(mode=game_config.mode, training=game_config.training, reward="common",
-                          regions=game_config.regions, max_steps=game_config.max_steps, lives=game_config.lives)
+                          regions=game_config.regions, region_line=game_config.region_line, max_steps=game_config.max_steps,
+                          lives=game_config.lives)
     core = SlimeVolleyCore(n_episodes, unshaped, DepthCurriculum(init_depth=depth, stuck=True), seed=seed)
     seats = [learner.seat for learner in learners]
     opponent_seats = [s for s in range(core.n_players) if s not in seats]

@@ -164,7 +164,7 @@ class Job:
         self.rng = np.random.default_rng(config.seed)  # the random opponent's buttons
         env = config.env
         self.game_config = GameConfig(mode=config.mode, training=env.training, reward=env.reward,
-                                      regions=config.region_axis, shaping=env.shaping)
+                                      regions=config.region_axis, region_line=env.region_line, shaping=env.shaping)
         core = SlimeVolleyCore(env.n_games, self.game_config, DepthCurriculum(config.curriculum),
                                seed=config.seed * TRAIN_SEED_STRIDE)
         self.games = GameStream.start(core)

@@ -60,6 +60,12 @@ OBS_SCALE = 10.0
 MODES = ("1v1", "2v2")
 REWARDS = ("common", "shaped")
 REGION_AXES = ("x", "z")
+#: Who owns z = 0 when the regions split along z (docs/environment.md): on a court with no
+#: depth everyone stands there. "shared": both teammates (no one is out of region on the
+#: line; a ball landing on it charges both); "thesis": teammate-2 ("z >= 0", section 8.2.2),
+#: players and ball alike; "reference": a player there stands on teammate-2's side and a ball
+#: there is charged to teammate-1 (team_volleybot.py's checkSide and its ``ball.z <= 0``).
+REGION_LINES = ("shared", "thesis", "reference")
 
 # Start positions per seat: (x, y, z); x is mirrored by the seat's side.
 _START_X = {"1v1": (12.0, 12.0), "2v2": (9.0, 15.0, 9.0, 15.0)}
@@ -109,6 +115,7 @@ class GameConfig:
         reward: "common" (every seat gets its team's +-1) or "shaped" (2v2 only).
         regions: the axis that splits a team's half between teammates for shaping and
             region counting: "x" (front/back, the 2D runs) or "z" (the 3D runs).
+        region_line: who owns z = 0 when regions split along z (:data:`REGION_LINES`).
         max_steps: the episode's time limit.
         lives: lives per side.
     """
@@ -117,6 +124,7 @@ class GameConfig:
     training: bool = True
     reward: str = "common"
     regions: str = "x"
+    region_line: str = "shared"
     shaping: ShapingConfig = field(default_factory=ShapingConfig)
     max_steps: int = MAX_EPISODE_STEPS
     lives: int = 5
@@ -130,6 +138,8 @@ class GameConfig:
             raise ValueError("reward 'shaped' needs mode '2v2' (shaping splits a team's half between teammates)")
         if self.regions not in REGION_AXES:
             raise ValueError(f"regions must be one of {REGION_AXES}, got {self.regions!r}")
+        if self.region_line not in REGION_LINES:
+            raise ValueError(f"region_line must be one of {REGION_LINES}, got {self.region_line!r}")
         if self.max_steps < 1:
             raise ValueError(f"max_steps must be >= 1, got {self.max_steps!r}")
         if self.lives < 1:
@@ -497,18 +507,20 @@ class SlimeVolleyCore:
             return score, score
         return self._shaped(landed, score, in_mate_region, bumped), score
 
-    def _in_teammate_region(self, positions: np.ndarray) -> np.ndarray:
-        """[N, P]: whether each seat stands in its teammate's region.
+    def _in_teammate_region(self, positions: np.ndarray, ball: bool = False) -> np.ndarray:
+        """[N, P]: whether each seat stands (or the ball, for ``ball``) in the seat's teammate's region.
 
         Regions split a team's half along x (front: |x| < 12 belongs to the front player,
-        teammate-1) or along z (z < 0 belongs to teammate-1, z >= 0 to teammate-2).
+        teammate-1) or along z (z < 0 belongs to teammate-1, z > 0 to teammate-2; z = 0 as
+        ``region_line`` says).
         """
         first = np.arange(self.n_players) % 2 == 0  # teammate-1 seats
         if self.config.regions == "x":
-            in_first_region = np.abs(positions[..., 0]) < REGION_SPLIT_X
-        else:
-            in_first_region = positions[..., 2] < 0
-        return in_first_region != first
+            return (np.abs(positions[..., 0]) < REGION_SPLIT_X) != first
+        z, line = positions[..., 2], self.config.region_line
+        in_first_region = z <= 0 if ball and line == "reference" else z < 0
+        mate = in_first_region != first
+        return mate & (z != 0) if line == "shared" else mate
 
     def _shaped(self, landed: np.ndarray, score: np.ndarray, in_mate_region: np.ndarray,
                 bumped: np.ndarray) -> np.ndarray:
@@ -519,7 +531,7 @@ class SlimeVolleyCore:
         # a point won: +point_reward to both teammates
         reward = reward + s.point_reward * (score > 0)
         # a point lost: only the teammate whose region the ball landed in is charged
-        ball_in_mate_region = self._in_teammate_region(self.ball_pos[:, None, :].repeat(self.n_players, 1))
+        ball_in_mate_region = self._in_teammate_region(self.ball_pos[:, None, :].repeat(self.n_players, 1), ball=True)
         responsible = ~ball_in_mate_region  # the ball landed in this seat's own region
         lost = score < 0
         charge = np.where(responsible, s.landing_penalty, s.other_landing_penalty)

@@ -16,6 +16,7 @@ import pandas as pd
 from results.budget import projection_markdown
 from results.claims import NOT_ENOUGH, ClaimResult, claims_markdown
 from results.figure_data import FigureData, Skipped
+from results.experiments import flatten_config
 from results.figures import FIGURE_BY_NUMBER
 from results.loaders import Sweep
 
@@ -75,6 +76,30 @@ def _job_table(jobs: pd.DataFrame, grid_keys: list[str]) -> str:
     return "\n".join(lines)
 
 
+SHAPING_KEYS = ("own_region_bonus", "teammate_region_penalty", "collision_penalty", "landing_penalty",
+                "other_landing_penalty", "point_reward")
+
+
+def team_settings_markdown(sweep: Sweep) -> str:
+    """The region and shaping settings each 2v2 experiment's jobs ran with, as their job.toml has them."""
+    rows: dict[tuple, list[str]] = {}
+    for job, experiment in sweep.jobs.set_index("job_id")["experiment"].items():
+        flat = flatten_config(sweep.configs[job])
+        if flat.get("mode") != "2v2":
+            continue
+        key = (experiment, flat.get("env.reward", "common"), flat.get("env.region_axis", "(not recorded)"),
+               flat.get("env.region_line", "thesis (made before env.region_line)"),
+               *(flat.get(f"env.shaping.{k}", "(not recorded)") for k in SHAPING_KEYS))
+        rows.setdefault(key, []).append(job)
+    if not rows:
+        return ""
+    lines = ["| experiment | reward | region axis | region line | " + " | ".join(SHAPING_KEYS) + " | jobs |",
+             "|---" * (5 + len(SHAPING_KEYS)) + "|"]
+    lines += ["| " + " | ".join(str(v) for v in key) + f" | {len(jobs)} |" for key, jobs in sorted(rows.items(), key=str)]
+    return "\n".join(lines + ["", "Region axis `auto`: along x when the depth stays 0, else z; the region line: who owns "
+                               "z = 0 (docs/environment.md). The shaping constants apply to the shaped reward only."])
+
+
 def undecided_lines(claims: list[ClaimResult]) -> list[str]:
     """One line per claim these logs cannot decide, with what it lacks."""
     lines = [f"- {c.section} `{c.id}`: {c.reason}" for c in claims if c.verdict == NOT_ENOUGH]
@@ -113,6 +138,9 @@ def render(report: SweepReport) -> str:
         out += ["## What this budget cannot decide", "", *undecided_lines(report.claims), "",
                 "What the thesis's full program would take at the rates these jobs ran:", "",
                 projection_markdown(sweep), ""]
+    settings = team_settings_markdown(sweep)
+    if settings:
+        out += ["## The 2v2 jobs' regions and shaping constants", "", settings, ""]
     out += ["## Contents", ""]
     for made in report.figures:   # in THESIS_FIGURES' order, each labelled with what its row says it shows
         number = made.data.number

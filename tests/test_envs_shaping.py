@@ -123,3 +123,21 @@ def test_a_ball_contact_counts_once_per_contact(mode):
     core.t[:] = core.config.max_steps - 1
     _, _, done, ended = core.step(idle)
     assert done[0] and ended.contacts[0, seat] == 2
+
+
+@pytest.mark.parametrize("line, mate_region, charged", [
+    ("shared", [False, False], [0, 1]),     # on a flat court no one is out of region; a lost point charges both
+    ("thesis", [True, False], [1]),         # z >= 0 is teammate-2's: teammate-1 pays every step, teammate-2 every point
+    ("reference", [True, False], [0]),      # players at z = 0 on teammate-2's side, a ball there charged to teammate-1
+])
+def test_who_owns_z_0_on_a_court_with_no_depth(line, mate_region, charged):
+    config = GameConfig(mode="2v2", reward="shaped", regions="z", region_line=line, shaping=SHAPING)
+    core = SlimeVolleyCore(1, config, DepthCurriculum(init_depth=0.0), seed=0)
+    core.delay[:] = 0
+    _drop_ball(core, x=5.0, z=0.0)
+    _, reward, _, _ = core.step(IDLE)
+    assert core.ep_region[0, :2].astype(bool).tolist() == mate_region
+    for seat in (0, 1):
+        standing = -0.01 if mate_region[seat] else 0.001
+        landing = 2.0 if seat in charged else 0.5
+        assert reward[0, seat] == pytest.approx(standing - landing)

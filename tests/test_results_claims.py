@@ -443,3 +443,14 @@ def test_no_forgetting_from_the_final_policys_evaluations(tmp_path):
         recall(fails / name, {**{d: 2900.0 for d in earlier}, 4.0: 600.0, 24.0: 2600.0})   # depth 4 forgotten
     result = assert_verdicts("no-forgetting", holds, fails, missing)
     assert "slimebot eval" in result.reason
+
+
+def test_the_report_states_each_2v2_jobs_regions_and_shaping_constants(tmp_path):
+    from results.report import team_settings_markdown
+
+    config = job_config(mode="2v2", reward="shaped", init_depth=0.0)
+    config["env"].update(region_axis="auto", region_line="shared",
+                         shaping={"own_region_bonus": 0.01, "teammate_region_penalty": 0.001})
+    write_job(tmp_path / "team3d-shaped-seed0", config, scripted_run([100] * 5, agents=2))
+    table = team_settings_markdown(load_sweep(tmp_path, workers=1))
+    assert "| team-3d | shaped | auto | shared | 0.01 | 0.001 |" in table
