@@ -50,7 +50,7 @@ from envs.curriculum import MAX_DEPTH
 from results.curves import episode_curve, on_grid, step_grid
 from results.experiments import INCREMENTAL, STATIONARY, TEAM_2D, TEAM_3D, flatten_config
 from results.figures import FigureOptions, Runs, experiment_runs, fmt, millions
-from results.jobfacts import final_depth, first_eval_reaching, step_reaching_depth
+from results.jobfacts import final_depth, first_eval_reaching, late_episodes, step_reaching_depth
 from results.loaders import Sweep
 from results.stats import bootstrap_interval, deciding_counts, logrank_p, permutation_p, share_interval
 from results.survival import durations, kaplan_meier
@@ -72,7 +72,6 @@ DIVERGED = 2.0                     # one teammate's contacts at least twice the 
 CLOSE = 1.25                       # contacts within 25% of each other
 SIMILAR_REWARD = 0.5               # rewards within half a point per episode (a game of 5 lives a side)
 VANISHED = 0.05                    # at most 5% of an episode's steps in the teammate's region
-LATE_FRACTION = 0.25               # 2v2 behaviour: the last quarter of each run's episodes
 DIP_WINDOW = 200_000               # at most this many steps of training episodes before / after an increment
 DIAMETER = 3.0                     # the player's diameter (section 8.1.2)
 HORIZON_1V1 = 20_000_000           # the thesis's budget per single-agent run (8.1.1, 8.1.2)
@@ -727,12 +726,12 @@ def no_forgetting(f: Facts, p):
 # ----------------------------------------------------------------------------- 8.2
 
 def late_team_means(f: Facts, job: str) -> dict | None:
-    """Means over the last quarter of a 2v2 job's episodes, and over its second quarter (``early``):
-    length, and per teammate reward, contacts and region steps."""
+    """Means over the last quarter of a 2v2 job's episodes: length, and per teammate reward,
+    contacts and region steps."""
     ep = f.episodes(job)
     if len(ep) < 4:
         return None
-    late = ep.iloc[int(len(ep) * (1 - LATE_FRACTION)):]
+    late = late_episodes(ep)
 
     def pair(column):
         return late[[f"{column}.teammate-1", f"{column}.teammate-2"]].mean().to_numpy(dtype=float)

@@ -20,7 +20,7 @@ from results import registry
 from results.claims import VERDICTS, claims_json
 from results.experiments import INCREMENTAL, TEAM_3D
 from results.figure_data import FigureData, Skipped
-from results.figures import LENGTH_SOURCES, FigureOptions, build_figures, experiment_runs, figure_order
+from results.figures import BAND_KINDS, LENGTH_SOURCES, FigureOptions, build_figures, experiment_runs, figure_order
 from results.loaders import Sweep, find_sweeps, load_sweep
 from results.plotting import FORMATS, save_all
 from results.report import REPORT_NAME, MadeFigure, ReportSection, SweepReport, TableResult, write_report
@@ -53,6 +53,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--length", choices=LENGTH_SOURCES, default="train",
                         help="episode length drawn: rolling mean of training episodes (the thesis's curves), "
                              "evaluation mean against the champion, or both (default: train)")
+    parser.add_argument("--band", choices=sorted(BAND_KINDS), default="bootstrap",
+                        help="the band around a mean over seeds: the 95%% bootstrap interval of the mean (default) "
+                             "or one standard deviation")
     parser.add_argument("--window", type=int, default=100, help="training episodes in the rolling mean (default: 100)")
     parser.add_argument("--threshold", type=float, default=DEFAULT_THRESHOLD,
                         help="eq. 6.4 table: the mean evaluation length at full depth that counts as playing well "
@@ -114,6 +117,7 @@ def make_figures(sweep_dir: Path, out_dir: Path, options: FigureOptions = Figure
     for problem in sweep.problems:
         print(f"warning: {problem}", file=sys.stderr)
     report = SweepReport(sweep, settings={"length": options.length, "rolling window": f"{options.window} episodes",
+                                          "bands": BAND_KINDS[options.band],
                                           "eq. 6.4 threshold": f"{threshold:g}"})
     items = build_figures(sweep, options)
     for table, heat, times in eq64_tables(sweep, options, threshold):
@@ -161,7 +165,7 @@ def main(args: argparse.Namespace) -> int:
         raise ValueError(f"--format {args.formats!r}: choose from png, pdf, svg")
     if args.workers is not None and args.workers < 1:
         raise ValueError(f"--workers must be at least 1, not {args.workers}")
-    options = FigureOptions(length=args.length, window=args.window)
+    options = FigureOptions(length=args.length, window=args.window, band=args.band)
     sweeps = find_sweeps(args.results, args.sweep)
 
     def cache_for(out_dir: Path) -> Path | None:   # keys hold the segments' paths: one folder may serve all

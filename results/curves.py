@@ -12,6 +12,8 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
+from results.stats import bootstrap_interval
+
 DEFAULT_WINDOW = 100      # stable-baselines3 reports ep_len_mean over the last 100 episodes
 GRID_POINTS = 400
 
@@ -56,16 +58,20 @@ def on_grid(curve: Curve, grid: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True)
 class Band:
-    """Mean and one standard deviation over seeds at each grid step; ``n`` seeds with a value there."""
+    """Over seeds at each grid step: the mean, one standard deviation, and the 95% bootstrap
+    interval of the mean (``low``, ``high``); ``n`` seeds with a value there."""
 
     x: np.ndarray
     mean: np.ndarray
     std: np.ndarray
     n: np.ndarray
+    low: np.ndarray
+    high: np.ndarray
 
 
 def seed_band(curves: list[Curve], grid: np.ndarray) -> Band:
-    """Mean and sample standard deviation (ddof 1; 0 with one seed) across curves, point by point."""
+    """Mean, sample standard deviation (ddof 1; 0 with one seed) and the bootstrap interval of the
+    mean (:func:`results.stats.bootstrap_interval`) across curves, point by point."""
     stacked = np.vstack([on_grid(c, grid) for c in curves]) if curves else np.full((0, len(grid)), np.nan)
     n = np.sum(~np.isnan(stacked), axis=0)
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -73,7 +79,8 @@ def seed_band(curves: list[Curve], grid: np.ndarray) -> Band:
         mean = np.where(n > 0, total / np.maximum(n, 1), np.nan)
         squares = np.nansum((stacked - mean) ** 2, axis=0)
         std = np.where(n > 1, np.sqrt(squares / np.maximum(n - 1, 1)), np.where(n == 1, 0.0, np.nan))
-    return Band(grid, mean, std, n)
+    low, high = bootstrap_interval(stacked) if len(curves) else (mean, mean)
+    return Band(grid, mean, std, n, np.asarray(low), np.asarray(high))
 
 
 def values_at(curve: Curve, steps: np.ndarray) -> np.ndarray:

@@ -16,14 +16,17 @@ STEPS_LABEL = "environment steps"
 
 @dataclass
 class Series:
-    """One line; with ``std``, a band of y +- std around it."""
+    """One line; with ``band`` (low, high), a band around it that ``band_label`` names
+    (``"95% bootstrap interval of the mean over seeds"``, ``"+-1 std over seeds"``)."""
 
     label: str
     x: np.ndarray
     y: np.ndarray
-    std: np.ndarray | None = None
+    band: tuple[np.ndarray, np.ndarray] | None = None
     color: str | None = None
     dashed: bool = False
+    band_label: str = ""
+    style: str | None = None       # a matplotlib line style, over ``dashed`` (lines that would hide each other)
 
 
 @dataclass
@@ -60,6 +63,7 @@ class Panel:
     hlines: list[tuple[float, str]] = field(default_factory=list)   # (y, legend label)
     heatmap: Heatmap | None = None
     legend: bool = True
+    ylim: tuple[float, float] | None = None   # a fixed y range (None: the data's)
 
 
 @dataclass

@@ -9,7 +9,10 @@ sweep's delta of 300, say) get figures of the same form named ``fig-extra-...``.
 Curves are drawn as the thesis does: x = environment steps; y = the mean episode length,
 either the rolling mean of the last ``window`` training episodes (the thesis's curves) or
 the mean of each evaluation against the champion (``length = "eval"``, or ``"both"``);
-over several seeds, their mean with a band of one standard deviation.
+over several seeds, their mean with a band: the 95% bootstrap interval of the mean over seeds
+(``FigureOptions.band = "bootstrap"``, the default) or one standard deviation (``"std"``); the
+legend names which. The stationary figures share one fixed y range with random play's level
+drawn, and the team behaviour figures align each seed by its dominant teammate.
 """
 
 from __future__ import annotations
@@ -24,11 +27,16 @@ from results.curves import DEFAULT_WINDOW, GRID_POINTS, Curve, episode_curve, ev
 from results.experiments import (DELTA, ETA, EXPERIMENTS, INCREMENTAL, INIT_DEPTH, REWARD, SEED, STATIONARY, TEAM_2D,
                                  TEAM_3D, facet_keys, flatten_config)
 from results.figure_data import FigureData, Markers, Panel, Series, Skipped
-from results.jobfacts import final_depth, step_reaching_depth
+from results.jobfacts import dominant_teammate, final_depth, step_reaching_depth
 from results.loaders import Sweep
 from runlog.format import AGENT_NAMES, EPISODE, EVAL, INCREMENT
 
 LENGTH_SOURCES = ("train", "eval", "both")
+BAND_KINDS = {"bootstrap": "95% bootstrap interval of the mean over seeds", "std": "\u00b11 std over seeds"}
+RANDOM_PLAY = 450.0          # 8.1.2: "At the beginning of the training the average episode length fluctuates around 450"
+LENGTH_RANGE = (0.0, 3100.0)  # the stationary figures' fixed y range: random play to the 3,000-step limit
+RANDOM_PLAY_LINE = [(RANDOM_PLAY, "random play (about 450 steps)")]
+LINE_STYLES = ("-", "--", "-.", ":")
 
 
 def _same(a, b) -> bool:
@@ -156,10 +164,13 @@ class FigureOptions:
     length: str = "train"               # train | eval | both
     window: int = DEFAULT_WINDOW        # episodes in the rolling mean
     grid_points: int = GRID_POINTS      # steps at which seeds are averaged
+    band: str = "bootstrap"             # bootstrap | std: the band around a mean over seeds
 
     def __post_init__(self):
         if self.length not in LENGTH_SOURCES:
             raise ValueError(f"length source {self.length!r} unknown; choose one of {', '.join(LENGTH_SOURCES)}")
+        if self.band not in BAND_KINDS:
+            raise ValueError(f"band {self.band!r} unknown; choose one of {', '.join(BAND_KINDS)}")
         if self.window < 1:
             raise ValueError(f"rolling window must be at least 1 episode, not {self.window}")
 
@@ -253,7 +264,7 @@ EVAL_COLOR = "tab:purple"
 
 
 def length_series(runs: Runs, jobs: list[str], label: str, color: str | None = None, band: bool = True) -> list[Series]:
-    """The episode length of ``jobs``: one job's curve, or the mean (+- 1 std if ``band``) over seeds."""
+    """The episode length of ``jobs``: one job's curve, or the mean over seeds (with the options' band if ``band``)."""
     per_source: dict[str, list[Curve]] = {}
     for job in jobs:
         for source, curve in runs.length_curves(job):
@@ -265,24 +276,28 @@ def length_series(runs: Runs, jobs: list[str], label: str, color: str | None = N
         second = both and source == "eval"
         # a panel's one curve pair: the evaluation in purple; among several curves, the same colour dashed
         shade = EVAL_COLOR if second and color in SINGLE_CURVE_COLORS else color
-        out.append(_combine(curves, runs.grid, name, shade, band, dashed=second))
+        out.append(_combine(curves, runs, name, shade, band, dashed=second))
     return out
 
 
 def field_series(runs: Runs, jobs: list[str], column: str, label: str, color: str | None = None) -> Series:
     """Rolling mean of an episode column (a teammate's reward, contacts, ...) over ``jobs``."""
     curves = [runs.episode_field_curve(job, column) for job in jobs]
-    return _combine(curves, runs.grid, label, color, band=True)
+    return _combine(curves, runs, label, color, band=True)
 
 
-def _combine(curves: list[Curve], grid: np.ndarray, label: str, color, band: bool, dashed: bool = False) -> Series:
+def _combine(curves: list[Curve], runs: Runs, label: str, color, band: bool, dashed: bool = False) -> Series:
+    """One curve as it is, or the mean over seeds with the band ``runs.options.band`` asks for."""
     if len(curves) == 1:
         curve = thin(curves[0])
         return Series(label, curve.x, curve.y, None, color, dashed)
-    stats = seed_band(curves, grid)
+    stats = seed_band(curves, runs.grid)
     keep = stats.n > 0
     suffix = f" (mean of {len(curves)} seeds)"
-    return Series(label + suffix, stats.x[keep], stats.mean[keep], stats.std[keep] if band else None, color, dashed)
+    kind = runs.options.band
+    low, high = (stats.low, stats.high) if kind == "bootstrap" else (stats.mean - stats.std, stats.mean + stats.std)
+    return Series(label + suffix, stats.x[keep], stats.mean[keep], (low[keep], high[keep]) if band else None, color,
+                  dashed, BAND_KINDS[kind])
 
 
 def increment_markers(runs: Runs, job: str) -> list[Markers]:
@@ -310,7 +325,8 @@ def stationary_figures(runs: Runs) -> list[FigureData | Skipped]:
         if not jobs:
             out.append(Skipped(stem, number, f"no stationary job with curriculum.init_depth = {depth} (depths here: {have})"))
             continue
-        panel = Panel(figure.shows, length_label(runs.options), series=length_series(runs, jobs, f"depth {depth}", "tab:blue"))
+        panel = Panel(figure.shows, length_label(runs.options), series=length_series(runs, jobs, f"depth {depth}", "tab:blue"),
+                      hlines=RANDOM_PLAY_LINE, ylim=LENGTH_RANGE)
         out.append(FigureData(stem, number, f"Fig. {number}: 1v1 self-play PPO, depth fixed at {depth}{runs.facet}",
                               f"Episode length of {len(jobs)} stationary run(s) at depth {depth} over environment steps.",
                               [panel], jobs))
@@ -324,11 +340,14 @@ def stationary_figures(runs: Runs) -> list[FigureData | Skipped]:
         jobs = [j for d in shallow for j in runs.where(curriculum__init_depth=d)]
         series = [s for i, d in enumerate(shallow)
                   for s in length_series(runs, runs.where(curriculum__init_depth=d), f"depth {fmt(d)}", f"C{i}", band=False)]
+        for i, line in enumerate(series):   # lines that lie on each other stay visible: one style each
+            line.style = LINE_STYLES[i % len(LINE_STYLES)]
         missing = [d for d in thesis_depths if d not in shallow]
         note = f" The thesis also shows depth(s) {', '.join(map(str, missing))}, not in this sweep." if missing else ""
         out.append(FigureData(stem, number, f"Fig. {number}: stationary training at different fixed depths{runs.facet}",
                               "Episode length per fixed depth: the wider the court, the slower the learning." + note,
-                              [Panel("One curve per fixed depth", length_label(runs.options), series=series)], jobs))
+                              [Panel("One curve per fixed depth", length_label(runs.options), series=series,
+                                     hlines=RANDOM_PLAY_LINE, ylim=LENGTH_RANGE)], jobs))
     return out
 
 
@@ -387,7 +406,8 @@ def _delta_figures(runs: Runs, delta, etas: list) -> list[FigureData | Skipped]:
     all_jobs = [j for jobs in by_eta.values() for j in jobs]
     out.append(FigureData(panels_stem, panels_number,
                           f"{panels_label}incremental training, delta = {fmt(delta)}, one panel per eta{runs.facet}",
-                          "Mean episode length over the seeds of each eta, with a band of one standard deviation.",
+                          f"Mean episode length over the seeds of each eta, with a band: the "
+                          f"{BAND_KINDS[runs.options.band]}.",
                           panels, all_jobs, columns=min(3, len(panels))))
     series = [s for i, (eta, jobs) in enumerate(by_eta.items())
               for s in length_series(runs, jobs, f"eta = {fmt(eta)}", f"C{i}", band=False)]
@@ -449,15 +469,28 @@ def team_figures(runs: Runs, experiment: str) -> list[FigureData | Skipped]:
                            "(a) The team's episode length; (b) each teammate's training reward. " + TEAMMATES_NOTE,
                            [length_panel, Panel("(b) reward per teammate", reward_label, series=per_teammate("reward"))],
                            jobs, columns=2, sharey=False)
-        contacts = Panel("(a) ball contacts per teammate", contacts_label, series=per_teammate("contacts"))
-        region = Panel("(b) time in the teammate's region", region_label, series=per_teammate("region_steps"))
+        # Over seeds the seats average out (one seed's lazy teammate is another's busy one), so
+        # each seed's curves are aligned by its dominant teammate (more contacts, last quarter).
+        dominant = {j: dominant_teammate(runs.sweep.job_topic(EPISODE, j)) for j in jobs}
+
+        def aligned(field: str) -> list[Series]:
+            if len(jobs) == 1:
+                return per_teammate(field)
+            return [_combine([runs.episode_field_curve(j, f"{field}.{teammates[abs(dominant[j] - k)]}") for j in jobs],
+                             runs, name, TEAMMATE_COLORS[k], band=True)
+                    for k, name in enumerate(("the teammate with more contacts, per seed", "the other teammate"))]
+
+        contacts = Panel("(a) ball contacts per teammate", contacts_label, series=aligned("contacts"))
+        region = Panel("(b) time in the teammate's region", region_label, series=aligned("region_steps"))
+        which = ("" if len(jobs) == 1 else " Curves aligned by each seed's dominant teammate: " + ", ".join(
+            f"seed {fmt(runs.value(j, SEED))} {TEAMMATE_PLACES[dominant[j]]}" for j in jobs) + ".")
         panels = [contacts] if (experiment, reward) == (TEAM_3D, "common") else [contacts, region]
         if len(panels) == 1:
             contacts.title = "ball contacts per teammate"
         second = FigureData(stems[1], numbers[1],
                             f"{labels[1]}2v2 team {where}, {reward} reward: who plays the ball ({seeds}){runs.facet}",
                             "Ball contacts per episode of each teammate" + ("; time spent in the teammate's region." if len(panels) > 1 else ".")
-                            + " " + TEAMMATES_NOTE,
+                            + " " + TEAMMATES_NOTE + which,
                             panels, jobs, columns=len(panels), sharey=False)
         out += [first, second]
     return out

@@ -10,6 +10,9 @@ import numpy as np
 import pandas as pd
 
 from envs.curriculum import MAX_DEPTH
+from runlog.format import AGENT_NAMES
+
+LATE_FRACTION = 0.25   # a 2v2 team's behaviour: the last quarter of its episodes
 
 
 def final_depth(increments: pd.DataFrame, init_depth: float) -> float:
@@ -39,3 +42,15 @@ def first_eval_reaching(evals: pd.DataFrame, length: float, min_depth: float | N
     if after is not None:
         hit &= evals["step"] >= after
     return float(evals.loc[hit, "step"].iloc[0]) if hit.any() else np.nan
+
+
+def late_episodes(episodes: pd.DataFrame) -> pd.DataFrame:
+    """The last quarter of a job's training episodes: where the claims and figures read a team's behaviour."""
+    return episodes.iloc[int(len(episodes) * (1 - LATE_FRACTION)):]
+
+
+def dominant_teammate(episodes: pd.DataFrame) -> int:
+    """The 2v2 teammate (0: teammate-1, 1: teammate-2) with more ball contacts over the last quarter."""
+    late = late_episodes(episodes)
+    contacts = [late[f"contacts.{name}"].mean() if len(late) else 0.0 for name in AGENT_NAMES["2v2"]]
+    return int(np.argmax(contacts))

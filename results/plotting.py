@@ -68,12 +68,15 @@ def draw(data: FigureData) -> plt.Figure:
 
 
 def _draw_curves(ax: plt.Axes, panel: Panel) -> None:
+    named = set()
     for series in panel.series:
         line, = ax.plot(series.x, series.y, label=series.label, color=series.color, lw=1.4,
-                        ls="--" if series.dashed else "-")
-        if series.std is not None:
-            ax.fill_between(series.x, series.y - series.std, series.y + series.std, color=line.get_color(),
-                            alpha=0.22, lw=0, label="\u00b11 std over seeds" if len(panel.series) == 1 else None)
+                        ls=series.style or ("--" if series.dashed else "-"))
+        if series.band is not None:
+            low, high = series.band
+            label = series.band_label if series.band_label not in named else None   # each kind once in the legend
+            named.add(series.band_label)
+            ax.fill_between(series.x, low, high, color=line.get_color(), alpha=0.22, lw=0, label=label)
     for markers in panel.markers:
         ax.plot(markers.x, markers.y, ls="none", marker="D", ms=5, color="red", markeredgecolor="darkred",
                 label=markers.label, zorder=5)
@@ -82,6 +85,8 @@ def _draw_curves(ax: plt.Axes, panel: Panel) -> None:
     if not any(len(series.x) for series in panel.series):
         ax.set_xticks([])
         ax.text(0.5, 0.5, "no data yet", transform=ax.transAxes, ha="center", va="center", color="grey")
+    if panel.ylim is not None:
+        ax.set_ylim(*panel.ylim)
     ax.set_title(panel.title, fontsize=9.5)
     ax.set_xlabel(panel.xlabel, fontsize=9)
     ax.set_ylabel(panel.ylabel, fontsize=9)

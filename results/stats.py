@@ -16,6 +16,7 @@ Every random draw has a fixed seed, so a report made twice from the same logs is
 from __future__ import annotations
 
 import itertools
+import warnings
 from typing import Callable, Mapping
 
 import numpy as np
@@ -51,12 +52,16 @@ def bootstrap_interval(samples: np.ndarray | Mapping[object, np.ndarray],
 
     ``samples`` is one array of per-seed values, or a mapping stratum -> array (the cells of
     a grid): each resample draws every stratum's seeds with replacement, keeping its size,
-    and ``statistic`` gets the resampled mapping. (NaN, NaN) where a stratum is empty."""
+    and ``statistic`` gets the resampled mapping. (NaN, NaN) where a stratum is empty. A 2-D
+    array [seeds, points] (curves on a grid) gives each point's interval of the mean, as
+    two arrays: the figures' bands."""
     rng = np.random.default_rng(seed)
     if not isinstance(samples, Mapping):
         values = np.asarray(samples, dtype=float)
         if len(values) == 0:
             return np.nan, np.nan
+        if statistic is None and values.ndim == 2:   # seeds x points: each point's mean, NaN seeds skipped
+            return _column_means_interval(values, rng, resamples)
         if statistic is None:      # the mean of one sample: all resamples at once
             draws = values[rng.integers(0, len(values), (resamples, len(values)))].mean(axis=1)
         else:
@@ -69,6 +74,21 @@ def bootstrap_interval(samples: np.ndarray | Mapping[object, np.ndarray],
                           for _ in range(resamples)])
     low, high = np.percentile(draws, [100 * (1 - CONFIDENCE) / 2, 100 * (1 + CONFIDENCE) / 2])
     return float(low), float(high)
+
+
+def _column_means_interval(values: np.ndarray, rng: np.random.Generator, resamples: int,
+                           chunk: int = 500) -> tuple[np.ndarray, np.ndarray]:
+    """Per column of ``values`` [seeds, points]: the interval of the mean over the seeds with a
+    value there; the same resampled seeds for every column, drawn in chunks to bound memory."""
+    n = len(values)
+    draws = []
+    with np.errstate(invalid="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)   # a resample of only NaN seeds: NaN
+        for start in range(0, resamples, chunk):
+            index = rng.integers(0, n, (min(chunk, resamples - start), n))
+            draws.append(np.nanmean(values[index], axis=1))
+        low, high = np.nanpercentile(np.concatenate(draws), [100 * (1 - CONFIDENCE) / 2, 100 * (1 + CONFIDENCE) / 2], axis=0)
+    return low, high
 
 
 def logrank_p(durations_a, observed_a, durations_b, observed_b) -> float:

@@ -23,6 +23,7 @@ def test_rolling_mean_grid_and_band_arithmetic():
     assert np.array_equal(on_grid(curve, grid), [np.nan, 1.0, 2.0, 6.0, np.nan], equal_nan=True)
     band = seed_band([Curve(np.array([10]), np.array([2.0])), Curve(np.array([10]), np.array([4.0]))], np.array([10]))
     assert band.mean.tolist() == [3.0] and band.std.tolist() == [pytest.approx(np.sqrt(2.0))] and band.n.tolist() == [2]
+    assert band.low.tolist() == [2.0] and band.high.tolist() == [4.0]   # the bootstrap interval of the mean
     assert values_at(curve, np.array([25, 5, 50])).tolist() == [3.0, 1.0, 6.0]   # on the drawn line
     with pytest.raises(ValueError, match="window"):
         rolling_mean(np.array([1]), np.array([1.0]), window=0)
@@ -45,19 +46,22 @@ def incremental_sweep(tmp_path_factory):
 
 
 def test_incremental_panels_are_the_mean_and_std_over_seeds(incremental_sweep):
-    figures = _by_stem(build_figures(incremental_sweep, FigureOptions(window=5)))
+    figures = _by_stem(build_figures(incremental_sweep, FigureOptions(window=5, band="std")))
     fig = figures["fig-8.08"]
     assert isinstance(fig, FigureData) and [p.title[:3] for p in fig.panels] == ["(a)", "(b)"]
     series = fig.panels[0].series[0]
     # both seeds have a value from step 1000 on; before that only seed 0 (first episode at 600)
     both = series.x >= 1000
     assert np.allclose(series.y[both & (series.x <= 30_000)], 800.0)
-    assert np.allclose(series.std[both], np.sqrt(2 * 200.0 ** 2))
+    low, high = series.band
+    assert np.allclose((high - series.y)[both], np.sqrt(2 * 200.0 ** 2)) and series.band_label == "\u00b11 std over seeds"
+    default = _by_stem(build_figures(incremental_sweep, FigureOptions(window=5)))["fig-8.08"].panels[0].series[0]
+    assert "bootstrap" in default.band_label and np.all(default.band[1][both] - default.y[both] <= np.sqrt(2 * 200.0 ** 2))
     assert "2 seeds" in series.label and fig.panels[0].hlines[0][0] == 500.0
     assert sorted(fig.jobs) == sorted(incremental_sweep.jobs["job_id"])
     compare = figures["fig-8.09"]
     assert [s.label.split(" (")[0] for s in compare.panels[0].series] == ["eta = 1", "eta = 4"]
-    assert compare.panels[0].series[0].std is None
+    assert compare.panels[0].series[0].band is None
 
 
 def test_per_seed_panels_mark_each_increment_with_a_diamond(incremental_sweep):
@@ -113,6 +117,19 @@ def test_team_figures_draw_each_teammate(tmp_path):
     assert isinstance(figures["fig-8.21"], Skipped)
 
 
+def test_team_contacts_over_seeds_are_aligned_by_each_seeds_dominant_teammate(tmp_path):
+    sweep = tmp_path / "team"
+    for seed, contacts in ((0, [36.0, 20.0]), (1, [15.0, 41.0])):   # the busy seat differs between seeds
+        config = job_config(mode="2v2", reward="common", stuck=True, seed=seed, total_steps=4000, checkpoint_every=2000)
+        write_job(sweep / f"seed{seed}", config, scripted_run([400] * 10, agents=2, contacts=[contacts] * 10,
+                                                              region_steps=[[contacts[1], contacts[0]]] * 10))
+    figure = _by_stem(build_figures(load_sweep(sweep, workers=1)))["fig-8.17"]
+    busy, other = figure.panels[0].series
+    assert np.allclose(busy.y, 38.5) and np.allclose(other.y, 17.5)        # not 25.5 and 30.5: the seats' means
+    assert "more contacts" in busy.label and "seed 0 front, seed 1 back" in figure.caption
+    assert np.allclose(figure.panels[1].series[0].y, 17.5)                 # region steps follow the same teammate
+
+
 def test_stationary_figures_and_extra_grid_values(tmp_path):
     sweep = tmp_path / "st"
     for depth in (0, 4, 24):
@@ -124,6 +141,10 @@ def test_stationary_figures_and_extra_grid_values(tmp_path):
     assert np.allclose(figures["fig-8.02"].panels[0].series[0].y, 2900.0)
     assert np.allclose(figures["fig-8.04"].panels[0].series[0].y, 500.0)
     assert [s.label for s in figures["fig-8.06"].panels[0].series] == ["depth 0", "depth 4"]
+    assert [s.style for s in figures["fig-8.06"].panels[0].series] == ["-", "--"]        # no line hides another
+    for stem in ("fig-8.02", "fig-8.04", "fig-8.06"):                                   # one fixed range, random play drawn
+        panel = figures[stem].panels[0]
+        assert panel.ylim == (0.0, 3100.0) and panel.hlines[0][0] == 450.0
     # a delta outside the thesis grid still gets figures of the same form
     extra = figures["fig-extra-delta300-eta2-seeds"]
     assert extra.panels[0].markers[0].x.tolist() == [2000]
