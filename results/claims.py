@@ -344,6 +344,26 @@ def depth0_learned(f: Facts, p):
                        {"reached_at": reached})
 
 
+@claim("depth-0-every-seed-leaves", "8.1.2", "Fig. 8.10a",
+       statement="Every seed leaves random play at depth 0 within 20M steps (the thesis's every seed incremented).",
+       quote="8.1.2, delta 800: \"this means all initialization has been able to increment 24 times and started "
+             "performing similarly before 20 million timesteps.\" (every seed left depth 0 first)",
+       test="More than {level:.0%} of the stationary depth-0 seeds leave random play (an evaluation of {random}) within "
+            "{horizon} steps; the measured text gives the Kaplan-Meier median step of leaving and its interval, which "
+            "says whether seeds still at random play at 2M leave later (a matter of budget) or not at all (of recipe).",
+       level=MOST, random=LEFT_RANDOM_PLAY, horizon=HORIZON_1V1)
+def depth0_leaves(f: Facts, p):
+    jobs = f.jobs(STATIONARY, curriculum__init_depth=0.0)
+    left = {j: f.first_reaching(j, p.random) for j in jobs}
+    outcomes = {j: f.reach_outcome(j, left[j], p.horizon) for j in jobs}
+    extra = ""
+    if jobs:
+        extra = "; Kaplan-Meier steps to leave: " + km_text(kaplan_meier(*f.times(jobs, left.get)))
+        extra += "; left at " + ", ".join(millions(v) for v in sorted(v for v in left.values() if not math.isnan(v)))
+    return share_claim(f, p, outcomes, f"leave random play within {millions(p.horizon)}", p.horizon, extra,
+                       {"left_at": left})
+
+
 def depth0_median(f: Facts, length: float) -> float:
     """The Kaplan-Meier median steps of the depth-0 seeds to an evaluation of ``length`` (inf: not reached)."""
     jobs = f.jobs(STATIONARY, curriculum__init_depth=0.0)

@@ -122,6 +122,17 @@ def test_depth0_learned(tmp_path):
     assert "3 of 6 seeds" in result.measured and "95% CI" in result.measured
 
 
+def test_does_the_stuck_half_ever_leave(tmp_path):
+    holds, fails, short = tmp_path / "a", tmp_path / "b", tmp_path / "c"
+    for seed in SEEDS:
+        stationary(holds, 0.0, seed, 20 * M, learned_at=(1 + 3 * seed) * M, every=M)   # the last ones leave late
+        stationary(fails, 0.0, seed, 20 * M, every=M)
+        stationary(short, 0.0, seed, 2 * M, learned_at=None if seed % 2 else M)        # half stuck at 2M: undecided
+    result = assert_verdicts("depth-0-every-seed-leaves", holds, fails, short)
+    assert "Kaplan-Meier steps to leave: median" in verdict(holds, "depth-0-every-seed-leaves").measured
+    assert result.reason.startswith("steps")
+
+
 def test_depth24_no_progress_needs_a_depth0_control(tmp_path):
     holds, fails, short, no_control = (tmp_path / n for n in "abcd")
     for sweep in (holds, fails, short):
