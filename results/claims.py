@@ -53,7 +53,7 @@ from results.figures import FigureOptions, Runs, experiment_runs, fmt, millions
 from results.jobfacts import final_depth, first_eval_reaching, late_episodes, step_reaching_depth
 from results.loaders import Sweep
 from results.stats import bootstrap_interval, deciding_counts, logrank_p, permutation_p, share_interval
-from results.survival import durations, kaplan_meier
+from results.survival import kaplan_meier
 from results.table import DEFAULT_THRESHOLD, job_times
 from runlog.format import EPISODE, EVAL, INCREMENT, RECALL
 
@@ -390,20 +390,20 @@ def best_evals(f: Facts, jobs: list[str]) -> dict[str, float]:
        quote="8.1.1: \"As shown in Figure 8.2, after more than 20 million timesteps the agent was not showing progress.\"",
        test="More than {level:.0%} of the stationary depth-24 seeds have no evaluation of {random} (rallies) for "
             "{factor}x the Kaplan-Meier median steps the sweep's depth-0 seeds needed to reach {length} (at most the "
-            "thesis's {horizon}); no control where most depth-0 seeds did not get there.",
+            "thesis's {horizon}); where most depth-0 seeds did not get there, the thesis's {horizon}.",
        level=MOST, random=LEFT_RANDOM_PLAY, factor=CONTROL_FACTOR, length=NEAR_OPTIMAL, horizon=HORIZON_1V1)
 def depth24_no_progress(f: Facts, p):
     jobs = f.jobs(STATIONARY, curriculum__init_depth=MAX_DEPTH)
     control = depth0_median(f, p.length)
-    if not np.isfinite(control):
-        return NOT_ENOUGH, "steps: most depth-0 seeds of this sweep have not reached the control length, so no " \
-                           "budget is known to be enough", f"{len(jobs)} depth-24 job(s)", len(jobs), {}
-    horizon = min(p.factor * control, p.horizon)
+    horizon = min(p.factor * control, p.horizon)     # no control (inf): the thesis's own horizon
+    against = f"{p.factor:g}x depth 0's median {millions(control)}" if np.isfinite(control) else \
+        "no depth-0 control: the thesis's horizon"
     best = best_evals(f, jobs)
     extra = "; best evaluation lengths: " + ", ".join(f"{b:.0f}" for b in best.values())
+    why = undecided_reason(f, jobs, horizon) + ("" if np.isfinite(control) else " (no depth-0 control learned)")
     return share_claim(f, p, stays_below(f, jobs, p.random, horizon),
-                       f"stay below {p.random:g} for {millions(horizon)} steps ({p.factor:g}x depth 0's median "
-                       f"{millions(control)})", horizon, extra, {"best_eval": best, "control_step": control})
+                       f"stay below {p.random:g} for {millions(horizon)} steps ({against})", horizon, extra,
+                       {"best_eval": best, "control_step": control}, why=why)
 
 
 @claim("wider-is-slower", "8.1.1", "Fig. 8.6",

@@ -101,7 +101,7 @@ def decide_registered(sweep: Sweep, registered: dict | None,
             continue
         result = decide(facts, c, reg["params"])
         result.test = reg["test"]
-        diff = changes(reg, c.definition())
+        diff = changes(reg, json.loads(json.dumps(c.definition())))   # as the file holds it (tuples as lists)
         if diff:
             now = decide(facts, c)
             result.current, result.changes = now.verdict, "; ".join(diff)

@@ -408,6 +408,7 @@ def test_every_claim_has_a_verdict_and_the_figures_command_writes_them(tmp_path)
     written = {c["id"]: c for c in json.loads((out / "claims.json").read_text())}
     assert written["depth-0-learned"]["verdict"] == DOES_NOT_HOLD and written["depth-0-learned"]["current"] == HOLDS
     assert "by 500000 -> 4000000" in written["depth-0-learned"]["changes"]
+    assert [i for i, c in written.items() if c["changes"]] == ["depth-0-learned"]
     assert {i: c["verdict"] for i, c in written.items() if i != "depth-0-learned"} == \
         {r.id: r.verdict for r in results if r.id != "depth-0-learned"}
     report = (out / "report.md").read_text()
