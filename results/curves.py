@@ -69,9 +69,13 @@ class Band:
     high: np.ndarray
 
 
-def seed_band(curves: list[Curve], grid: np.ndarray) -> Band:
-    """Mean, sample standard deviation (ddof 1; 0 with one seed) and the bootstrap interval of the
-    mean (:func:`results.stats.bootstrap_interval`) across curves, point by point."""
+BAND_RESAMPLES = 2_000    # a band is drawn, not decided on: fewer resamples than a verdict's 10,000
+
+
+def seed_band(curves: list[Curve], grid: np.ndarray, bootstrap: bool = True) -> Band:
+    """Mean, sample standard deviation (ddof 1; 0 with one seed) and, with ``bootstrap``, the
+    bootstrap interval of the mean (:func:`results.stats.bootstrap_interval`; else NaN) across
+    curves, point by point."""
     stacked = np.vstack([on_grid(c, grid) for c in curves]) if curves else np.full((0, len(grid)), np.nan)
     n = np.sum(~np.isnan(stacked), axis=0)
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -79,7 +83,8 @@ def seed_band(curves: list[Curve], grid: np.ndarray) -> Band:
         mean = np.where(n > 0, total / np.maximum(n, 1), np.nan)
         squares = np.nansum((stacked - mean) ** 2, axis=0)
         std = np.where(n > 1, np.sqrt(squares / np.maximum(n - 1, 1)), np.where(n == 1, 0.0, np.nan))
-    low, high = bootstrap_interval(stacked) if len(curves) else (mean, mean)
+    nothing = np.full(len(grid), np.nan)
+    low, high = bootstrap_interval(stacked, resamples=BAND_RESAMPLES) if bootstrap and len(curves) else (nothing, nothing)
     return Band(grid, mean, std, n, np.asarray(low), np.asarray(high))
 
 

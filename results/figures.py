@@ -291,10 +291,10 @@ def _combine(curves: list[Curve], runs: Runs, label: str, color, band: bool, das
     if len(curves) == 1:
         curve = thin(curves[0])
         return Series(label, curve.x, curve.y, None, color, dashed)
-    stats = seed_band(curves, runs.grid)
+    kind = runs.options.band
+    stats = seed_band(curves, runs.grid, bootstrap=band and kind == "bootstrap")
     keep = stats.n > 0
     suffix = f" (mean of {len(curves)} seeds)"
-    kind = runs.options.band
     low, high = (stats.low, stats.high) if kind == "bootstrap" else (stats.mean - stats.std, stats.mean + stats.std)
     return Series(label + suffix, stats.x[keep], stats.mean[keep], (low[keep], high[keep]) if band else None, color,
                   dashed, BAND_KINDS[kind])
