@@ -7,7 +7,9 @@
     slimebot sweep cancel --results DIR [--sweep NAME] [JOB_ID ...]
 
 ``run`` writes ``DIR/<sweep name>/``: the queue (``queue.sqlite``), a copy of the sweep
-file (``sweep.toml``) and one folder per job. Running it again resumes: done jobs are
+file (``sweep.toml``), the thesis's claims as registered at the first launch
+(``claims-registered.json``, :mod:`results.registry`: the program is judged under them)
+and one folder per job. Running it again resumes: done jobs are
 skipped, interrupted ones continue from their checkpoints. A sweep file whose jobs
 changed under an existing folder is refused unless ``--allow-changes`` (which adds the
 new jobs and leaves the existing ones as they are).
