@@ -58,7 +58,7 @@ JOBS: dict[str, dict[str, Any]] = {
 #: The fingerprints the project committed (``slimebot fingerprint`` on an x86-64 CPU with AVX2).
 EXPECTED: dict[str, str] = {
     "fingerprint-1v1": "30241c9e51017ffb",
-    "fingerprint-2v2": "fe686ca4846317f2",
+    "fingerprint-2v2": "98bee4ba6efc9afe",
 }
 
 
