@@ -91,6 +91,7 @@ from typing import Any, Callable, Iterator
 from orchestrator.local import describe_exit, sigterm_as_interrupt
 from orchestrator.queue import JobQueue, new_owner_id
 from orchestrator.worker import DEFAULT_JOB_FUNCTION, RENEWALS_PER_LEASE
+from runlog.mainscript import GUARD_HINT, unguarded_main_line
 
 TICK_S = 0.5
 # Every task's key is (TASK_PREFIX, job id, token): one key prefix, so that the scheduler's
@@ -177,6 +178,13 @@ class DaskBackend:
 def _local_cluster(workers: int):
     """``--dask local``: a LocalCluster of single-thread worker processes on 127.0.0.1."""
     from distributed import LocalCluster
+
+    unguarded = unguarded_main_line()
+    if unguarded is not None:  # its worker processes would re-run the script: refuse before a loop starts
+        script, line = unguarded
+        raise ValueError(f"{script}, line {line}: a local Dask cluster's worker processes re-run this script from "
+                         f"the top; {GUARD_HINT}, or run on local worker processes (workers=N, client=None), "
+                         "which need no guard")
 
     # The cluster's processes ignore SIGINT (the disposition is inherited), so that Ctrl-C
     # reaches only the launcher, which stops the jobs in order.

@@ -1,4 +1,11 @@
-"""The local backend: worker processes on this machine (multiprocessing, spawn).
+"""The local backend: worker processes on this machine.
+
+Each worker is a fresh interpreter, ``python -m orchestrator.local SPEC``, not a
+multiprocessing child: multiprocessing's "spawn" re-runs the caller's main script in every
+child, so a plain script that calls :func:`orchestrator.run_sweep` without an
+``if __name__ == "__main__":`` guard would start the sweep again in each worker (and the
+workers theirs, in a loop). A worker needs nothing of the caller's script, only the job
+function, which it imports by name on the caller's ``sys.path``.
 
 The launcher keeps up to ``workers`` worker processes alive while there are jobs to
 claim; each worker claims jobs from the queue until none is left (see
@@ -14,8 +21,11 @@ killed; their jobs continue from the previous checkpoint on the next run.
 from __future__ import annotations
 
 import contextlib
-import multiprocessing
+import json
+import os
 import signal
+import subprocess
+import sys
 import threading
 import time
 import uuid
@@ -64,7 +74,7 @@ class LocalBackend:
     lease_s: float = 60.0
     max_attempts: int = 3
     job_function: str = DEFAULT_JOB_FUNCTION
-    _processes: dict[str, multiprocessing.Process] = field(default_factory=dict, init=False)
+    _processes: dict[str, subprocess.Popen] = field(default_factory=dict, init=False)
     _stopping: bool = field(default=False, init=False)  # the workers were told to stop
 
     def describe(self) -> str:
@@ -73,19 +83,18 @@ class LocalBackend:
     def run(self, db_path: Path, sweep_dir: Path, on_tick: Callable[[JobQueue], None] | None = None) -> bool:
         """Run until every job is finished (or other launchers hold the rest and finish
         them). Returns ``True`` if it was interrupted (Ctrl-C / SIGTERM)."""
-        context = multiprocessing.get_context("spawn")
         queue = JobQueue(db_path)
         try:
             with sigterm_as_interrupt():
-                return self._supervise(queue, context, db_path, sweep_dir, on_tick)
+                return self._supervise(queue, db_path, sweep_dir, on_tick)
         finally:
             for process in self._processes.values():  # only on an unexpected error
                 process.kill()
-                process.join()
+                process.wait()
             self._reap(queue)
             queue.close()
 
-    def _supervise(self, queue: JobQueue, context, db_path: Path, sweep_dir: Path,
+    def _supervise(self, queue: JobQueue, db_path: Path, sweep_dir: Path,
                    on_tick: Callable[[JobQueue], None] | None) -> bool:
         """The launcher's loop: keep workers going until the jobs are finished or stopped."""
         stop_requests = 0
@@ -98,7 +107,7 @@ class LocalBackend:
                 else:
                     if not self._processes and queue.unfinished() == 0:
                         return False
-                    self._start_workers(queue, context, db_path, sweep_dir)
+                    self._start_workers(queue, db_path, sweep_dir)
                 if on_tick is not None:
                     on_tick(queue)
                 time.sleep(TICK_S)
@@ -106,29 +115,29 @@ class LocalBackend:
                 stop_requests += 1
                 self._signal_workers(signal.SIGTERM if stop_requests == 1 else signal.SIGKILL)
 
-    def _start_workers(self, queue: JobQueue, context, db_path: Path, sweep_dir: Path) -> None:
+    def _start_workers(self, queue: JobQueue, db_path: Path, sweep_dir: Path) -> None:
         busy = len(queue.running_owners() & set(self._processes))
         idle = len(self._processes) - busy  # started, not yet holding a job
         wanted = min(self.workers - len(self._processes), queue.claimable() - idle)
         for _ in range(max(wanted, 0)):
             token = uuid.uuid4().hex[:6]
-            process = context.Process(
-                target=worker_loop,
-                args=(str(db_path), str(sweep_dir), token, self.lease_s, self.max_attempts, self.job_function),
-            )
-            process.start()
+            spec = {"args": [str(db_path), str(sweep_dir), token, self.lease_s, self.max_attempts, self.job_function],
+                    "sys_path": sys.path}
+            # Its own process group from the start (as worker_loop makes it): Ctrl-C in the
+            # terminal reaches the launcher only, which stops the workers in order.
+            process = subprocess.Popen([sys.executable, "-m", "orchestrator.local", json.dumps(spec)],
+                                       preexec_fn=os.setpgrp)
             # The same id the worker makes for itself: it names the worker's pid.
             self._processes[new_owner_id("worker", pid=process.pid, token=token)] = process
 
     def _reap(self, queue: JobQueue) -> None:
         """Forget finished workers; end the leases of those that died."""
         for owner, process in list(self._processes.items()):
-            if process.is_alive():
+            if process.poll() is None:
                 continue
-            process.join()
             del self._processes[owner]
-            if process.exitcode != 0:
-                error = f"worker process {process.pid} died ({describe_exit(process.exitcode)}) while running this job"
+            if process.returncode != 0:
+                error = f"worker process {process.pid} died ({describe_exit(process.returncode)}) while running this job"
                 if self._stopping:  # we stopped it (the job resumes from its last checkpoint)
                     queue.release_owner(owner, error, self.max_attempts, count_attempt=False)
                 else:
@@ -137,5 +146,18 @@ class LocalBackend:
     def _signal_workers(self, signum: int) -> None:
         self._stopping = True
         for process in self._processes.values():
-            if process.is_alive():
-                process.kill() if signum == signal.SIGKILL else process.terminate()
+            if process.poll() is None:
+                process.send_signal(signum)
+
+
+def main(spec_json: str) -> None:
+    """A worker process (``python -m orchestrator.local SPEC``): the launcher's ``sys.path``
+    (a job function named as ``module:function`` is found where the launcher finds it),
+    then :func:`orchestrator.worker.worker_loop`."""
+    spec = json.loads(spec_json)
+    sys.path[:] = spec["sys_path"]
+    worker_loop(*spec["args"])
+
+
+if __name__ == "__main__":
+    main(sys.argv[1])

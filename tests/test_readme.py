@@ -1,6 +1,8 @@
 """The README's Python snippets run as written, in seconds; README and docs name only files the repository holds.
 
-Each ```python block runs in a fresh interpreter from the repository's root. A block may be
+Each ```python block is saved as a file and run as a script (``python snippet.py``, no
+``__main__`` guard, as a reader would save it), in a fresh interpreter from the
+repository's root. A block may be
 marked, on the line before it, with an HTML comment (invisible on GitHub):
 
 - ``<!-- readme-test: skip (why) -->``: not run (it needs a cluster, say), only compiled;
@@ -56,7 +58,9 @@ def test_readme_python_block_runs(first_line, mark, code, tmp_path):
     # one torch thread: on a machine busy with other work, two OpenMP threads that wait for
     # each other make a second of PPO take half a minute (the jobs run one thread too)
     env = dict(os.environ, OMP_NUM_THREADS="1", MKL_NUM_THREADS="1")
-    done = subprocess.run([sys.executable, "-c", code], cwd=cwd, env=env, capture_output=True, text=True,
+    script = tmp_path / "snippet.py"
+    script.write_text(code)
+    done = subprocess.run([sys.executable, str(script)], cwd=cwd, env=env, capture_output=True, text=True,
                           timeout=SNIPPET_TIMEOUT_S)
     assert done.returncode == 0, f"README block {first_line!r} failed:\n{done.stderr[-3000:]}"
 
