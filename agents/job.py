@@ -55,14 +55,12 @@ from envs.core import GameConfig, SlimeVolleyCore
 from envs.curriculum import DepthCurriculum
 from runlog.format import (CHAMPION, CHAMPIONS_DIR, CHECKPOINTS_DIR, EPISODE, EVAL, FINAL_DIR, INCREMENT, JOB_TOML, LOG_DIR,
                            UPDATE, RunLog)
-from runlog.layout import dotted_items, upgrade_moved_keys
+from runlog.layout import RESUMABLE_KEYS, dotted_items, upgrade_moved_keys
 
 CHECKPOINT_FORMAT = 1
 # Game i of a job seeded s has seed s * stride + i: jobs with nearby seeds share no games.
 TRAIN_SEED_STRIDE = 1_000_003
 RECENT_EPISODES = 100  # SB3's stats window for rollout/ep_len_mean and rollout/ep_rew_mean
-# Keys that may change between a run and its resume: they change no step's outcome.
-RESUMABLE_CHANGES = ("total_steps", "checkpoint_every", "torch_threads")
 
 
 class JobInterrupted(Exception):
@@ -330,7 +328,7 @@ class Job:
 
     def _check_same_job(self, saved: dict[str, Any], path: Path) -> None:
         saved, now = dotted_items(upgrade_moved_keys(saved)), dotted_items(self.config.to_dict())
-        differ = sorted(k for k in set(saved) | set(now) if k not in RESUMABLE_CHANGES and saved.get(k) != now.get(k))
+        differ = sorted(k for k in set(saved) | set(now) if k not in RESUMABLE_KEYS and saved.get(k) != now.get(k))
         if differ:
             raise ValueError(f"{self.out_dir} holds a checkpoint ({path.name}) of another job config "
                              f"(differs in {', '.join(differ)}); use the same config or another --out folder")

@@ -33,9 +33,11 @@ import socket
 import sqlite3
 import time
 import uuid
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable
+
+from runlog.layout import RESUMABLE_KEYS, job_identity
 
 QUEUE_FILENAME = "queue.sqlite"
 STATES = ("pending", "running", "done", "failed", "cancelled")
@@ -83,6 +85,17 @@ def new_owner_id(kind: str, pid: int | None = None, token: str | None = None) ->
     unless given; ``token``: random unless given)."""
     pid = os.getpid() if pid is None else pid
     return f"{kind}@{socket.gethostname()}:{pid}:{token or uuid.uuid4().hex[:6]}"
+
+
+@dataclass
+class SyncResult:
+    """How a sweep file met its queue (:meth:`JobQueue.sync_jobs`), by job id."""
+
+    was_empty: bool
+    new: list[str] = field(default_factory=list)        # not in the queue (added if allowed)
+    gone: list[str] = field(default_factory=list)       # queued, no longer in the file
+    continued: list[str] = field(default_factory=list)  # done, budget raised: pending again
+    removed: list[str] = field(default_factory=list)    # in the file, removed from the folder
 
 
 @dataclass(frozen=True)
@@ -164,21 +177,93 @@ class JobQueue:
                 added += cursor.rowcount
         return added
 
-    def sync_jobs(self, jobs: list[tuple[str, dict[str, Any]]], add_new: bool) -> tuple[list[str], list[str], bool]:
-        """Compare a sweep's ``(job_id, config)`` pairs with the queue, in one transaction
-        (two launchers starting together see one consistent queue).
+    def sync_jobs(self, jobs: list[tuple[str, dict[str, Any]]], add_new: bool) -> "SyncResult":
+        """Bring the queue in line with a sweep's ``(job_id, config)`` pairs, in one
+        transaction (two launchers starting together see one consistent queue).
 
-        Returns the ids new to the queue, the queued ids missing from ``jobs``, and whether
-        the queue was empty. An empty queue takes them all; otherwise the new ones are added
-        only if ``add_new``.
+        A sweep job is the queued job of the same id or, failing that, of the same
+        :func:`~runlog.layout.job_identity` (a folder whose ids were made when they still
+        hashed ``total_steps``): it keeps the queued id. Where its
+        :data:`~runlog.layout.RESUMABLE_KEYS` changed, the queued config takes the new
+        values, and a ``done`` job whose ``total_steps`` rose is ``pending`` again: it
+        continues from its last checkpoint. A lower ``total_steps`` than a job has run, or
+        a change under a launcher running the job now, is refused (``ValueError``).
+
+        New jobs are added when the queue is empty or ``add_new``; jobs removed from the
+        folder (:meth:`remove`) are never added back.
         """
         with self._transaction():
-            existing = set(self.job_ids())
-            new = [job_id for job_id, _ in jobs if job_id not in existing]
-            gone = sorted(existing - {job_id for job_id, _ in jobs})
-            if not existing or add_new:
-                self.add_jobs(job for job in jobs if job[0] in set(new))
-        return new, gone, not existing
+            rows = {row.id: row for row in self.jobs()}
+            by_identity: dict[str, list[str]] = {}
+            for row in rows.values():
+                by_identity.setdefault(job_identity(row.config), []).append(row.id)
+            removed = self.meta("removed", {})
+            removed_identities = set(removed.values())
+            result = SyncResult(was_empty=not rows)
+            matched: set[str] = set()
+            for job_id, config in jobs:
+                identity = job_identity(config)
+                queued = job_id if job_id in rows else None
+                if queued is None and len(by_identity.get(identity, [])) == 1 and by_identity[identity][0] not in matched:
+                    queued = by_identity[identity][0]
+                if queued is None:
+                    if job_id in removed or identity in removed_identities:
+                        result.removed.append(job_id)
+                    else:
+                        result.new.append(job_id)
+                    continue
+                matched.add(queued)
+                if self._resume_changed(rows[queued], config):
+                    result.continued.append(queued)
+            result.gone = sorted(set(rows) - matched)
+            if not rows or add_new:
+                self.add_jobs(job for job in jobs if job[0] in set(result.new))
+        return result
+
+    def _resume_changed(self, row: JobRow, sweep_config: dict[str, Any]) -> bool:
+        """Give a queued job the sweep's values of its resumable keys (the rest of its
+        queued config stays as it ran); whether a done job goes on (its budget rose)."""
+        config = {**row.config, **{k: sweep_config[k] for k in RESUMABLE_KEYS if k in sweep_config}}
+        if config == row.config:
+            return False
+        now = time.time()
+        if row.state == "running" and (row.lease_expires or 0) >= now:
+            raise ValueError(f"job {row.id} is running under {row.lease_owner}: its "
+                             f"{', '.join(k for k in RESUMABLE_KEYS if config.get(k) != row.config.get(k))} "
+                             "cannot change until it stops (wait for it, or cancel it)")
+        total, old_total = int(config["total_steps"]), int(row.config["total_steps"])
+        ran = max(row.steps_done or 0, old_total if row.state == "done" else 0)
+        if total < ran:
+            raise ValueError(f"job {row.id} has run {ran:,} steps, more than the sweep's total_steps = {total:,}; "
+                             "a budget can only grow (a shorter run is another sweep: another --results folder)")
+        self._db.execute("UPDATE jobs SET config = ?, steps_total = ? WHERE id = ?",
+                         (json.dumps(config, sort_keys=True), total, row.id))
+        if row.state == "done" and total > old_total:  # it continues from its final checkpoint
+            self._db.execute("UPDATE jobs SET state = 'pending', attempts = 0, finished = NULL WHERE id = ?", (row.id,))
+            return True
+        return False
+
+    def meta(self, key: str, default: Any = None) -> Any:
+        row = self._db.execute("SELECT value FROM meta WHERE key = ?", (key,)).fetchone()
+        return default if row is None else json.loads(row[0])
+
+    def remove(self, job_ids: Iterable[str]) -> list[str]:
+        """Take jobs out of the queue for good (``slimebot sweep remove``): a sweep file
+        that still lists them does not add them back. A running job must stop first."""
+        wanted = list(job_ids)
+        with self._transaction():
+            unknown = sorted(set(wanted) - set(self.job_ids()))
+            if unknown:
+                raise ValueError(f"unknown job id(s) {unknown}; 'slimebot sweep status' lists them")
+            removed = self.meta("removed", {})
+            for job_id in wanted:
+                row = self.job(job_id)
+                if row.state == "running" and (row.lease_expires or 0) >= time.time():
+                    raise ValueError(f"job {job_id} is running: cancel it first ('slimebot sweep cancel {job_id}')")
+                removed[job_id] = job_identity(row.config)
+                self._db.execute("DELETE FROM jobs WHERE id = ?", (job_id,))
+            self.set_meta("removed", removed)
+        return wanted
 
     def job_ids(self) -> list[str]:
         return [row[0] for row in self._db.execute("SELECT id FROM jobs ORDER BY position")]

@@ -27,7 +27,11 @@ module adds only the sweep-level checks.
 
 Job ids (``docs/log-format.md``) are readable and stable: the grid values, then a hash
 of the job's config, e.g. ``delta1500-eta4-seed3-1f0c9a2e``. The same grid point always
-maps to the same id (and folder); any change of its config gives a new id.
+maps to the same id (and folder); any change of its config gives a new id, except a
+change of the keys that only say how far a job runs and how it is checkpointed
+(``runlog.layout.RESUMABLE_KEYS``: ``total_steps``, ``checkpoint_every``,
+``torch_threads``), which the hash leaves out: a raised ``total_steps`` continues the
+job in its folder.
 """
 
 from __future__ import annotations
@@ -42,7 +46,7 @@ from pathlib import Path
 from typing import Any
 
 from agents.config import JobConfig, read_toml
-from runlog.layout import dotted_items, set_dotted
+from runlog.layout import RESUMABLE_KEYS, dotted_items, set_dotted
 
 SWEEP_TABLES = {"sweep", "base", "grid", "jobs"}
 SWEEP_KEYS = {"name", "description"}
@@ -123,7 +127,8 @@ def parse_sweep(data: dict[str, Any], source: Path | str) -> Sweep:
     for number, (prefix, raw) in enumerate(raw_jobs):
         job_id = f"{prefix}-{config_hash(raw)}"
         if job_id in seen:
-            raise ValueError(f"{source}: jobs {seen[job_id]} and {number} have the same config (id {job_id})")
+            raise ValueError(f"{source}: jobs {seen[job_id]} and {number} have the same config (id {job_id}; "
+                             f"{', '.join(RESUMABLE_KEYS)} do not make another job)")
         seen[job_id] = number
         raw["name"] = job_id
         config = JobConfig.from_dict(raw, source=f"{source}, job {job_id}")  # the one validation
@@ -132,8 +137,9 @@ def parse_sweep(data: dict[str, Any], source: Path | str) -> Sweep:
 
 
 def config_hash(raw: dict[str, Any]) -> str:
-    """8 hex digits of the job's config as written in the sweep (its name left out)."""
-    content = {k: v for k, v in raw.items() if k != "name"}
+    """8 hex digits of the job's config as written in the sweep (its name and the
+    :data:`~runlog.layout.RESUMABLE_KEYS` left out)."""
+    content = {k: v for k, v in raw.items() if k != "name" and k not in RESUMABLE_KEYS}
     return hashlib.sha1(json.dumps(content, sort_keys=True, separators=(",", ":")).encode()).hexdigest()[:8]
 
 

@@ -5,12 +5,19 @@
     slimebot sweep status --results DIR [--sweep NAME] [--json]
     slimebot sweep retry  --results DIR [--sweep NAME] [JOB_ID ...]
     slimebot sweep cancel --results DIR [--sweep NAME] [JOB_ID ...]
+    slimebot sweep remove --results DIR [--sweep NAME] JOB_ID ...
 
 ``run`` writes ``DIR/<sweep name>/``: the queue (``queue.sqlite``), a copy of the sweep
 file (``sweep.toml``) and one folder per job. Running it again resumes: done jobs are
-skipped, interrupted ones continue from their checkpoints. A sweep file whose jobs
-changed under an existing folder is refused unless ``--allow-changes`` (which adds the
-new jobs and leaves the existing ones as they are).
+skipped, interrupted ones continue from their checkpoints. A sweep that grows:
+
+- a raised ``total_steps`` (or a changed ``checkpoint_every``, ``torch_threads``) is the
+  same job (its id leaves these out): done jobs continue from their final checkpoints to
+  the new budget, bit for bit the job run to it from the start;
+- new jobs (seeds, grid values, ``[[jobs]]``) or jobs no longer in the file are refused
+  unless ``--allow-changes``, which adds the new jobs and keeps every existing one;
+- ``remove`` takes jobs out of the folder: their folders move to ``DIR/<sweep>/removed/``
+  (kept, not deleted; the figures no longer see them) and the sweep file's runs skip them.
 
 :func:`run_sweep` (``orchestrator.run_sweep``) does what ``run`` does, from Python: for
 notebooks and scripts that hold a Dask ``Client`` or cluster object.
@@ -23,15 +30,17 @@ import json
 import os
 import shutil
 import sys
+import time
 from pathlib import Path
 from typing import Any
 
 from orchestrator.backend import Backend
-from orchestrator.queue import QUEUE_FILENAME, JobQueue
+from orchestrator.queue import QUEUE_FILENAME, JobQueue, SyncResult
 from orchestrator.status import find_sweeps, format_table, job_status, totals
 from orchestrator.sweep import Sweep, read_sweep_file
 from runlog.layout import MOVED_KEYS, moved_keys_in
 
+REMOVED_DIR = "removed"  # a sweep folder's removed jobs, kept aside
 EXIT_INTERRUPTED = 130
 EXIT_FAILED = 1
 
@@ -62,6 +71,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     _add_results_arguments(status)
     status.add_argument("--json", action="store_true", help="print a JSON list of job objects")
 
+    remove = commands.add_parser("remove", help="take jobs out of a sweep folder (their folders move to removed/)")
+    _add_results_arguments(remove)
+    remove.add_argument("job_ids", nargs="+", metavar="JOB_ID", help="the jobs to remove")
+
     for name, text in (("retry", "put failed and cancelled jobs back in the queue"),
                        ("cancel", "cancel pending and running jobs (running ones checkpoint and stop)")):
         command = commands.add_parser(name, help=text)
@@ -75,7 +88,7 @@ def _add_results_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    return {"run": run, "status": status, "retry": retry, "cancel": cancel}[args.action](args)
+    return {"run": run, "status": status, "retry": retry, "cancel": cancel, "remove": remove}[args.action](args)
 
 
 # ---- run ------------------------------------------------------------------------------
@@ -117,10 +130,15 @@ def _open_sweep(sweep_file: Path, results: Path, allow_changes: bool, backend: B
     sweep = read_sweep_file(sweep_file)  # every job validated before anything is written
     sweep_dir = results.resolve() / sweep.name  # absolute: Dask workers elsewhere see the same path
     db_path = sweep_dir / QUEUE_FILENAME
-    added = _prepare_queue(sweep, sweep_dir, db_path, allow_changes)
+    sync = _prepare_queue(sweep, sweep_dir, db_path, allow_changes)
     with JobQueue(db_path) as queue:
         counts = queue.counts()
-    print(f"sweep {sweep.name}: {len(sweep.jobs)} jobs in {sweep_dir} ({added} new; "
+    changes = [f"{len(sync.new)} new"]
+    if sync.continued:
+        changes.append(f"{len(sync.continued)} continued to a raised total_steps")
+    if sync.removed:
+        changes.append(f"{len(sync.removed)} removed, skipped")
+    print(f"sweep {sweep.name}: {len(sweep.jobs)} jobs in {sweep_dir} ({', '.join(changes)}; "
           + ", ".join(f"{n} {state}" for state, n in counts.items() if n) + f"), {backend.describe()}")
     return sweep, sweep_dir, db_path
 
@@ -175,22 +193,27 @@ def _backend(dask: Any, workers: int | None, lease_s: float, max_attempts: int) 
     return DaskBackend(client=dask, lease_s=lease_s, max_attempts=max_attempts)
 
 
-def _prepare_queue(sweep: Sweep, sweep_dir: Path, db_path: Path, allow_changes: bool) -> int:
-    """Make or check the sweep's queue; returns how many jobs were added."""
+def _prepare_queue(sweep: Sweep, sweep_dir: Path, db_path: Path, allow_changes: bool) -> SyncResult:
+    """Make or check the sweep's queue (raised budgets are taken in; new or dropped jobs
+    only if ``allow_changes``)."""
     fresh = not db_path.exists()
     sweep_dir.mkdir(parents=True, exist_ok=True)
     with JobQueue(db_path, create=True) as queue:
-        new, gone, was_empty = queue.sync_jobs([(job.id, job.config) for job in sweep.jobs], add_new=allow_changes)
-        if not was_empty and (new or gone) and not allow_changes:
+        try:
+            sync = queue.sync_jobs([(job.id, job.config) for job in sweep.jobs], add_new=allow_changes)
+        except ValueError as err:
+            raise ValueError(f"{sweep.source}: {err}") from None
+        new, gone = sync.new, sync.gone
+        if not sync.was_empty and (new or gone) and not allow_changes:
             raise ValueError(
                 f"{sweep.source}: the sweep's jobs changed since {sweep_dir} was made "
                 f"({len(new)} new, {len(gone)} no longer in the file, e.g. {(new or gone)[0]}){_layout_hint(queue)}; "
                 "rerun with --allow-changes to add the new jobs (the existing ones are kept as they are), "
-                "or use another --results folder")
+                "'slimebot sweep remove' takes jobs out, or use another --results folder")
         if fresh:
             queue.set_meta("sweep", {"name": sweep.name, "description": sweep.description})
     shutil.copyfile(sweep.source, sweep_dir / "sweep.toml")
-    return len(new)
+    return sync
 
 
 def _layout_hint(queue: JobQueue) -> str:
@@ -227,12 +250,35 @@ def cancel(args: argparse.Namespace) -> int:
 
 
 def _move(args: argparse.Namespace, verb: str, outcome: str) -> int:
+    with JobQueue(_one_sweep(args) / QUEUE_FILENAME) as queue:
+        moved = getattr(queue, verb)(args.job_ids or None)
+    print(f"{len(moved)} job(s) {outcome}" + "".join(f"\n  {job_id}" for job_id in moved))
+    return 0
+
+
+def _one_sweep(args: argparse.Namespace) -> Path:
     sweeps = find_sweeps(args.results, args.sweep)
     if len(sweeps) > 1:
         names = ", ".join(d.name for d in sweeps)
         raise ValueError(f"{args.results} holds several sweeps ({names}); choose one with --sweep NAME")
-    with JobQueue(sweeps[0] / QUEUE_FILENAME) as queue:
-        moved = getattr(queue, verb)(args.job_ids or None)
-    print(f"{len(moved)} job(s) {outcome}" + "".join(f"\n  {job_id}" for job_id in moved))
+    return sweeps[0]
+
+
+def remove(args: argparse.Namespace) -> int:
+    """Out of the queue first (refused for a running job, before anything moves), then each
+    job's folder aside into ``removed/``, where nothing reads it as a job of the sweep."""
+    sweep_dir = _one_sweep(args)
+    with JobQueue(sweep_dir / QUEUE_FILENAME) as queue:
+        removed = queue.remove(args.job_ids)
+    aside = sweep_dir / REMOVED_DIR
+    for job_id in removed:
+        if (sweep_dir / job_id).exists():
+            aside.mkdir(exist_ok=True)
+            target = aside / job_id
+            if target.exists():  # removed before, run again, removed again: keep both
+                target = aside / f"{job_id}.{time.strftime('%Y%m%d-%H%M%S')}"
+            os.replace(sweep_dir / job_id, target)
+    print(f"{len(removed)} job(s) removed from sweep {sweep_dir.name}; their folders are kept in {aside}"
+          + "".join(f"\n  {job_id}" for job_id in removed))
     return 0
 

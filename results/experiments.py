@@ -18,7 +18,7 @@ from __future__ import annotations
 
 from typing import Any, Iterable
 
-from runlog.layout import dotted_items
+from runlog.layout import RESUMABLE_KEYS, dotted_items
 
 STATIONARY, INCREMENTAL, TEAM_2D, TEAM_3D = "stationary", "incremental", "team-2d", "team-3d"
 EXPERIMENTS = (STATIONARY, INCREMENTAL, TEAM_2D, TEAM_3D)
@@ -27,8 +27,9 @@ DELTA, ETA, SEED, INIT_DEPTH, REWARD, MODE, STUCK = (
     "curriculum.delta", "curriculum.eta", "seed", "curriculum.init_depth", "env.reward", "mode", "curriculum.stuck")
 # always shown as grid columns, even where a sweep keeps them constant
 WELL_KNOWN_KEYS = (DELTA, ETA, SEED, INIT_DEPTH, REWARD, MODE, STUCK)
-# keys that name a job rather than describe it
-IDENTITY_KEYS = ("name",)
+# keys that name a job, or say how far it ran, rather than describe it: a sweep whose
+# budget was raised for some jobs (continued in place) is not split by its horizons
+IDENTITY_KEYS = ("name", *RESUMABLE_KEYS)
 
 
 

@@ -11,6 +11,7 @@ holds the old layout: :func:`upgrade_moved_keys` reads it in the new one. Files 
 from __future__ import annotations
 
 import copy
+import json
 from typing import Any
 
 #: Keys that moved between tables (in 0.2.0, Algorithm 6.3's settings joined delta in
@@ -61,3 +62,18 @@ def set_dotted(table: dict[str, Any], dotted: str, value: Any) -> None:
         if not isinstance(table, dict):
             raise ValueError(f"key {dotted!r}: {part!r} is not a table")
     table[last] = copy.deepcopy(value)
+
+
+#: Top-level keys a job may change and still be the same job: they change no step's
+#: outcome, only how far it runs and how it is checkpointed. A job resumes under changed
+#: values (``agents.job``), its sweep id leaves them out (a raised budget continues the
+#: job in its folder, ``orchestrator.sweep``), and figures never split on them
+#: (``results.experiments``).
+RESUMABLE_KEYS = ("total_steps", "checkpoint_every", "torch_threads")
+
+
+def job_identity(config: dict[str, Any]) -> str:
+    """What makes a job the job it is: its resolved config without its name and the
+    :data:`RESUMABLE_KEYS`, as canonical JSON (equal strings: the same job)."""
+    content = {k: v for k, v in config.items() if k != "name" and k not in RESUMABLE_KEYS}
+    return json.dumps(content, sort_keys=True, separators=(",", ":"))

@@ -45,9 +45,10 @@ def test_grid_and_explicit_jobs_expand_with_stable_readable_ids(tmp_path):
     first = sweep.jobs[3].config
     assert (first["curriculum"]["delta"], first["curriculum"]["eta"], first["seed"], first["name"]) == (1500.0, 4.0, 3, ids[3])
     assert sweep.jobs[4].config["total_steps"] == 8192 and sweep.jobs[4].config["curriculum"]["delta"] == 1500.0
-    changed = read_sweep_file(write(tmp_path, GOOD.replace("total_steps = 4096", "total_steps = 2048"), "changed.toml"))
-    assert set(changed.job_ids[:4]).isdisjoint(ids)  # any change of a job's config is a new job
-    assert changed.job_ids[4] == ids[4]  # "long" sets its own total_steps: unchanged
+    longer = read_sweep_file(write(tmp_path, GOOD.replace("total_steps = 4096", "total_steps = 8192"), "longer.toml"))
+    assert longer.job_ids == ids  # a budget is not in the id: a raised one continues the same jobs
+    changed = read_sweep_file(write(tmp_path, GOOD.replace("eval_every = 4096", "eval_every = 2048"), "changed.toml"))
+    assert set(changed.job_ids).isdisjoint(ids)  # any other change of a job's config is a new job
 
 
 @pytest.mark.parametrize("name, jobs", [("thesis-stationary", 5), ("thesis-incremental", 120), ("thesis-team-2d", 2),
