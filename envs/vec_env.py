@@ -130,4 +130,8 @@ class SlimeVolleyVecEnv(LearnerSeats, VecEnv):
         return [result] * len(list(self._get_indices(indices)))
 
     def env_is_wrapped(self, wrapper_class: type[gym.Wrapper], indices: VecEnvIndices = None) -> list[bool]:
-        return [False] * len(list(self._get_indices(indices)))
+        # Each ended episode's info holds Monitor's "episode" dict already: evaluate_policy
+        # may read it (and need not warn that a Monitor is missing).
+        from stable_baselines3.common.monitor import Monitor
+
+        return [wrapper_class is Monitor] * len(list(self._get_indices(indices)))

@@ -59,3 +59,29 @@ def test_final_1v1_model_loads_with_the_gymnasium_env_and_keeps_learning(trained
     env = gym.make(ENV_ID, action_space=action_space)
     model = _load_and_learn(files[0], env)
     assert model.observation_space == env.observation_space
+
+
+def test_load_job_model_builds_the_env_from_the_job_config_for_learn_and_evaluate(trained):
+    """The issue's ``PPO.load(<job>/final/learner.zip, env=SlimeVolleyVecEnv(64, "1v1"))``
+    fails on a job of 18 actions (the adapters default to MultiBinary(5)); the one call
+    reads the action space, mode and depth from the job."""
+    from stable_baselines3.common.evaluation import evaluate_policy
+
+    from agents.jobmodel import load_job_model
+
+    mode, action_space, files = trained
+    job = files[0].parent.parent
+    for path in files:
+        model, env = load_job_model(job, path.stem, n_games=2, n_steps=64, batch_size=64)
+        assert env.mode == mode and env.action_space == model.action_space
+        assert env.action_space == SlimeVolleyVecEnv(1, mode, action_space=action_space).action_space
+        steps_before = model.num_timesteps
+        model.learn(MORE_STEPS, reset_num_timesteps=False)
+        assert model.num_timesteps >= steps_before + MORE_STEPS
+        mean, _ = evaluate_policy(model, env, n_eval_episodes=2)
+        assert mean == mean  # a number: the episodes ran to their end
+    if mode == "1v1":
+        model, env = load_job_model(files[0], env="gym", depth=3.0)
+        assert env.unwrapped.depth == 3.0 and model.action_space == env.action_space
+    with pytest.raises(ValueError, match="agents are"):
+        load_job_model(job, "nobody")

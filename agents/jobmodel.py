@@ -1,0 +1,98 @@
+"""A job's trained model with an env that matches it, in one call.
+
+``PPO.load(path, env=...)`` refuses an env whose spaces differ from the model's, and a job's
+config decides them: its action space (``env.action_space``, the thesis's 18 actions by
+default, where every adapter defaults to ``MultiBinary(5)``), its mode (18 or 30 numbers
+per observation) and its rules (reward, regions, shaping). The depth it ended at is in its
+log. :func:`load_job_model` reads all of them from the job folder::
+
+    from agents.jobmodel import load_job_model
+
+    model, env = load_job_model("runs/smoke/<job-id>")          # SB3 VecEnv, 16 games
+    model.learn(10_000, reset_num_timesteps=False)              # goes on training
+    evaluate_policy(model, env, n_eval_episodes=20)             # stable_baselines3.common.evaluation
+
+The env's other seats play the job's newest champion (random buttons if it has none), as
+they did in training; ``opponent="random"`` gives random buttons.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from stable_baselines3 import PPO
+
+from agents.replay.models import champion_side, final_depth, job_config, job_folder, load_model, model_files
+from envs.actions import N_BUTTONS
+from runlog.format import AGENT_NAMES, CHAMPIONS_DIR
+
+OPPONENTS = ("champion", "random")
+
+
+def load_job_model(job: Path | str, agent: str | None = None, *, n_games: int = 16, env: str = "vec",
+                   opponent: str = "champion", depth: float | None = None, seed: int = 0, device: str = "cpu",
+                   **ppo_kwargs: Any):
+    """``(model, env)``: a job's final model (``agent``: ``learner``, or in 2v2
+    ``teammate-1`` / ``teammate-2``; default the first) loaded with ``PPO.load`` onto an env
+    built from the job's config.
+
+    ``env``: ``"vec"``, an SB3 :class:`~envs.vec_env.SlimeVolleyVecEnv` of ``n_games``
+    games (in 2v2 the model plays both seats of its team), or ``"gym"``, the gymnasium
+    ``SlimebotVolley-v0`` (1v1). ``depth``: the env's depth, default the depth the job
+    ended at (its last ``/curriculum/increment``); an incremental job's env keeps the
+    job's curriculum settings. ``ppo_kwargs`` go to ``PPO.load`` (``n_steps=...``).
+    Raises ``FileNotFoundError`` / ``ValueError`` naming what is missing or wrong.
+    """
+    found = job_folder(Path(job))
+    if found is None:
+        raise FileNotFoundError(f"{job}: not a job folder (one holding job.toml), nor inside one")
+    job = found
+    config = job_config(job)
+    names = AGENT_NAMES[config.mode]
+    agent = agent or names[0]
+    if agent not in names:
+        raise ValueError(f"{job}: a {config.mode} job's agents are {', '.join(names)}, not {agent!r}")
+    if opponent not in OPPONENTS:
+        raise ValueError(f"opponent must be one of {OPPONENTS}, got {opponent!r}")
+    path = next(p for p in model_files(job) if p.stem == agent)
+    load_model(path)  # the model's own checks: a clear error for a damaged or foreign file
+
+    curriculum = config.curriculum
+    settings = {"init_depth": final_depth(job, config) if depth is None else float(depth),
+                "incremental": curriculum.incremental, "stuck": curriculum.stuck,
+                "eta": curriculum.eta, "delta": curriculum.delta}
+    other = _opponent(job, config.mode, seed) if opponent == "champion" else None
+    if env == "vec":
+        from envs.vec_env import SlimeVolleyVecEnv
+
+        made = SlimeVolleyVecEnv(n_games, config.mode, action_space=config.env.action_space, opponent=other, seed=seed,
+                                 training=config.env.training, reward=config.env.reward, regions=config.region_axis,
+                                 shaping=config.env.shaping, **settings)
+    elif env == "gym":
+        if config.mode != "1v1":
+            raise ValueError(f"{job}: the gymnasium env is 1v1; a {config.mode} job's model loads with env='vec'")
+        import gymnasium as gym
+
+        from envs import ENV_ID
+
+        made = gym.make(ENV_ID, action_space=config.env.action_space, opponent=other, training=config.env.training,
+                        **settings)
+    else:
+        raise ValueError(f"env must be 'vec' or 'gym', got {env!r}")
+    return PPO.load(path, env=made, device=device, **ppo_kwargs), made
+
+
+def _opponent(job: Path, mode: str, seed: int):
+    """The other seats' batched policy: the job's newest champion, or ``None`` (random buttons)."""
+    if not any((job / CHAMPIONS_DIR).glob("gen-*")):
+        return None
+    side = champion_side(job)
+    seats = len(AGENT_NAMES[mode])
+    rng = np.random.default_rng(seed)
+
+    def play(obs: np.ndarray) -> np.ndarray:
+        return side.buttons(obs.reshape(-1, seats, obs.shape[-1]), rng, deterministic=False).reshape(-1, N_BUTTONS)
+
+    return play
