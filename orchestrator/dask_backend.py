@@ -295,7 +295,10 @@ class _Session:
         task = self.tasks.get(job_id)
         current = task is not None and task.token == token  # not a task we dropped
         if current and task.granted:
-            return  # Dask reran the task (its worker was lost): it resumes under the same lease
+            # Dask reran the task (its worker was lost): it resumes under the same lease,
+            # from its last checkpoint; the queue counts the try, the live view shows it
+            self.queue.restarted(job_id, self.owner)
+            return
         if current and not self.stop_all and self._claim(job_id):
             task.granted = True
         else:

@@ -36,19 +36,20 @@ class LiveProgress:
         self.every_s = every_s if self.tty else pipe_every_s
         self._last_draw = float("-inf")
         self._drawn_lines = 0
-        self._states: dict[str, str] = {}
+        self._states: dict[str, tuple[str, int]] = {}  # job id -> (state, tries)
 
     def __call__(self, queue: JobQueue) -> None:
         now = time.monotonic()
         statuses = [job_status(row) for row in queue.jobs()]
-        changes = [s for s in statuses if self._states.get(s["id"]) != s["state"]]
+        # a change: a new state, or a new try in the same state (Dask reran a lost task)
+        changes = [s for s in statuses if self._states.get(s["id"]) != (s["state"], s["tries"])]
         if not changes and now - self._last_draw < self.every_s:
             return
         self._clear()
         for s in changes:
             if s["id"] in self._states or s["state"] != "pending":
                 self.stream.write(self._change_line(s) + "\n")
-            self._states[s["id"]] = s["state"]
+            self._states[s["id"]] = (s["state"], s["tries"])
         if now - self._last_draw >= self.every_s or self.tty:
             self._draw(statuses)
             self._last_draw = now
@@ -64,8 +65,11 @@ class LiveProgress:
     @staticmethod
     def _change_line(s: dict) -> str:
         line = f"[{time.strftime('%H:%M:%S')}] {s['id']}: {s['state']}"
-        if s["state"] == "running":
-            line += f" (attempt {s['attempts']}, from step {s['steps_done']:,}) on {s['worker']}"
+        if s["state"] == "running" and s["tries"] > 1:
+            resumed = "the start" if not s["resumed_from"] else f"step {s['resumed_from']:,}"
+            line += f" again (restart: try {s['tries']}, resumed from {resumed}) on {s['worker']}"
+        elif s["state"] == "running":
+            line += f" (try {s['tries']}, from step {s['steps_done']:,}) on {s['worker']}"
         elif s["state"] == "done":
             line += f" ({s['steps_total']:,} steps, depth {s['depth']:g})" if s["depth"] is not None else ""
         elif s["error"]:

@@ -46,6 +46,8 @@ ERROR_TAIL_CHARS = 4000
 # Claimable: pending, or running under a lease that has run out (its worker is gone);
 # the one parameter is the time now.
 _CLAIMABLE = "state = 'pending' OR (state = 'running' AND lease_expires < ?)"
+# What each start of a job records: a try, and (after the first) the checkpoint it resumes from.
+_A_START = "tries = tries + 1, resumed_from = CASE WHEN tries > 0 THEN COALESCE(checkpoint_step, 0) END"
 
 # The progress fields a job reports (agents.job.run_job's on_progress dict) that the
 # queue keeps, with their column types.
@@ -59,6 +61,14 @@ PROGRESS_COLUMNS = {
     "checkpoint_step": "INTEGER",
 }
 
+# Every start of a job, counted whatever ended the one before (a lost worker, an expired
+# lease, a killed process, Ctrl-C; ``attempts`` counts only failures), and the checkpoint
+# step the latest start resumed from. Added to queues made before they existed.
+RESTART_COLUMNS = {
+    "tries": "INTEGER NOT NULL DEFAULT 0",
+    "resumed_from": "INTEGER",
+}
+
 _SCHEMA = f"""
 CREATE TABLE IF NOT EXISTS jobs (
     id TEXT PRIMARY KEY,
@@ -66,6 +76,7 @@ CREATE TABLE IF NOT EXISTS jobs (
     config TEXT NOT NULL,               -- the job's config, JSON (a JobConfig dict)
     state TEXT NOT NULL CHECK (state IN {STATES}),
     attempts INTEGER NOT NULL DEFAULT 0,
+    {", ".join(f"{name} {kind}" for name, kind in RESTART_COLUMNS.items())},
     lease_owner TEXT,
     lease_expires REAL,                 -- unix time; NULL when not leased
     heartbeat REAL,                     -- unix time of the last renewal
@@ -122,6 +133,8 @@ class JobRow:
     started: float | None
     finished: float | None
     updated: float | None
+    tries: int = 0
+    resumed_from: int | None = None  # the checkpoint step the latest start resumed from
 
     @classmethod
     def from_sql(cls, row: sqlite3.Row) -> "JobRow":
@@ -141,6 +154,20 @@ class JobQueue:
         if not self.path.exists():
             raise FileNotFoundError(f"no job queue at {self.path} (run 'slimebot sweep run' first)")
         self._db = _connect(self.path)
+        self._add_missing_columns()
+
+    def _add_missing_columns(self) -> None:
+        """A queue made by an older version gets the restart columns (its tries so far:
+        its attempts)."""
+        if set(RESTART_COLUMNS) <= self._columns():
+            return
+        with self._transaction():
+            for name in RESTART_COLUMNS.keys() - self._columns():  # re-read under the write lock
+                self._db.execute(f"ALTER TABLE jobs ADD COLUMN {name} {RESTART_COLUMNS[name]}")
+            self._db.execute("UPDATE jobs SET tries = attempts")
+
+    def _columns(self) -> set[str]:
+        return {row[1] for row in self._db.execute("PRAGMA table_info(jobs)")}
 
     def close(self) -> None:
         self._db.close()
@@ -325,11 +352,19 @@ class JobQueue:
             if row is None:
                 return None
             self._db.execute(
-                """UPDATE jobs SET state = 'running', attempts = attempts + 1, lease_owner = ?,
-                   lease_expires = ?, heartbeat = ?, started = COALESCE(started, ?) WHERE id = ?""",
+                f"""UPDATE jobs SET state = 'running', attempts = attempts + 1, lease_owner = ?,
+                   lease_expires = ?, heartbeat = ?, started = COALESCE(started, ?), {_A_START} WHERE id = ?""",
                 (owner, now + lease_s, now, now, row["id"]),
             )
         return self.job(row["id"])
+
+    def restarted(self, job_id: str, owner: str) -> bool:
+        """The owner starts its job again under the same lease (Dask reran its task after
+        losing the worker): one more try, from the last checkpoint. Whether it holds the job."""
+        with self._transaction():
+            cursor = self._db.execute(f"UPDATE jobs SET {_A_START} WHERE id = ? AND lease_owner = ? AND state = 'running'",
+                                      (job_id, owner))
+        return cursor.rowcount == 1
 
     def _fail_lost_jobs(self, now: float, max_attempts: int) -> None:
         """Jobs whose lease ran out on their last attempt: failed, with the reason."""

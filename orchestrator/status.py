@@ -33,7 +33,10 @@ def find_sweeps(results: Path, sweep: str | None = None) -> list[Path]:
 
 
 def job_status(row: JobRow, now: float | None = None) -> dict[str, Any]:
-    """One job's status: id, state, steps, depth, last evaluation length, rate, ETA, ..."""
+    """One job's status: id, state, steps, depth, last evaluation length, rate, ETA, ...;
+    ``tries``: its starts (a restart after a lost worker, an expired lease or a stop is
+    one more), ``resumed_from``: the checkpoint step its latest start resumed from;
+    ``attempts``: the tries that count against ``--max-attempts``."""
     now = time.time() if now is None else now
     steps_total = row.steps_total or int(row.config.get("total_steps", 0))
     steps_done = row.steps_done or 0
@@ -53,6 +56,8 @@ def job_status(row: JobRow, now: float | None = None) -> dict[str, Any]:
         "eta_s": eta_s,
         "checkpoint_step": row.checkpoint_step,
         "attempts": row.attempts,
+        "tries": row.tries,
+        "resumed_from": row.resumed_from,
         "worker": row.lease_owner if row.state == "running" else None,
         "error": row.error if row.state in ("failed", "pending") else None,
     }
@@ -91,14 +96,14 @@ def _number(value: float | None, spec: str) -> str:
 
 def format_table(statuses: list[dict[str, Any]], title: str | None = None) -> str:
     """A plain text table of jobs, then the totals line (and the last line of each error)."""
-    header = ("job", "state", "steps", "%", "depth", "eval len", "steps/s", "ETA", "tries")
+    header = ("job", "state", "steps", "%", "depth", "eval len", "steps/s", "ETA", "tries", "resumed from")
     rows = []
     for s in statuses:
         percent = 100.0 * s["steps_done"] / s["steps_total"] if s["steps_total"] else 0.0
         rows.append((
             s["id"], s["state"], f"{s['steps_done']:,}/{s['steps_total']:,}", f"{percent:.0f}",
             _number(s["depth"], "g"), _number(s["last_eval_length"], ".0f"), _number(s["steps_per_s"], ",.0f"),
-            format_duration(s["eta_s"]), str(s["attempts"]),
+            format_duration(s["eta_s"]), str(s["tries"]), _number(s["resumed_from"], ","),
         ))
     widths = [max(len(str(r[i])) for r in [header, *rows]) for i in range(len(header))]
     lines = [title] if title else []

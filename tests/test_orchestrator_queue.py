@@ -159,3 +159,28 @@ def test_both_backends_offer_the_backend_interface():
 
     assert isinstance(LocalBackend(workers=1), Backend) and isinstance(DaskBackend(address="local"), Backend)
     assert not isinstance(object(), Backend)
+
+
+def test_every_start_is_a_try_with_the_step_it_resumed_from(tmp_path):
+    queue = JobQueue(make_queue(tmp_path, {"j": {}}))
+    first = queue.claim("w1", lease_s=0.2, max_attempts=5)
+    assert (first.tries, first.resumed_from) == (1, None)
+    queue.report_progress("j", "w1", {"steps_done": 5000, "checkpoint_step": 4096})
+    time.sleep(0.3)  # w1 is lost: its lease runs out and w2 takes the job
+    second = queue.claim("w2", lease_s=60, max_attempts=5)
+    assert (second.tries, second.resumed_from) == (2, 4096)
+    queue.report_progress("j", "w2", {"steps_done": 9000, "checkpoint_step": 8192})
+    assert queue.restarted("j", "w2") and not queue.restarted("j", "w1")  # a rerun under the same lease
+    assert (queue.job("j").tries, queue.job("j").resumed_from, queue.job("j").attempts) == (3, 8192, 2)
+    queue.release("j", "w2")  # stopped (Ctrl-C): not an attempt, but the next start is a try
+    assert queue.claim("w3", 60, max_attempts=5).tries == 4
+
+
+def test_a_queue_made_before_tries_were_counted_gets_them(tmp_path):
+    db = make_queue(tmp_path, {"j": {}})
+    with JobQueue(db) as queue:
+        queue.claim("w", 60, max_attempts=3)
+        queue._db.execute("ALTER TABLE jobs DROP COLUMN tries")
+        queue._db.execute("ALTER TABLE jobs DROP COLUMN resumed_from")
+    with JobQueue(db) as queue:
+        assert (queue.job("j").tries, queue.job("j").resumed_from) == (1, None)

@@ -155,13 +155,17 @@ def test_smoke_sweep_end_to_end_with_two_workers_then_figures(tmp_path):
 def test_a_sigkilled_worker_s_job_resumes_from_its_checkpoint(tmp_path):
     results = tmp_path / "runs"
     sweep = tiny_sweep(tmp_path, [0, 1], total_steps=20_480)
-    launcher = start_sweep(sweep, results, "--quiet", "--workers", "2", "--lease-seconds", "5")
+    launcher = start_sweep(sweep, results, "--workers", "2", "--lease-seconds", "5")
     job_id, owner = wait_for(lambda: running_job(results / "tiny" / "queue.sqlite", 6_000), what="a job past 6k steps")
     os.kill(owner_pid(owner), signal.SIGKILL)
     out, err = launcher.communicate(timeout=240)
     assert launcher.returncode == 0, err
     jobs = assert_all_done_once(results)
-    assert jobs[job_id]["attempts"] == 2
+    assert jobs[job_id]["attempts"] == 2 and jobs[job_id]["tries"] == 2 and jobs[job_id]["resumed_from"] >= 4_096
+    # the restart is visible: a line in the live view, the tries and the step in the table
+    assert f"{job_id}: running again (restart: try 2, resumed from step {jobs[job_id]['resumed_from']:,})" in out
+    row = next(line for line in out.splitlines() if line.startswith(job_id))
+    assert row.split()[-2:] == ["2", f"{jobs[job_id]['resumed_from']:,}"]
     with JobQueue(results / "tiny" / "queue.sqlite") as queue:
         assert "killed by SIGKILL" in queue.job(job_id).error
 
@@ -295,7 +299,7 @@ def job_processes() -> list[psutil.Process]:
 def test_dask_backend_survives_a_lost_worker(tmp_path, dask_cluster):
     results = tmp_path / "runs"
     sweep = tiny_sweep(tmp_path, [0, 1], total_steps=20_480)
-    launcher = start_sweep(sweep, results, "--quiet", "--dask", dask_cluster)
+    launcher = start_sweep(sweep, results, "--dask", dask_cluster)
     job_id, _ = wait_for(lambda: running_job(results / "tiny" / "queue.sqlite", 6_000), what="a job past 6k steps")
     victims = [p for p in job_processes() if p.is_running()]
     assert victims, "no job process found on the Dask workers"
@@ -305,7 +309,10 @@ def test_dask_backend_survives_a_lost_worker(tmp_path, dask_cluster):
     assert not victims[0].is_running() or victims[0].status() == psutil.STATUS_ZOMBIE
     out, err = launcher.communicate(timeout=300)
     assert launcher.returncode == 0, err
-    assert_all_done_once(results)
+    jobs = assert_all_done_once(results)
+    # the rerun on another worker is a try of its own, resumed from a checkpoint, and is shown
+    assert jobs[job_id]["tries"] == 2 and jobs[job_id]["resumed_from"] is not None, jobs[job_id]
+    assert f"{job_id}: running again (restart: try 2, resumed from" in out
 
 
 def default_sigint() -> None:
