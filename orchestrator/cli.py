@@ -14,6 +14,7 @@ A command module exposes two functions:
 from __future__ import annotations
 
 import argparse
+import difflib
 import importlib
 import importlib.metadata
 import sys
@@ -67,6 +68,12 @@ def _bench_usage() -> str:
             "Run 'slimebot bench TARGET --help' for a target's options.")
 
 
+def _did_you_mean(word: str, choices) -> str:
+    """`` (did you mean 'sweep'?)`` for a near miss, else nothing."""
+    close = difflib.get_close_matches(word, list(choices), n=1, cutoff=0.6)
+    return f" (did you mean {close[0]!r}?)" if close else ""
+
+
 def version() -> str:
     """The installed package's version (its metadata: what pip installed, not a copy in the code)."""
     try:
@@ -77,9 +84,12 @@ def version() -> str:
 
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
-    if not argv or argv[0] in HELP_FLAGS:
+    if not argv:  # no command: a usage error, on stderr (as argparse does)
+        print(_top_usage(), file=sys.stderr)
+        return 2
+    if argv[0] in HELP_FLAGS:
         print(_top_usage())
-        return 0 if argv else 2
+        return 0
     if argv[0] == "--version":
         print(f"slimebot {version()}")
         return 0
@@ -94,7 +104,7 @@ def main(argv: list[str] | None = None) -> int:
             print(_bench_usage())
             return 0
         if target not in BENCHES:
-            unknown = f"slimebot bench: unknown target {target!r}\n\n" if target else ""
+            unknown = f"slimebot bench: unknown target {target!r}{_did_you_mean(target, BENCHES)}\n\n" if target else ""
             print(unknown + _bench_usage(), file=sys.stderr)
             return 2
         module_name, help_text = BENCHES[rest[0]]
@@ -103,7 +113,9 @@ def main(argv: list[str] | None = None) -> int:
         module_name, help_text = COMMANDS[command]
         prog = f"slimebot {command}"
     else:
-        print(f"slimebot: unknown command {command!r}; choose one of: {', '.join([*COMMANDS, 'bench', 'help'])}", file=sys.stderr)
+        choices = [*COMMANDS, "bench", "help"]
+        print(f"slimebot: unknown command {command!r}{_did_you_mean(command, choices)}; "
+              f"choose one of: {', '.join(choices)}", file=sys.stderr)
         return 2
     parser, module = _command_parser(prog, module_name, help_text)
     args = parser.parse_args(rest)

@@ -45,6 +45,18 @@ def is_stationary(config: dict[str, Any]) -> bool:
     return bool(curriculum.get("stuck", False)) or curriculum.get("incremental", True) is False
 
 
+def irrelevant_keys(config: dict[str, Any]) -> tuple[str, ...]:
+    """The grid keys whose value does not act in this job, shown blank in its rows: a depth
+    that never grows has no ``delta`` to reach nor ``eta`` to add (a stationary or 2D team
+    job), and a job at full depth from the start (``incremental = false``) no initial depth.
+    So a groupby by delta and eta never mixes those jobs in with the incremental ones."""
+    if not is_stationary(config):
+        return ()
+    if config.get("curriculum", {}).get("incremental", True) is False:
+        return (DELTA, ETA, INIT_DEPTH)
+    return (DELTA, ETA)
+
+
 def experiment_of(config: dict[str, Any]) -> str:
     """The thesis experiment a job's config belongs to (one of ``EXPERIMENTS``)."""
     team = str(config.get("mode", "1v1")) == "2v2"

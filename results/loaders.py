@@ -44,7 +44,7 @@ try:
 except ModuleNotFoundError:  # Python 3.10
     import tomli as tomllib
 
-from results.experiments import experiment_of, flatten_config, grid_keys
+from results.experiments import experiment_of, flatten_config, grid_keys, irrelevant_keys
 from results.parallel import pool_map
 from runlog.format import (AGENT_NAMES, CHAMPION, EPISODE, EVAL, FINAL_DIR, INCREMENT, INT_FIELDS, JOB, JOB_TOML, LOG_DIR,
                            TOPIC_FIELDS, UPDATE, CorruptSegmentError, closed_segments, read_segment, segment_number, segment_path)
@@ -118,6 +118,14 @@ class Sweep:
     problems: list[Problem]                     # every job's
     spans: dict[str, dict[str, tuple[int, int]]] = field(default_factory=dict, repr=False)  # topic -> job -> rows
     loaded: tuple[str, ...] = FIGURE_TOPICS     # the topics read (others were skipped)
+
+    def __repr__(self) -> str:
+        """One line: what was loaded (the tables themselves are ``jobs`` and ``topic(...)``)."""
+        experiments = self.jobs["experiment"].value_counts(sort=False) if len(self.jobs) else {}
+        kinds = ", ".join(f"{n} {name}" for name, n in experiments.items())
+        rows = ", ".join(f"{t} {len(self.tables[t]):,} rows" for t in self.loaded if t in self.tables)
+        return (f"<Sweep {self.name!r} ({self.path}): {len(self.jobs)} jobs ({kinds}); {rows or 'no messages'}; "
+                f"grid {', '.join(self.grid_keys) or '-'}; {len(self.problems)} problem(s)>")
 
     def topic(self, topic: str) -> pd.DataFrame:
         """The messages of ``topic`` from every job (an empty frame if none were logged)."""
@@ -436,7 +444,8 @@ def assemble_sweep(sweep_dir: Path, logs: list[JobLog], topics: list[str]) -> Sw
     rows = []
     for log in logs:
         row = {"job_id": log.job_id, "experiment": experiment_of(log.config)}
-        row.update({k: flat[log.job_id].get(k) for k in keys})
+        blank = irrelevant_keys(log.config)
+        row.update({k: None if k in blank else flat[log.job_id].get(k) for k in keys})
         row.update(total_steps=log.config.get("total_steps"), steps_done=_steps_done(log.tables),
                    finished=log.finished, segments=len(log.segments), problems="; ".join(map(str, log.problems)))
         rows.append(row)
@@ -451,26 +460,18 @@ def assemble_sweep(sweep_dir: Path, logs: list[JobLog], topics: list[str]) -> Sw
         counts = np.array([len(log.tables[topic]) for log, _ in parts])
         ends = np.cumsum(counts)
         spans[topic] = {log.job_id: (int(end - n), int(end)) for (log, _), n, end in zip(parts, counts, ends)}
-        # grid values as categoricals (a byte per row, not a float or an object)
-        grid = {key: _repeated_category([row[key] for _, row in parts], counts) for key in ["job_id", *keys]}
+        # plain columns, not categoricals: a groupby by categoricals warns (pandas 2's
+        # observed=False) and adds a row for every combination of values, seen or not
+        grid = {key: _repeated([row[key] for _, row in parts], counts) for key in ["job_id", *keys]}
         payload = pd.concat([log.tables.pop(topic) for log, _ in parts], ignore_index=True)
         tables[topic] = pd.concat([pd.DataFrame(grid), payload], axis=1)
     problems = [p for log in logs for p in log.problems]
     return Sweep(Path(sweep_dir).name, Path(sweep_dir), jobs, tables, keys, configs, problems, spans, tuple(topics))
 
 
-def _repeated_category(values: list, counts: np.ndarray) -> pd.Categorical:
-    """Value i repeated counts[i] times, as a categorical (None: missing)."""
-    keys = [_category_key(v) for v in values]
-    categories = list(dict.fromkeys(k for k in keys if k is not None))
-    try:
-        categories.sort()
-    except TypeError:   # mixed types: keep the order of appearance
-        pass
-    index = {c: i for i, c in enumerate(categories)}
-    codes = np.repeat(np.array([index[k] if k is not None else -1 for k in keys], dtype=np.int32), counts)
-    return pd.Categorical.from_codes(codes, categories=categories)
-
-
-def _category_key(value: Any) -> Any:
-    return str(value) if isinstance(value, (tuple, list, dict)) else value
+def _repeated(values: list, counts: np.ndarray) -> np.ndarray:
+    """Value i repeated counts[i] times, in the dtype pandas gives the values (numbers with
+    a blank: float with NaN; strings: objects, each row pointing at one string per job)."""
+    column = np.empty(len(values), dtype=object)
+    column[:] = values  # lists and tuples stay one value each
+    return np.repeat(pd.Series(column).infer_objects().to_numpy(), counts)

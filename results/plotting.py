@@ -11,15 +11,15 @@ import math
 import textwrap
 from pathlib import Path
 
-import matplotlib
+from typing import TYPE_CHECKING
 
-matplotlib.use("Agg")  # files only, never a window
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from matplotlib.ticker import FuncFormatter  # noqa: E402
+import numpy as np
 
-from results.figure_data import FigureData, Panel  # noqa: E402
-from results.parallel import pool_map  # noqa: E402
+from results.figure_data import FigureData, Panel
+from results.parallel import pool_map
+
+if TYPE_CHECKING:
+    import matplotlib.pyplot as plt
 
 FORMATS = ("png", "pdf")
 PANEL_SIZE = (4.8, 3.3)     # inches per panel
@@ -38,6 +38,23 @@ MARGIN_LEFT, MARGIN_RIGHT, MARGIN_BOTTOM, GAP_X, GAP_Y = 0.95, 0.25, 0.55, 1.05,
 TITLE_LINE = 0.28
 
 
+def pyplot():
+    """matplotlib's pyplot on the Agg backend (files only, never a window), imported when
+    a figure is drawn: half a second that `slimebot figures --help` need not wait."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot
+
+    return matplotlib.pyplot
+
+
+def _steps_formatter():
+    from matplotlib.ticker import FuncFormatter
+
+    return FuncFormatter(_steps)
+
+
 def draw(data: FigureData) -> plt.Figure:
     columns = max(1, data.columns)
     rows = math.ceil(len(data.panels) / columns)
@@ -48,7 +65,7 @@ def draw(data: FigureData) -> plt.Figure:
     title = textwrap.wrap(data.title, int(10 * width))
     top = 0.35 + TITLE_LINE * len(title)
     height = MARGIN_BOTTOM + top + rows * panel_h + (rows - 1) * GAP_Y
-    fig, axes = plt.subplots(rows, columns, figsize=(width, height), squeeze=False,
+    fig, axes = pyplot().subplots(rows, columns, figsize=(width, height), squeeze=False,
                              sharey=data.sharey and len(data.panels) > 1,
                              gridspec_kw=dict(left=MARGIN_LEFT / width, right=1 - (MARGIN_RIGHT + (1.6 if heat else 0.0)) / width,
                                               bottom=MARGIN_BOTTOM / height, top=1 - top / height,
@@ -85,7 +102,7 @@ def _draw_curves(ax: plt.Axes, panel: Panel) -> None:
     ax.set_title(panel.title, fontsize=9.5)
     ax.set_xlabel(panel.xlabel, fontsize=9)
     ax.set_ylabel(panel.ylabel, fontsize=9)
-    ax.xaxis.set_major_formatter(FuncFormatter(_steps))
+    ax.xaxis.set_major_formatter(_steps_formatter())
     ax.tick_params(labelsize=8)
     ax.grid(alpha=0.3)
     if panel.legend and (any(s.label for s in panel.series) or panel.markers or panel.hlines):
@@ -95,7 +112,7 @@ def _draw_curves(ax: plt.Axes, panel: Panel) -> None:
 def _draw_heatmap(fig: plt.Figure, ax: plt.Axes, panel: Panel) -> None:
     heat = panel.heatmap
     values = np.ma.masked_invalid(np.asarray(heat.values, dtype=float))
-    cmap = plt.get_cmap("viridis_r").copy()
+    cmap = pyplot().get_cmap("viridis_r").copy()
     cmap.set_bad("lightgrey")
     image = ax.imshow(values, cmap=cmap, aspect="auto", vmin=heat.vmin, vmax=heat.vmax)
     ax.set_xticks(range(len(heat.cols)), heat.cols)
@@ -115,7 +132,7 @@ def _draw_heatmap(fig: plt.Figure, ax: plt.Axes, panel: Panel) -> None:
                     color="white" if light_text else "black")
     bar = fig.colorbar(image, ax=ax, shrink=0.9, fraction=0.08, pad=0.04)
     bar.set_label(heat.colorbar, fontsize=8)
-    bar.ax.yaxis.set_major_formatter(FuncFormatter(_steps))
+    bar.ax.yaxis.set_major_formatter(_steps_formatter())
 
 
 def save(data: FigureData, out_dir: Path, formats: tuple[str, ...] = FORMATS) -> list[Path]:
@@ -129,7 +146,7 @@ def save(data: FigureData, out_dir: Path, formats: tuple[str, ...] = FORMATS) ->
             fig.savefig(path, dpi=PNG_DPI if fmt == "png" else None)
             paths.append(path)
     finally:
-        plt.close(fig)
+        pyplot().close(fig)
     return paths
 
 

@@ -18,8 +18,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
-from lifelines import KaplanMeierFitter
-from lifelines.utils import median_survival_times
 
 from results.figure_data import FigureData, Panel, Series
 from results.figures import fmt, millions
@@ -52,6 +50,11 @@ def kaplan_meier(duration: np.ndarray, observed: np.ndarray) -> Estimate:
     duration, observed = np.asarray(duration, dtype=float), np.asarray(observed, dtype=bool)
     if len(duration) == 0:
         return Estimate(0, 0, np.inf, np.inf, np.inf, np.zeros(1), np.ones(1))
+    # lifelines (and scipy under it) takes a second to import: only when an estimate is made,
+    # so that `slimebot figures --help` and the loaders stay quick
+    from lifelines import KaplanMeierFitter
+    from lifelines.utils import median_survival_times
+
     fit = KaplanMeierFitter().fit(duration, event_observed=observed, alpha=0.05)
     interval = median_survival_times(fit.confidence_interval_).to_numpy(dtype=float).ravel()
     curve = fit.survival_function_

@@ -65,3 +65,26 @@ def test_unknown_commands_and_targets_are_usage_errors():
                            (["bench"], "usage: slimebot bench TARGET")):
         proc = slimebot(*words)
         assert proc.returncode == 2 and message in proc.stderr, (words, proc.stderr)
+
+
+def test_a_mistyped_command_or_target_gets_a_suggestion():
+    for words, message in ((["swep", "run"], "unknown command 'swep' (did you mean 'sweep'?)"),
+                           (["figurs"], "(did you mean 'figures'?)"), (["bench", "trian"], "(did you mean 'train'?)")):
+        proc = slimebot(*words)
+        assert proc.returncode == 2 and message in proc.stderr, (words, proc.stderr)
+
+
+def test_bare_slimebot_is_a_usage_error_on_stderr():
+    proc = slimebot()
+    assert proc.returncode == 2 and proc.stdout == "" and proc.stderr.startswith("usage: slimebot")
+
+
+def test_figures_help_imports_no_plotting_or_survival_library():
+    """`slimebot figures --help` is quick: matplotlib's pyplot and lifelines (with scipy) load
+    only when a figure is drawn or an estimate made."""
+    code = ("import sys\nfrom orchestrator.cli import main\n"
+            "try:\n    main(['figures', '--help'])\nexcept SystemExit:\n    pass\n"
+            "print(sorted(m for m in ('matplotlib.pyplot', 'lifelines', 'scipy', 'torch') if m in sys.modules))")
+    proc = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip().splitlines()[-1] == "[]"

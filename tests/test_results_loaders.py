@@ -181,3 +181,31 @@ def test_a_job_written_before_the_curriculum_keys_moved_loads_in_the_new_layout(
     data = load_sweep(sweep, workers=1)
     assert data.configs[job.name]["curriculum"]["eta"] == 4.0 and "eta" not in data.configs[job.name]["env"]
     assert set(data.episodes["curriculum.eta"]) == {4.0} and data.jobs["experiment"].tolist() == ["incremental"]
+
+
+def test_grid_columns_group_without_warnings_or_phantom_rows_and_stationary_jobs_blank_delta_eta(tmp_path):
+    """The README's groupby by delta and eta: no FutureWarning, only the cells that exist,
+    and a stationary job (which carries the base's delta and the default eta in its
+    config) is not counted in any of them."""
+    import warnings
+
+    from results.synthetic import job_config, job_id_of, simulate_incremental_run, write_job
+
+    for seed, (delta, eta) in enumerate([(500.0, 1.0), (800.0, 4.0)]):
+        config = job_config(delta=delta, eta=eta, seed=seed, total_steps=400_000, checkpoint_every=200_000, name="g")
+        write_job(tmp_path / "g" / job_id_of(config), config, simulate_incremental_run(config))
+    stationary = job_config(delta=500.0, eta=1.0, seed=9, total_steps=400_000, checkpoint_every=200_000, name="g")
+    stationary["curriculum"]["stuck"] = True
+    write_job(tmp_path / "g" / "stuck-depth0", stationary, simulate_incremental_run(stationary))
+    data = load_sweep(tmp_path / "g", workers=1)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        means = data.episodes.groupby(["curriculum.delta", "curriculum.eta"])["length"].mean()
+        per_job = data.episodes.groupby("job_id").size()
+    assert list(means.index) == [(500.0, 1.0), (800.0, 4.0)]
+    assert len(per_job) == 3 and per_job["stuck-depth0"] > 0
+    jobs = data.jobs.set_index("job_id")
+    assert jobs.loc["stuck-depth0", ["curriculum.delta", "curriculum.eta"]].isna().all()
+    assert data.configs["stuck-depth0"]["curriculum"]["delta"] == 500.0  # the config itself is as it ran
+    text = repr(data)
+    assert len(text) < 400 and "3 jobs" in text and "/train/episode" in text, text
