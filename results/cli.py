@@ -15,7 +15,7 @@ from typing import Protocol
 
 import pandas as pd
 
-from results import replay_section
+from results import axes, replay_section
 from results.claims import VERDICTS, check_claims, claims_json
 from results.experiments import INCREMENTAL, TEAM_3D
 from results.figure_data import FigureData, Skipped
@@ -42,7 +42,7 @@ class SectionProvider(Protocol):
 # Providers of extra report sections: append a module or object with the two methods above.
 # Each adds its own (optional) flags and returns sections for a sweep; none runs unless
 # its flag is given, so the plain command stays free of torch and agents/.
-SECTION_PROVIDERS: list[SectionProvider] = [replay_section]
+SECTION_PROVIDERS: list[SectionProvider] = [axes, replay_section]
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
