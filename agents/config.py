@@ -17,6 +17,7 @@ A job file, with every default of a 1v1 job of the ``thesis`` preset::
     total_steps = 20_000_000
     checkpoint_every = 500_000
     torch_threads = 1
+    tensorboard = false       # true: stream scalars to <job>/tensorboard/ (pip install slimebot[tensorboard])
 
     [env]                     # the game
     training = true
@@ -217,6 +218,7 @@ class JobConfig:
     total_steps: int = 20_000_000
     checkpoint_every: int = 500_000
     torch_threads: int = 1
+    tensorboard: bool = False  # live scalars for TensorBoard (agents.live); changes no step's outcome
     env: EnvSettings = field(default_factory=EnvSettings)
     curriculum: CurriculumSettings = field(default_factory=CurriculumSettings)
     selfplay: SelfPlaySettings = field(default_factory=SelfPlaySettings)
@@ -363,7 +365,8 @@ class _Validator:
         d = self.table(d, "<top level>")
         self.check_moved(d)
         tables = ["env", "curriculum", "selfplay", "ppo", "turn_based"]
-        self.check_keys(d, ["name", "mode", "seed", "total_steps", "checkpoint_every", "torch_threads", *tables], "")
+        self.check_keys(d, ["name", "mode", "seed", "total_steps", "checkpoint_every", "torch_threads", "tensorboard",
+                            *tables], "")
         mode = self.value(d, "mode", "", "1v1", str, choices=MODES)
         name = self.value(d, "name", "", Path(self.source).stem, str)
         if not name:
@@ -377,6 +380,7 @@ class _Validator:
             total_steps=self.value(d, "total_steps", "", _JOB.total_steps, int, low=0, low_open=True),
             checkpoint_every=self.value(d, "checkpoint_every", "", _JOB.checkpoint_every, int, low=0, low_open=True),
             torch_threads=self.value(d, "torch_threads", "", _JOB.torch_threads, int, low=1, high=256),
+            tensorboard=self.value(d, "tensorboard", "", _JOB.tensorboard, bool),
             env=env,
             curriculum=self.curriculum(self.table(d.get("curriculum"), "curriculum"), mode),
             selfplay=self.selfplay(self.table(d.get("selfplay"), "selfplay"), mode),
@@ -452,6 +456,9 @@ class _Validator:
 
     def ppo(self, d: dict[str, Any], mode: str) -> PPOSettings:
         p = "ppo."
+        if "tensorboard_log" in d:  # SB3's keyword; the job's learners keep their own loggers
+            raise self.fail(p + "tensorboard_log", "is not taken here: set tensorboard = true at the top of the job "
+                            "(each job streams to <job>/tensorboard/; tensorboard --logdir RESULTS shows them all)")
         self.check_keys(d, ["preset", "normalize_advantage_over", *PPO_KEYWORDS], p)
         preset = self.value(d, "preset", p, PPOSettings.preset, str, choices=tuple(PRESETS))
         base = {k: v for k, v in PRESETS[preset].items() if k != "n_games"}

@@ -50,6 +50,7 @@ from agents.checkpoint import load_latest, save_checkpoint, write_atomic
 from agents.config import JobConfig
 from agents.evaluation import EvalResult, evaluate, evaluation_seed
 from agents.learners import WALL_KEYS, Learner, Opponent, frozen_copy, make_learners
+from agents.live import TENSORBOARD_DIR, TensorBoardStream
 from agents.rollout import GameStream, collect_rollout
 from envs.core import GameConfig, SlimeVolleyCore
 from envs.curriculum import DepthCurriculum
@@ -169,6 +170,7 @@ class Job:
         self.learners: list[Learner] = make_learners(config, core.obs_dim)
         self.opponent = Opponent(env.action_space, self.rng)
         self.log: RunLog | None = None
+        self.live: TensorBoardStream | None = None  # config.tensorboard: live scalars (agents.live)
         self._started = time.monotonic()
         self._start_step = 0
 
@@ -179,9 +181,24 @@ class Job:
     # --- the loop -------------------------------------------------------------------
     def run(self, on_progress=None) -> JobResult:
         resumed_from = self._resume_or_start()
+        try:
+            return self._run(resumed_from, on_progress)
+        finally:
+            if self.live is not None:
+                self.live.close()
+
+    def _start_live(self) -> None:
+        self.live = TensorBoardStream(self.out_dir / TENSORBOARD_DIR, [l.name for l in self.learners],
+                                      self.counters.steps_done)
+        for learner in self.learners:
+            learner.ppo.logger.output_formats.append(self.live.output_format(learner.name))
+
+    def _run(self, resumed_from: int | None, on_progress) -> JobResult:
         c, config = self.counters, self.config
         if c.finished and c.steps_done < config.total_steps:
             c.finished = False  # resumed with a larger budget: go on
+        if not c.finished and config.tensorboard:
+            self._start_live()
         if not c.finished:
             self._start_step, self._started = c.steps_done, time.monotonic()
             next_checkpoint = (c.steps_done // config.checkpoint_every + 1) * config.checkpoint_every
@@ -243,6 +260,10 @@ class Job:
             c.recent_lengths.append(episode.length)
             c.recent_rewards.append(episode.reward)
         del c.recent_lengths[:-RECENT_EPISODES], c.recent_rewards[:-RECENT_EPISODES]
+        if self.live is not None:
+            ended = [e.length for e in rollout.episodes]
+            self.live.scalars({"curriculum/depth": depth,
+                               "episode/length_mean": float(np.mean(ended)) if ended else None}, c.steps_done)
         collect_s = time.perf_counter() - t0
         for learner in self._trainable():
             t1 = time.perf_counter()
@@ -278,6 +299,9 @@ class Job:
             self.champions.save(c.champion_generation, [(l.name, l.ppo) for l in self.learners])
             self.log.write(CHAMPION, {"step": c.steps_done, "generation": c.champion_generation,
                                       "score": result.mean_score})
+        if self.live is not None:
+            self.live.scalars({"eval/mean_length": result.mean_length, "eval/mean_score": result.mean_score,
+                               "selfplay/champion_generation": c.champion_generation}, c.steps_done)
         old_depth = self.curriculum.depth
         if self.curriculum.after_evaluation(result.mean_length):
             self.log.write(INCREMENT, {"step": c.steps_done, "old_depth": old_depth, "new_depth": self.curriculum.depth,

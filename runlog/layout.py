@@ -34,12 +34,20 @@ def moved_keys_in(config: dict[str, Any]) -> list[tuple[str, str]]:
     return in_old_place
 
 
+#: Top-level keys added after configs were first written, with the value that reproduces
+#: what a config without them did: a resolved config from before reads as complete.
+ADDED_KEYS: dict[str, Any] = {"tensorboard": False}
+
+
 def upgrade_moved_keys(config: dict[str, Any]) -> dict[str, Any]:
-    """A copy of a config dict with the keys of :data:`MOVED_KEYS` in their new places."""
+    """A copy of a config dict with the keys of :data:`MOVED_KEYS` in their new places and
+    the :data:`ADDED_KEYS` it predates at their old behaviour."""
     config = copy.deepcopy(config)
     for old, new in moved_keys_in(config):
         (table, key), (new_table, new_key) = old.split("."), new.split(".")
         config.setdefault(new_table, {})[new_key] = config[table].pop(key)
+    for key, value in ADDED_KEYS.items():
+        config.setdefault(key, value)
     return config
 
 
@@ -65,11 +73,11 @@ def set_dotted(table: dict[str, Any], dotted: str, value: Any) -> None:
 
 
 #: Top-level keys a job may change and still be the same job: they change no step's
-#: outcome, only how far it runs and how it is checkpointed. A job resumes under changed
+#: outcome, only how far it runs, how it is checkpointed and what it streams live. A job resumes under changed
 #: values (``agents.job``), its sweep id leaves them out (a raised budget continues the
 #: job in its folder, ``orchestrator.sweep``), and figures never split on them
 #: (``results.experiments``).
-RESUMABLE_KEYS = ("total_steps", "checkpoint_every", "torch_threads")
+RESUMABLE_KEYS = ("total_steps", "checkpoint_every", "torch_threads", "tensorboard")
 
 
 def job_identity(config: dict[str, Any]) -> str:

@@ -1,0 +1,54 @@
+"""A job's live TensorBoard stream (``tensorboard = true``): the SB3 logger's PPO statistics
+per learner, the job's episode length, evaluation and depth, readable while the job runs;
+on or off, the job trains bit for bit the same; a resume purges what ran past the checkpoint."""
+
+from __future__ import annotations
+
+import io
+import sys
+import zipfile
+
+import pytest
+import torch
+
+from agents.job import run_job
+from agents.live import TensorBoardStream
+from test_agents_job import small_job
+
+event_accumulator = pytest.importorskip("tensorboard.backend.event_processing.event_accumulator")
+
+
+def scalars(folder) -> dict[str, list[tuple[int, float]]]:
+    events = event_accumulator.EventAccumulator(str(folder), size_guidance={event_accumulator.SCALARS: 0})
+    events.Reload()
+    return {tag: [(e.step, e.value) for e in events.Scalars(tag)] for tag in events.Tags()["scalars"]}
+
+
+def policy(job_dir) -> dict[str, torch.Tensor]:
+    with zipfile.ZipFile(job_dir / "final" / "learner.zip") as archive:
+        return torch.load(io.BytesIO(archive.read("policy.pth")), map_location="cpu")
+
+
+def test_tensorboard_streams_ppo_statistics_evaluation_and_depth_without_changing_the_job(tmp_path):
+    run_job(small_job(total_steps=4_096, tensorboard=True), tmp_path / "live")
+    run_job(small_job(total_steps=4_096), tmp_path / "plain")
+    learner = scalars(tmp_path / "live" / "tensorboard" / "learner")
+    assert {"train/value_loss", "train/policy_gradient_loss", "train/entropy_loss", "rollout/ep_len_mean"} <= set(learner)
+    assert [step for step, _ in learner["train/value_loss"]] == [1_024, 2_048, 3_072, 4_096]  # every update
+    job = scalars(tmp_path / "live" / "tensorboard" / "job")
+    assert {"eval/mean_length", "eval/mean_score", "curriculum/depth", "episode/length_mean"} <= set(job)
+    assert [step for step, _ in job["eval/mean_length"]] == [2_048, 4_096]  # every curriculum.eval_every
+    assert not (tmp_path / "plain" / "tensorboard").exists()
+    a, b = policy(tmp_path / "live"), policy(tmp_path / "plain")
+    assert all(torch.equal(a[k], b[k]) for k in a)
+
+
+def test_without_the_tensorboard_package_a_job_fails_at_once_naming_the_extra(tmp_path, monkeypatch):
+    monkeypatch.setitem(sys.modules, "torch.utils.tensorboard", None)  # as if not installed
+    with pytest.raises(RuntimeError, match=r"pip install 'slimebot\[tensorboard\]'"):
+        TensorBoardStream(tmp_path, ["learner"], 0)
+
+
+def test_the_ppo_keyword_points_at_the_job_key():
+    with pytest.raises(ValueError, match="set tensorboard = true at the top of the job"):
+        small_job(**{"ppo.tensorboard_log": "tb"})
