@@ -47,7 +47,8 @@ except ModuleNotFoundError:  # Python 3.10
 from results.experiments import experiment_of, flatten_config, grid_keys, irrelevant_keys
 from results.parallel import pool_map
 from runlog.format import (AGENT_NAMES, CHAMPION, EPISODE, EVAL, FINAL_DIR, INCREMENT, INT_FIELDS, JOB, JOB_TOML, LOG_DIR,
-                           TOPIC_FIELDS, UPDATE, CorruptSegmentError, closed_segments, read_segment, segment_number, segment_path)
+                           PART_SUFFIX, TOPIC_FIELDS, UPDATE, CorruptSegmentError, closed_segments, read_open_segment,
+                           read_segment, segment_number, segment_path)
 from runlog.layout import upgrade_moved_keys
 
 
@@ -288,9 +289,10 @@ class SegmentCache:
         os.replace(part, path)
 
 
-def decode_segment(path: Path, topics: list[str], agents: list[str]) -> dict:
-    """One segment as ``{"job": its /job payload, "columns": {topic: {column: array}}}``."""
-    decoded = read_segment(path, [*topics, JOB])
+def decode_segment(path: Path, topics: list[str], agents: list[str], open_segment: bool = False) -> dict:
+    """One segment as ``{"job": its /job payload, "columns": {topic: {column: array}}}``;
+    ``open_segment``: the ``.part`` of a running job, up to its last complete chunk."""
+    decoded = (read_open_segment if open_segment else read_segment)(path, [*topics, JOB])
     job = decoded[JOB].payloads[0] if JOB in decoded else None
     columns = {}
     for topic in topics:
@@ -301,10 +303,13 @@ def decode_segment(path: Path, topics: list[str], agents: list[str]) -> dict:
     return {"job": job, "columns": columns}
 
 
-def load_job(job_dir: Path | str, topics: Iterable[str] = FIGURE_TOPICS, cache_dir: Path | str | None = None) -> JobLog:
+def load_job(job_dir: Path | str, topics: Iterable[str] = FIGURE_TOPICS, cache_dir: Path | str | None = None,
+             include_open: bool = False) -> JobLog:
     """Decode one job folder: its config and every closed segment; damage goes to ``problems``.
 
-    With ``cache_dir``, segments decoded by an earlier run are taken from there.
+    With ``cache_dir``, segments decoded by an earlier run are taken from there. With
+    ``include_open``, a running job's open segment is read too, up to its last complete
+    chunk (:func:`runlog.format.read_open_segment`; at most ``LIVE_FLUSH_S`` behind).
     """
     job_dir = Path(job_dir)
     topics = sorted(topics)
@@ -333,6 +338,9 @@ def load_job(job_dir: Path | str, topics: Iterable[str] = FIGURE_TOPICS, cache_d
         for topic, columns in decoded["columns"].items():
             parts[topic].append((number, columns))
 
+    if include_open:
+        _add_open_segment(job_dir, segments, topics, agents, numbers, parts)
+
     # numbers without a closed segment at all: an unreadable one is reported already
     unreadable = {n for p in problems if p.kind is ProblemKind.SEGMENT_UNREADABLE for n in p.segments}
     missing = sorted(set(range(1, max(numbers, default=0) + 1)) - set(numbers) - unreadable)
@@ -351,6 +359,20 @@ def load_job(job_dir: Path | str, topics: Iterable[str] = FIGURE_TOPICS, cache_d
         tables[topic] = table
     finished = _has_final_model(job_dir) or _steps_done(tables) >= int(config.get("total_steps", np.iinfo(np.int64).max))
     return JobLog(job_dir.name, job_dir, config, numbers, tables, finished, problems)
+
+
+def _add_open_segment(job_dir: Path, closed: list[Path], topics: list[str], agents: list[str], numbers: list[int],
+                      parts: dict[str, list[tuple[int, dict]]]) -> None:
+    """The open segment that follows the closed ones, if a job is writing one now."""
+    following = max((segment_number(p) for p in closed), default=0) + 1
+    path = Path(str(segment_path(job_dir / LOG_DIR, following)) + PART_SUFFIX)
+    try:
+        decoded = decode_segment(path, topics, agents, open_segment=True)
+    except (FileNotFoundError, CorruptSegmentError):  # none open, or closed or discarded while read
+        return
+    numbers.append(segment_number(path))
+    for topic, columns in decoded["columns"].items():
+        parts[topic].append((segment_number(path), columns))
 
 
 def _config_from_segments(job_dir: Path, segments: list[Path], problems: list[Problem]) -> dict[str, Any]:
@@ -415,9 +437,11 @@ def _steps_done(tables: dict[str, pd.DataFrame]) -> int:
 # ----------------------------------------------------------------------------- one sweep
 
 def load_sweep(sweep_dir: Path | str, topics: Iterable[str] = FIGURE_TOPICS, workers: int | None = None,
-               cache_dir: Path | str | None = None) -> Sweep:
+               cache_dir: Path | str | None = None, include_open: bool = False) -> Sweep:
     """Every job of a sweep folder; ``workers`` processes decode jobs in parallel (default:
-    the cores); with ``cache_dir``, segments decoded before are reused (:class:`SegmentCache`)."""
+    the cores); with ``cache_dir``, segments decoded before are reused (:class:`SegmentCache`);
+    with ``include_open``, running jobs are read up to their open segment's last complete
+    chunk (see :func:`load_job`)."""
     sweep_dir = Path(sweep_dir)
     if not sweep_dir.is_dir():
         raise FileNotFoundError(f"sweep folder {sweep_dir} does not exist")
@@ -432,7 +456,8 @@ def load_sweep(sweep_dir: Path | str, topics: Iterable[str] = FIGURE_TOPICS, wor
     for topic in topics:
         if topic not in TOPIC_FIELDS:
             raise ValueError(f"unknown topic {topic!r}; topics: {', '.join(TOPIC_FIELDS)}")
-    logs = pool_map(load_job, dirs, [topics] * len(dirs), [cache_dir] * len(dirs), workers=workers)
+    logs = pool_map(load_job, dirs, [topics] * len(dirs), [cache_dir] * len(dirs), [include_open] * len(dirs),
+                    workers=workers)
     return assemble_sweep(sweep_dir, logs, topics)
 
 

@@ -64,6 +64,9 @@ FINAL_DIR = "final"            # the models at the end
 
 SEGMENT_GLOB = "segment-*.mcap"
 PART_SUFFIX = ".part"
+# The open segment's messages reach its file at least this often (a chunk is finished and
+# written), so that read_open_segment sees a running job that is less than this behind.
+LIVE_FLUSH_S = 30.0
 
 # --- the schemas ----------------------------------------------------------------------
 # Every field a topic's messages carry, as JSON Schema, so that MCAP tools (Foxglove's
@@ -213,6 +216,7 @@ class RunLog:
         self._file = None
         self._writer: Writer | None = None
         self._channels: dict[str, int] = {}
+        self._flushed = time.monotonic()
 
     @classmethod
     def resume(cls, log_dir: Path | str, job_id: str, job_payload: dict[str, Any], closed: int) -> "RunLog":
@@ -254,6 +258,11 @@ class RunLog:
         now = time.time_ns() if log_time_ns is None else log_time_ns
         data = json.dumps(payload, separators=(",", ":"), allow_nan=True).encode()
         self._writer.add_message(channel_id=self._channels[topic], log_time=now, data=data, publish_time=now)
+        if time.monotonic() - self._flushed >= LIVE_FLUSH_S:
+            # a complete chunk in the open file (the messages are the same; only where
+            # chunks end differs): read_open_segment reads a running job up to here
+            self._writer.flush()
+            self._flushed = time.monotonic()
 
     def close_segment(self) -> int:
         """Finish the open segment (if any) durably; returns the number of closed segments.
@@ -333,6 +342,16 @@ def read_segment(path: Path | str, topics: Iterable[str] | None = None) -> dict[
     return {topic: TopicMessages(times, payloads) for topic, (times, payloads) in raw.items()}
 
 
+def read_open_segment(path: Path | str, topics: Iterable[str] | None = None) -> dict[str, TopicMessages]:
+    """The messages a segment still being written (``segment-NNNNN.mcap.part``) holds so
+    far, by topic: those of its complete chunks (the writer completes one at least every
+    :data:`LIVE_FLUSH_S` seconds); the record being written at the end is left out. A
+    job's resume discards its open segment, so what this returns is provisional until the
+    segment closes. Raises :class:`CorruptSegmentError` for a file that is not MCAP."""
+    raw = _read(Path(path), topics, order=None, complete=False)
+    return {topic: TopicMessages(times, payloads) for topic, (times, payloads) in raw.items()}
+
+
 def read_records(path: Path | str, topics: Iterable[str] | None = None) -> Iterator[Record]:
     """The messages of one closed segment one at a time, in the order they were written
     (across topics); see :func:`read_segment`. The whole segment is decoded (and any
@@ -372,10 +391,14 @@ _FOOTER, _CHANNEL, _MESSAGE, _CHUNK = int(Opcode.FOOTER), int(Opcode.CHANNEL), i
 _Collected = dict[str, tuple[list[int], list[bytes]]]  # topic -> (log times, message data)
 
 
-def _read(path: Path, topics: Iterable[str] | None, order: list[str] | None) -> dict[str, tuple[list[int], list]]:
-    """topic -> (log times, decoded payloads); ``order``, if given, gets each message's topic in file order."""
+def _read(path: Path, topics: Iterable[str] | None, order: list[str] | None,
+          complete: bool = True) -> dict[str, tuple[list[int], list]]:
+    """topic -> (log times, decoded payloads); ``order``, if given, gets each message's topic
+    in file order; ``complete``: a closed file (else an open one's records so far)."""
     try:
-        raw = _messages(path.read_bytes(), None if topics is None else set(topics), order)
+        wanted = None if topics is None else set(topics)
+        data = path.read_bytes()
+        raw = _messages(data, wanted, order) if complete else _messages_so_far(data, wanted)
         return {topic: (times, json.loads(b"[" + b",".join(datas) + b"]")) for topic, (times, datas) in raw.items()}
     except Exception as err:  # a damaged file raises from struct, zstd, json, ...
         raise CorruptSegmentError(path, f"{type(err).__name__}: {err}") from err
@@ -388,6 +411,21 @@ def _messages(data: bytes, topics: set[str] | None, order: list[str] | None) -> 
     walk = _Walk(topics, order)
     if not walk.records(data, magic, len(data) - magic, top=True):
         raise ValueError("no footer record: the file was not closed")
+    return walk.out
+
+
+def _messages_so_far(data: bytes, topics: set[str] | None) -> _Collected:
+    """The messages of an open file's complete top-level records (its chunks so far)."""
+    if not data.startswith(MCAP0_MAGIC):
+        raise ValueError("not an MCAP file (its magic bytes are missing)")
+    walk = _Walk(topics, None)
+    i = len(MCAP0_MAGIC)
+    while i + _RECORD_HEAD <= len(data):
+        end = i + _RECORD_HEAD + _RECORD.unpack_from(data, i)[1]
+        if end > len(data):
+            break  # the record being written
+        walk.records(data, i, end, top=True)
+        i = end
     return walk.out
 
 

@@ -209,3 +209,23 @@ def test_grid_columns_group_without_warnings_or_phantom_rows_and_stationary_jobs
     assert data.configs["stuck-depth0"]["curriculum"]["delta"] == 500.0  # the config itself is as it ran
     text = repr(data)
     assert len(text) < 400 and "3 jobs" in text and "/train/episode" in text, text
+
+
+def test_a_running_job_is_read_up_to_its_open_segment_s_last_complete_chunk(tmp_path, monkeypatch):
+    """MCAP readable while a job runs: the writer completes a chunk at least every
+    LIVE_FLUSH_S (here at once), and ``include_open`` reads the open ``.part`` that far."""
+    import runlog.format
+    from results.synthetic import job_config, job_id_of, simulate_incremental_run, write_job
+    from runlog.format import read_open_segment
+
+    monkeypatch.setattr(runlog.format, "LIVE_FLUSH_S", 0.0)
+    config = job_config(seed=0, total_steps=400_000, checkpoint_every=150_000, name="run")
+    job = write_job(tmp_path / "run" / job_id_of(config), config, simulate_incremental_run(config), close_last=False)
+    (part,) = (job / "log").glob("*.part")
+    so_far = read_open_segment(part, ["/train/episode"])["/train/episode"]
+    closed_only = load_sweep(tmp_path / "run", workers=1)
+    running = load_sweep(tmp_path / "run", workers=1, include_open=True)
+    assert len(running.episodes) == len(closed_only.episodes) + len(so_far.payloads) > len(closed_only.episodes)
+    assert running.episodes["step"].max() > 300_000 >= closed_only.episodes["step"].max()
+    part.write_bytes(part.read_bytes()[:-7])  # a record half written: left out, not an error
+    assert len(load_sweep(tmp_path / "run", workers=1, include_open=True).episodes) >= len(closed_only.episodes)
