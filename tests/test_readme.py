@@ -79,7 +79,7 @@ def _doc_texts() -> dict[str, str]:
     texts.update({str(p.relative_to(REPO)): p.read_text() for p in sorted((REPO / "docs").glob("*.md"))})
     for path in sorted(REPO.glob("*/**/*.py")):
         rel = str(path.relative_to(REPO))
-        if rel.split("/")[0] in {"runlog", "envs", "agents", "orchestrator", "results", "tools", "tests"}:
+        if rel.split("/")[0] in {"runlog", "envs", "agents", "orchestrator", "results", "slimebot", "tools", "tests"}:
             texts[rel] = ast.get_docstring(ast.parse(path.read_text())) or ""
     return texts
 
