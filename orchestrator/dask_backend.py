@@ -5,7 +5,7 @@ folder at the same path (a shared filesystem); ``--dask-scheduler-file PATH`` re
 address from the file ``dask scheduler --scheduler-file PATH`` writes; ``--dask local``
 starts a ``LocalCluster`` on this machine; :func:`orchestrator.run_sweep` takes a
 ``Client`` or a cluster object. Any cluster Dask can reach works, e.g. SLURM or PBS
-through dask-jobqueue (see the README).
+through dask-jobqueue (see docs/sweeps.md).
 
 The SQLite queue stays the one source of truth, and only the launcher opens it (SQLite
 must not be shared over a network filesystem). The task of a job, on a Dask worker,

@@ -55,7 +55,7 @@ def sections(args: argparse.Namespace, sweep: Sweep, out_dir: Path) -> list[Repo
         lines.append(f"- no final models yet (unfinished): {', '.join(f'`{name}`' for name in skipped)}")
     intro = (f"The final model(s) of each job (right, warm colours) against the job's newest champion (left, blue), "
              f"{args.replay_steps} steps at the depth the job ended at. Each `.mcap` opens in Foxglove Studio "
-             f"(a 3D panel plays it; see the README).")
+             f"(a 3D panel plays it; see docs/replays.md in slimebot's repository).")
     return [ReportSection("Replays", "\n".join([intro, "", *lines]))]
 
 

@@ -5,7 +5,7 @@ grows while jobs wait and shrinks after; dask-jobqueue's ``LocalCluster`` (SLURM
 machinery, local processes for batch jobs) grows too, and a batch job SIGKILLed mid-job,
 as a walltime would, loses nothing: its job resumes from its checkpoint, every job run
 once. With the real trainer: ``--dask-scheduler-file``, ``orchestrator.run_sweep`` with a
-Client or a cluster object, and the README's SLURM recipe run as written on
+Client or a cluster object, and the SLURM recipe of docs/sweeps.md run as written on
 dask-jobqueue's LocalCluster."""
 
 from __future__ import annotations
@@ -174,12 +174,12 @@ def test_a_dask_jobqueue_cluster_grows_and_a_batch_job_killed_at_its_walltime_lo
 
 
 def readme_slurm_recipe() -> str:
-    """The README's SLURM block, as written."""
-    text = (TESTS.parent / "README.md").read_text()
+    """The SLURM block of docs/sweeps.md, as written."""
+    text = (TESTS.parent / "docs" / "sweeps.md").read_text()
     return re.search(r"```python\n(# run_on_slurm\.py.*?)```", text, re.S)[1]
 
 
-def test_the_readme_s_slurm_recipe_runs_as_written_on_dask_jobqueue_s_local_cluster(tmp_path):
+def test_the_docs_slurm_recipe_runs_as_written_on_dask_jobqueue_s_local_cluster(tmp_path):
     from test_orchestrator_run import ROOT, assert_all_done_once, tiny_sweep
 
     recipe = readme_slurm_recipe()

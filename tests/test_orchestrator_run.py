@@ -145,7 +145,7 @@ def test_smoke_sweep_end_to_end_with_two_workers_then_figures(tmp_path):
     # Running it again resumes: everything is done, nothing runs again.
     again = run_sweep(ROOT / "sweeps" / "smoke.toml", results, "--workers", "2")
     assert again.returncode == 0 and {j["attempts"] for j in status(results).values()} == {1}
-    # The README's main job: figures from the sweep's logs.
+    # The README's main job (its set-up command): figures from the sweep's logs.
     figures = subprocess.run(slimebot("figures", "--results", str(results), "--out", str(results / "figures")),
                              capture_output=True, text=True, cwd=ROOT, timeout=120)
     assert figures.returncode == 0, figures.stderr

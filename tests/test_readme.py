@@ -1,4 +1,4 @@
-"""The README's Python snippets run as written, in seconds; README and docs name only files the repository holds.
+"""The Python snippets of the README and of docs/ run as written, in seconds; README and docs name only files the repository holds.
 
 Each ```python block is saved as a file and run as a script (``python snippet.py``, no
 ``__main__`` guard, as a reader would save it), in a fresh interpreter from the
@@ -25,6 +25,8 @@ from results.synthetic import job_config, job_id_of, simulate_incremental_run, w
 
 REPO = Path(__file__).resolve().parents[1]
 README = REPO / "README.md"
+# the pages whose code blocks are run: the README and every page of docs/
+PAGES = [README, *sorted((REPO / "docs").glob("*.md"))]
 SNIPPET_TIMEOUT_S = 120  # "in seconds", with room for a machine busy with other work
 BLOCK = re.compile(r"(?:<!-- readme-test: (?P<mark>[\w-]+)(?P<why>[^>]*)-->\n)?```python\n(?P<code>.*?)```", re.S)
 # a path inside the repository, as the docs write one: a top-level folder, then a name
@@ -32,8 +34,9 @@ REPO_PATH = re.compile(r"(?<![\w./<>-])((?:runlog|envs|agents|orchestrator|resul
 
 
 def python_blocks() -> list[tuple[str, str | None, str]]:
-    """(first line, mark, code) of every ```python block of the README."""
-    return [(m["code"].splitlines()[0], m["mark"], m["code"]) for m in BLOCK.finditer(README.read_text())]
+    """(page: first line, mark, code) of every ```python block of the pages."""
+    return [(f"{page.relative_to(REPO)}: {m['code'].splitlines()[0]}", m["mark"], m["code"])
+            for page in PAGES for m in BLOCK.finditer(page.read_text())]
 
 
 def synthetic_sweep(root: Path) -> None:
@@ -46,7 +49,7 @@ def synthetic_sweep(root: Path) -> None:
 
 @pytest.mark.parametrize("first_line, mark, code", python_blocks(), ids=[first for first, _, _ in python_blocks()])
 def test_readme_python_block_runs(first_line, mark, code, tmp_path):
-    compile(code, f"README.md block {first_line!r}", "exec")
+    compile(code, f"block {first_line!r}", "exec")
     if mark == "skip":
         pytest.skip(f"marked readme-test: skip ({first_line})")
     cwd = REPO
@@ -62,15 +65,26 @@ def test_readme_python_block_runs(first_line, mark, code, tmp_path):
     script.write_text(code)
     done = subprocess.run([sys.executable, str(script)], cwd=cwd, env=env, capture_output=True, text=True,
                           timeout=SNIPPET_TIMEOUT_S)
-    assert done.returncode == 0, f"README block {first_line!r} failed:\n{done.stderr[-3000:]}"
+    assert done.returncode == 0, f"block {first_line!r} failed:\n{done.stderr[-3000:]}"
 
 
-def test_readme_has_python_blocks_and_skips_only_with_a_reason():
+def test_the_pages_have_python_blocks_and_skip_only_with_a_reason():
     blocks = python_blocks()
-    assert len(blocks) >= 4
-    for m in BLOCK.finditer(README.read_text()):
-        if m["mark"] == "skip":
-            assert m["why"].strip(" ()"), "a skipped block says why"
+    assert len(blocks) >= 8 and any(first.startswith("README.md") for first, _, _ in blocks)
+    for page in PAGES:
+        for m in BLOCK.finditer(page.read_text()):
+            if m["mark"] == "skip":
+                assert m["why"].strip(" ()"), f"{page.name}: a skipped block says why"
+
+
+def test_the_readme_is_a_short_entry_that_links_every_page_of_docs():
+    text = README.read_text()
+    assert len(text.splitlines()) <= 313  # half of the 626 lines it had when it held everything
+    for page in sorted((REPO / "docs").glob("*.md")):
+        assert f"docs/{page.name}" in text, f"README does not link docs/{page.name}"
+    assert "pip install -c constraints.txt -e . && slimebot sweep run sweeps/smoke.toml --results runs && " \
+           "slimebot figures --results runs --out runs/figures" in text
+    assert 'pip install -c constraints.txt -e ".[test]" && python -m pytest' in text
 
 
 def _doc_texts() -> dict[str, str]:
@@ -96,8 +110,11 @@ def test_docs_refer_only_to_files_the_repository_holds():
     assert not missing, "references to files the repository does not hold:\n" + "\n".join(missing)
 
 
-def test_readme_says_how_to_install_the_cpu_torch_and_open_a_log_in_foxglove():
-    text = README.read_text()
-    assert "PyTorch's CPU wheel index" in text and "--index-url" in text
-    assert "docs/foxglove/training.json" in text and "log/segment-*.mcap" in text
-    assert 'gym.make("envs:SlimebotVolley-v0"' in text and "import envs," not in text
+def test_the_docs_say_how_to_install_the_cpu_torch_and_open_a_log_in_foxglove():
+    readme = README.read_text()
+    assert "PyTorch's CPU wheel index" in readme and "--index-url" in readme
+    figures = (REPO / "docs" / "figures.md").read_text()
+    assert "docs/foxglove/training.json" in figures and "log/segment-*.mcap" in figures
+    envs = (REPO / "docs" / "envs.md").read_text()
+    assert 'gym.make("envs:SlimebotVolley-v0"' in envs and "import envs," not in envs
+    assert 'gym.make("slimebot:SlimebotVolley-v0")' in readme
