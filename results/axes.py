@@ -40,9 +40,32 @@ COVERED_KEYS = (*WELL_KNOWN_KEYS, "curriculum.incremental", *IDENTITY_KEYS)
 def axis_keys(sweep: Sweep) -> list[str]:
     """The keys the sweep varies that no thesis figure compares, and that are not merely a
     function of the seed or of the thesis's keys (a per-seed ``ppo.seed``, a 2v2 job's
-    own PPO defaults)."""
+    own PPO defaults). Keys that go together one to one (a ``ppo.preset`` and the
+    ``ppo.n_steps`` it sets) are one axis, named by the first of :func:`axis_groups`."""
+    return [group[0] for group in axis_groups(sweep)]
+
+
+def axis_groups(sweep: Sweep) -> list[list[str]]:
+    """The swept keys no thesis figure compares, those that go together one to one in a
+    group each; a group's first key names it (one with names for values, such as a preset,
+    if there is one)."""
     flat = [flatten_config(sweep.configs[j]) for j in sweep.jobs["job_id"]]
-    return [key for key in facet_keys(flat, COVERED_KEYS) if key not in COVERED_KEYS]
+    thesis_axes = [k for k in COVERED_KEYS if k not in IDENTITY_KEYS]  # a job's name is one per job: no axis
+    keys = [key for key in facet_keys(flat, thesis_axes) if key not in COVERED_KEYS]
+    groups: list[list[str]] = []
+    for key in keys:
+        group = next((g for g in groups if _one_to_one(flat, g[0], key)), None)
+        if group is None:
+            groups.append([key])
+        else:
+            group.append(key)
+    named = lambda key: not any(isinstance(c.get(key), str) for c in flat)  # False (first) for names
+    return [sorted(group, key=named) for group in groups]
+
+
+def _one_to_one(flat: list[dict], a: str, b: str) -> bool:
+    pairs = {(str(c.get(a)), str(c.get(b))) for c in flat}
+    return len(pairs) == len({x for x, _ in pairs}) == len({y for _, y in pairs})
 
 
 def _panels(sweep: Sweep, key: str) -> list[tuple[str, list[str]]]:
@@ -80,6 +103,8 @@ def stem_of(key: str) -> str:
 
 def axis_figure(sweep: Sweep, key: str, options: FigureOptions = FigureOptions()) -> FigureData:
     """The episode length per value of ``key``: a curve per value, mean and band over seeds."""
+    companions = next((g[1:] for g in axis_groups(sweep) if g[0] == key), [])
+    together = f" (with {', '.join(f'`{k}`' for k in companions)}, which go with it)" if companions else ""
     panels, shown = [], []
     for title, jobs in _panels(sweep, key):
         runs = Runs(sweep, jobs, options)
@@ -90,7 +115,7 @@ def axis_figure(sweep: Sweep, key: str, options: FigureOptions = FigureOptions()
         shown += jobs
     return FigureData(
         stem=f"fig-axis-{stem_of(key)}", number="", title=f"Episode length per value of {key}",
-        caption=(f"One curve per value of `{key}`, a swept key no thesis figure compares: the mean over seeds "
+        caption=(f"One curve per value of `{key}`{together}, a swept key no thesis figure compares: the mean over seeds "
                  "with a band of one standard deviation (a single job: its curve). One panel per experiment and "
                  "combination of the other keys that vary."),
         panels=panels, jobs=shown, columns=min(len(panels), 2))

@@ -26,7 +26,8 @@ def learning_rate_sweep(root: Path) -> Path:
     for delta in (500.0, 800.0):
         for rate in RATES:
             for seed in (0, 1):
-                config = job_config(delta=delta, seed=seed, total_steps=400_000, checkpoint_every=200_000, name="lr")
+                config = job_config(delta=delta, seed=seed, total_steps=400_000, checkpoint_every=200_000,
+                                    name=f"lr{rate:g}-delta{delta:g}-seed{seed}")  # as a sweep names its jobs
                 config["ppo"]["learning_rate"] = rate
                 write_job(root / "lr" / f"{job_id_of(config)}-lr{rate:g}", config, simulate_incremental_run(config))
     return root / "lr"
@@ -62,9 +63,13 @@ def test_slimebot_figures_reports_the_axis(tmp_path):
     assert len(pd.read_csv(out / "table-axis-ppo.learning_rate.csv")) == 4
 
 
-def test_the_shipped_sweeps_vary_no_key_beyond_the_thesis_s():
-    for name in ("smoke", "thesis-incremental", "thesis-stationary"):
+def test_the_shipped_sweeps_axes_are_only_their_own_keys():
+    """The thesis's sweeps vary only its axes (and a 2v2 job's own defaults follow its
+    mode); the learning check's grid over the action space is an axis."""
+    expected = {"smoke": [], "thesis-incremental": [], "thesis-stationary": [], "thesis-team-2d": [], "repro": [],
+                "learncheck-fast": ["env.action_space"], "learncheck-recipe": ["ppo.preset"]}
+    for name, axes in expected.items():
         sweep = read_sweep_file(REPO / "sweeps" / f"{name}.toml")
         fake = SimpleNamespace(configs={j.id: j.config for j in sweep.jobs},
                                jobs=pd.DataFrame({"job_id": [j.id for j in sweep.jobs]}))
-        assert axis_keys(fake) == [], name
+        assert axis_keys(fake) == axes, name
