@@ -27,12 +27,23 @@ JOB_RUN = "job"
 FLUSH_S = 5  # how stale the files may be while a job runs (SummaryWriter's default: 120 s)
 
 
+MISSING = ("tensorboard = true needs the tensorboard package: pip install 'slimebot[tensorboard]' "
+           "(or pip install tensorboard)")
+
+
+def available() -> bool:
+    """Whether the tensorboard package is installed here (without importing it)."""
+    import importlib.util
+
+    return importlib.util.find_spec("tensorboard") is not None
+
+
 def _summary_writer():
     try:
         from torch.utils.tensorboard import SummaryWriter
     except ImportError:
-        raise RuntimeError("tensorboard = true needs the tensorboard package: pip install 'slimebot[tensorboard]' "
-                           "(or pip install tensorboard)") from None
+        # a ValueError: the job asks for what this machine lacks; the CLI prints one line
+        raise ValueError(MISSING) from None
     return SummaryWriter
 
 

@@ -128,6 +128,7 @@ def run_sweep(sweep_path: Path | str, results: Path | str, client: Any = None, *
 def _open_sweep(sweep_file: Path, results: Path, allow_changes: bool, backend: Backend) -> tuple[Sweep, Path, Path]:
     """Read and check the sweep file, make or check its folder and queue, and say so."""
     sweep = read_sweep_file(sweep_file)  # every job validated before anything is written
+    _check_extras(sweep, backend)
     sweep_dir = results.resolve() / sweep.name  # absolute: Dask workers elsewhere see the same path
     db_path = sweep_dir / QUEUE_FILENAME
     sync = _prepare_queue(sweep, sweep_dir, db_path, allow_changes)
@@ -141,6 +142,18 @@ def _open_sweep(sweep_file: Path, results: Path, allow_changes: bool, backend: B
     print(f"sweep {sweep.name}: {len(sweep.jobs)} jobs in {sweep_dir} ({', '.join(changes)}; "
           + ", ".join(f"{n} {state}" for state, n in counts.items() if n) + f"), {backend.describe()}")
     return sweep, sweep_dir, db_path
+
+
+def _check_extras(sweep: Sweep, backend: Backend) -> None:
+    """Local workers use this machine's packages: a job asking for TensorBoard where it is
+    not installed is refused now, not once per attempt of every job."""
+    from orchestrator.local import LocalBackend
+
+    if isinstance(backend, LocalBackend) and any(job.config.get("tensorboard") for job in sweep.jobs):
+        from agents.live import MISSING, available
+
+        if not available():
+            raise ValueError(f"{sweep.source}: {MISSING}")
 
 
 def _run_backend(backend: Backend, db_path: Path, sweep_dir: Path, progress: bool) -> tuple[list[dict[str, Any]], bool]:

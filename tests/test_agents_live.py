@@ -45,10 +45,23 @@ def test_tensorboard_streams_ppo_statistics_evaluation_and_depth_without_changin
 
 def test_without_the_tensorboard_package_a_job_fails_at_once_naming_the_extra(tmp_path, monkeypatch):
     monkeypatch.setitem(sys.modules, "torch.utils.tensorboard", None)  # as if not installed
-    with pytest.raises(RuntimeError, match=r"pip install 'slimebot\[tensorboard\]'"):
+    with pytest.raises(ValueError, match=r"pip install 'slimebot\[tensorboard\]'"):
         TensorBoardStream(tmp_path, ["learner"], 0)
 
 
 def test_the_ppo_keyword_points_at_the_job_key():
     with pytest.raises(ValueError, match="set tensorboard = true at the top of the job"):
         small_job(**{"ppo.tensorboard_log": "tb"})
+
+
+def test_a_local_sweep_asking_for_tensorboard_without_it_is_refused_before_it_starts(tmp_path, monkeypatch):
+    import agents.live
+    from orchestrator.sweep_cli import run_sweep
+    from test_orchestrator_run import tiny_sweep
+
+    sweep = tiny_sweep(tmp_path, [0], total_steps=2_048)
+    sweep.write_text(sweep.read_text().replace('mode = "1v1"', 'mode = "1v1"\ntensorboard = true'))
+    monkeypatch.setattr(agents.live, "available", lambda: False)
+    with pytest.raises(ValueError, match=r"tensorboard = true needs the tensorboard package"):
+        run_sweep(sweep, tmp_path / "runs", workers=1, progress=False)
+    assert not (tmp_path / "runs").exists()  # nothing written
