@@ -19,6 +19,7 @@ A job file, with every default of a 1v1 job of the ``thesis`` preset::
     torch_threads = 1         # part of the job's identity: 1 and 2 threads give other bits
     portable_floats = false   # true: the same bits on any x86-64 CPU with AVX2, slower
                               # (agents.portable_floats)
+    tensorboard = false       # true: stream scalars to <job>/tensorboard/ (pip install slimebot[tensorboard])
 
     [env]                     # the game
     training = true
@@ -223,6 +224,7 @@ class JobConfig:
     checkpoint_every: int = 500_000
     torch_threads: int = 1
     portable_floats: bool = False
+    tensorboard: bool = False  # live scalars for TensorBoard (agents.live); changes no step's outcome
     env: EnvSettings = field(default_factory=EnvSettings)
     curriculum: CurriculumSettings = field(default_factory=CurriculumSettings)
     selfplay: SelfPlaySettings = field(default_factory=SelfPlaySettings)
@@ -370,7 +372,7 @@ class _Validator:
         self.check_moved(d)
         tables = ["env", "curriculum", "selfplay", "ppo", "turn_based"]
         self.check_keys(d, ["name", "mode", "seed", "total_steps", "checkpoint_every", "torch_threads", "portable_floats",
-                                  *tables], "")
+                            "tensorboard", *tables], "")
         mode = self.value(d, "mode", "", "1v1", str, choices=MODES)
         name = self.value(d, "name", "", Path(self.source).stem, str)
         if not name:
@@ -385,6 +387,7 @@ class _Validator:
             checkpoint_every=self.value(d, "checkpoint_every", "", _JOB.checkpoint_every, int, low=0, low_open=True),
             torch_threads=self.value(d, "torch_threads", "", _JOB.torch_threads, int, low=1, high=256),
             portable_floats=self.value(d, "portable_floats", "", _JOB.portable_floats, bool),
+            tensorboard=self.value(d, "tensorboard", "", _JOB.tensorboard, bool),
             env=env,
             curriculum=self.curriculum(self.table(d.get("curriculum"), "curriculum"), mode),
             selfplay=self.selfplay(self.table(d.get("selfplay"), "selfplay"), mode),
@@ -461,6 +464,9 @@ class _Validator:
 
     def ppo(self, d: dict[str, Any], mode: str) -> PPOSettings:
         p = "ppo."
+        if "tensorboard_log" in d:  # SB3's keyword; the job's learners keep their own loggers
+            raise self.fail(p + "tensorboard_log", "is not taken here: set tensorboard = true at the top of the job "
+                            "(each job streams to <job>/tensorboard/; tensorboard --logdir RESULTS shows them all)")
         self.check_keys(d, ["preset", "normalize_advantage_over", *PPO_KEYWORDS], p)
         preset = self.value(d, "preset", p, PPOSettings.preset, str, choices=tuple(PRESETS))
         base = {k: v for k, v in PRESETS[preset].items() if k != "n_games"}

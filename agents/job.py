@@ -50,21 +50,19 @@ from agents.checkpoint import load_latest, save_checkpoint, write_atomic
 from agents.config import JobConfig
 from agents.evaluation import EvalResult, evaluate, evaluation_seed
 from agents.learners import WALL_KEYS, Learner, Opponent, frozen_copy, make_learners
+from agents.live import TENSORBOARD_DIR, TensorBoardStream
 from agents.portable_floats import check_process, float_state
 from agents.rollout import GameStream, collect_rollout
 from envs.core import GameConfig, SlimeVolleyCore
 from envs.curriculum import DepthCurriculum
 from runlog.format import (CHAMPION, CHAMPIONS_DIR, CHECKPOINTS_DIR, EPISODE, EVAL, FINAL_DIR, INCREMENT, JOB_TOML, LOG_DIR,
                            UPDATE, RunLog)
-from runlog.layout import dotted_items, upgrade_moved_keys
+from runlog.layout import RESUMABLE_KEYS, dotted_items, upgrade_moved_keys
 
 CHECKPOINT_FORMAT = 1
 # Game i of a job seeded s has seed s * stride + i: jobs with nearby seeds share no games.
 TRAIN_SEED_STRIDE = 1_000_003
 RECENT_EPISODES = 100  # SB3's stats window for rollout/ep_len_mean and rollout/ep_rew_mean
-# Keys that may change between a run and its resume: they change no step's outcome.
-# (torch_threads does: torch's and MKL's sums split by thread, see agents.portable_floats.)
-RESUMABLE_CHANGES = ("total_steps", "checkpoint_every")
 
 
 class JobInterrupted(Exception):
@@ -174,6 +172,7 @@ class Job:
         self.learners: list[Learner] = make_learners(config, core.obs_dim)
         self.opponent = Opponent(env.action_space, self.rng)
         self.log: RunLog | None = None
+        self.live: TensorBoardStream | None = None  # config.tensorboard: live scalars (agents.live)
         self._started = time.monotonic()
         self._start_step = 0
 
@@ -184,9 +183,24 @@ class Job:
     # --- the loop -------------------------------------------------------------------
     def run(self, on_progress=None) -> JobResult:
         resumed_from = self._resume_or_start()
+        try:
+            return self._run(resumed_from, on_progress)
+        finally:
+            if self.live is not None:
+                self.live.close()
+
+    def _start_live(self) -> None:
+        self.live = TensorBoardStream(self.out_dir / TENSORBOARD_DIR, [l.name for l in self.learners],
+                                      self.counters.steps_done)
+        for learner in self.learners:
+            learner.ppo.logger.output_formats.append(self.live.output_format(learner.name))
+
+    def _run(self, resumed_from: int | None, on_progress) -> JobResult:
         c, config = self.counters, self.config
         if c.finished and c.steps_done < config.total_steps:
             c.finished = False  # resumed with a larger budget: go on
+        if not c.finished and config.tensorboard:
+            self._start_live()
         if not c.finished:
             self._start_step, self._started = c.steps_done, time.monotonic()
             next_checkpoint = (c.steps_done // config.checkpoint_every + 1) * config.checkpoint_every
@@ -248,6 +262,10 @@ class Job:
             c.recent_lengths.append(episode.length)
             c.recent_rewards.append(episode.reward)
         del c.recent_lengths[:-RECENT_EPISODES], c.recent_rewards[:-RECENT_EPISODES]
+        if self.live is not None:
+            ended = [e.length for e in rollout.episodes]
+            self.live.scalars({"curriculum/depth": depth,
+                               "episode/length_mean": float(np.mean(ended)) if ended else None}, c.steps_done)
         collect_s = time.perf_counter() - t0
         for learner in self._trainable():
             t1 = time.perf_counter()
@@ -283,6 +301,9 @@ class Job:
             self.champions.save(c.champion_generation, [(l.name, l.ppo) for l in self.learners])
             self.log.write(CHAMPION, {"step": c.steps_done, "generation": c.champion_generation,
                                       "score": result.mean_score})
+        if self.live is not None:
+            self.live.scalars({"eval/mean_length": result.mean_length, "eval/mean_score": result.mean_score,
+                               "selfplay/champion_generation": c.champion_generation}, c.steps_done)
         old_depth = self.curriculum.depth
         if self.curriculum.after_evaluation(result.mean_length):
             self.log.write(INCREMENT, {"step": c.steps_done, "old_depth": old_depth, "new_depth": self.curriculum.depth,
@@ -334,7 +355,7 @@ class Job:
 
     def _check_same_job(self, saved: dict[str, Any], path: Path) -> None:
         saved, now = dotted_items(upgrade_moved_keys(saved)), dotted_items(self.config.to_dict())
-        differ = sorted(k for k in set(saved) | set(now) if k not in RESUMABLE_CHANGES and saved.get(k) != now.get(k))
+        differ = sorted(k for k in set(saved) | set(now) if k not in RESUMABLE_KEYS and saved.get(k) != now.get(k))
         if differ:
             raise ValueError(f"{self.out_dir} holds a checkpoint ({path.name}) of another job config "
                              f"(differs in {', '.join(differ)}); use the same config or another --out folder")

@@ -5,7 +5,7 @@ folder at the same path (a shared filesystem); ``--dask-scheduler-file PATH`` re
 address from the file ``dask scheduler --scheduler-file PATH`` writes; ``--dask local``
 starts a ``LocalCluster`` on this machine; :func:`orchestrator.run_sweep` takes a
 ``Client`` or a cluster object. Any cluster Dask can reach works, e.g. SLURM or PBS
-through dask-jobqueue (see the README).
+through dask-jobqueue (see docs/sweeps.md).
 
 The SQLite queue stays the one source of truth, and only the launcher opens it (SQLite
 must not be shared over a network filesystem). The task of a job, on a Dask worker,
@@ -92,6 +92,7 @@ from agents.portable_floats import portable_environment
 from orchestrator.local import describe_exit, sigterm_as_interrupt
 from orchestrator.queue import JobQueue, new_owner_id
 from orchestrator.worker import DEFAULT_JOB_FUNCTION, RENEWALS_PER_LEASE
+from runlog.mainscript import GUARD_HINT, unguarded_main_line
 
 TICK_S = 0.5
 # Every task's key is (TASK_PREFIX, job id, token): one key prefix, so that the scheduler's
@@ -178,6 +179,13 @@ class DaskBackend:
 def _local_cluster(workers: int):
     """``--dask local``: a LocalCluster of single-thread worker processes on 127.0.0.1."""
     from distributed import LocalCluster
+
+    unguarded = unguarded_main_line()
+    if unguarded is not None:  # its worker processes would re-run the script: refuse before a loop starts
+        script, line = unguarded
+        raise ValueError(f"{script}, line {line}: a local Dask cluster's worker processes re-run this script from "
+                         f"the top; {GUARD_HINT}, or run on local worker processes (workers=N, client=None), "
+                         "which need no guard")
 
     # The cluster's processes ignore SIGINT (the disposition is inherited), so that Ctrl-C
     # reaches only the launcher, which stops the jobs in order.
@@ -288,7 +296,10 @@ class _Session:
         task = self.tasks.get(job_id)
         current = task is not None and task.token == token  # not a task we dropped
         if current and task.granted:
-            return  # Dask reran the task (its worker was lost): it resumes under the same lease
+            # Dask reran the task (its worker was lost): it resumes under the same lease,
+            # from its last checkpoint; the queue counts the try, the live view shows it
+            self.queue.restarted(job_id, self.owner)
+            return
         if current and not self.stop_all and self._claim(job_id):
             task.granted = True
         else:

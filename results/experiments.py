@@ -18,7 +18,7 @@ from __future__ import annotations
 
 from typing import Any, Iterable
 
-from runlog.layout import dotted_items
+from runlog.layout import RESUMABLE_KEYS, dotted_items
 
 STATIONARY, INCREMENTAL, TEAM_2D, TEAM_3D = "stationary", "incremental", "team-2d", "team-3d"
 EXPERIMENTS = (STATIONARY, INCREMENTAL, TEAM_2D, TEAM_3D)
@@ -27,8 +27,9 @@ DELTA, ETA, SEED, INIT_DEPTH, REWARD, MODE, STUCK = (
     "curriculum.delta", "curriculum.eta", "seed", "curriculum.init_depth", "env.reward", "mode", "curriculum.stuck")
 # always shown as grid columns, even where a sweep keeps them constant
 WELL_KNOWN_KEYS = (DELTA, ETA, SEED, INIT_DEPTH, REWARD, MODE, STUCK)
-# keys that name a job rather than describe it
-IDENTITY_KEYS = ("name",)
+# keys that name a job, or say how far it ran, rather than describe it: a sweep whose
+# budget was raised for some jobs (continued in place) is not split by its horizons
+IDENTITY_KEYS = ("name", *RESUMABLE_KEYS)
 
 
 
@@ -42,6 +43,18 @@ def is_stationary(config: dict[str, Any]) -> bool:
     """Whether the depth stays fixed: ``curriculum.stuck`` true, or ``curriculum.incremental`` false."""
     curriculum = config.get("curriculum", {})
     return bool(curriculum.get("stuck", False)) or curriculum.get("incremental", True) is False
+
+
+def irrelevant_keys(config: dict[str, Any]) -> tuple[str, ...]:
+    """The grid keys whose value does not act in this job, shown blank in its rows: a depth
+    that never grows has no ``delta`` to reach nor ``eta`` to add (a stationary or 2D team
+    job), and a job at full depth from the start (``incremental = false``) no initial depth.
+    So a groupby by delta and eta never mixes those jobs in with the incremental ones."""
+    if not is_stationary(config):
+        return ()
+    if config.get("curriculum", {}).get("incremental", True) is False:
+        return (DELTA, ETA, INIT_DEPTH)
+    return (DELTA, ETA)
 
 
 def experiment_of(config: dict[str, Any]) -> str:

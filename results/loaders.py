@@ -44,11 +44,11 @@ try:
 except ModuleNotFoundError:  # Python 3.10
     import tomli as tomllib
 
-from results.experiments import experiment_of, flatten_config, grid_keys
+from results.experiments import experiment_of, flatten_config, grid_keys, irrelevant_keys
 from results.parallel import pool_map
 from runlog.format import (AFTER_TRAINING, AGENT_NAMES, CHAMPION, EPISODE, EVAL, FINAL_DIR, INCREMENT, INT_FIELDS, JOB,
-                           JOB_TOML, LOG_DIR, RECALL, RECALL_DIR,
-                           TOPIC_FIELDS, UPDATE, CorruptSegmentError, closed_segments, read_segment, segment_number, segment_path)
+                           JOB_TOML, LOG_DIR, PART_SUFFIX, RECALL, RECALL_DIR, TOPIC_FIELDS, UPDATE, CorruptSegmentError,
+                           closed_segments, read_open_segment, read_segment, segment_number, segment_path)
 from runlog.layout import upgrade_moved_keys
 
 
@@ -119,6 +119,14 @@ class Sweep:
     problems: list[Problem]                     # every job's
     spans: dict[str, dict[str, tuple[int, int]]] = field(default_factory=dict, repr=False)  # topic -> job -> rows
     loaded: tuple[str, ...] = FIGURE_TOPICS     # the topics read (others were skipped)
+
+    def __repr__(self) -> str:
+        """One line: what was loaded (the tables themselves are ``jobs`` and ``topic(...)``)."""
+        experiments = self.jobs["experiment"].value_counts(sort=False) if len(self.jobs) else {}
+        kinds = ", ".join(f"{n} {name}" for name, n in experiments.items())
+        rows = ", ".join(f"{t} {len(self.tables[t]):,} rows" for t in self.loaded if t in self.tables)
+        return (f"<Sweep {self.name!r} ({self.path}): {len(self.jobs)} jobs ({kinds}); {rows or 'no messages'}; "
+                f"grid {', '.join(self.grid_keys) or '-'}; {len(self.problems)} problem(s)>")
 
     def topic(self, topic: str) -> pd.DataFrame:
         """The messages of ``topic`` from every job (an empty frame if none were logged)."""
@@ -281,9 +289,10 @@ class SegmentCache:
         os.replace(part, path)
 
 
-def decode_segment(path: Path, topics: list[str], agents: list[str]) -> dict:
-    """One segment as ``{"job": its /job payload, "columns": {topic: {column: array}}}``."""
-    decoded = read_segment(path, [*topics, JOB])
+def decode_segment(path: Path, topics: list[str], agents: list[str], open_segment: bool = False) -> dict:
+    """One segment as ``{"job": its /job payload, "columns": {topic: {column: array}}}``;
+    ``open_segment``: the ``.part`` of a running job, up to its last complete chunk."""
+    decoded = (read_open_segment if open_segment else read_segment)(path, [*topics, JOB])
     job = decoded[JOB].payloads[0] if JOB in decoded else None
     columns = {}
     for topic in topics:
@@ -294,10 +303,13 @@ def decode_segment(path: Path, topics: list[str], agents: list[str]) -> dict:
     return {"job": job, "columns": columns}
 
 
-def load_job(job_dir: Path | str, topics: Iterable[str] = FIGURE_TOPICS, cache_dir: Path | str | None = None) -> JobLog:
+def load_job(job_dir: Path | str, topics: Iterable[str] = FIGURE_TOPICS, cache_dir: Path | str | None = None,
+             include_open: bool = False) -> JobLog:
     """Decode one job folder: its config and every closed segment; damage goes to ``problems``.
 
-    With ``cache_dir``, segments decoded by an earlier run are taken from there.
+    With ``cache_dir``, segments decoded by an earlier run are taken from there. With
+    ``include_open``, a running job's open segment is read too, up to its last complete
+    chunk (:func:`runlog.format.read_open_segment`; at most ``LIVE_FLUSH_S`` behind).
     """
     job_dir = Path(job_dir)
     topics = sorted(topics)
@@ -334,6 +346,9 @@ def load_job(job_dir: Path | str, topics: Iterable[str] = FIGURE_TOPICS, cache_d
         for topic, columns in decoded["columns"].items():
             parts[topic].append((number, columns))
 
+    if include_open:
+        _add_open_segment(job_dir, segments, topics, agents, numbers, parts)
+
     # numbers without a closed segment at all: an unreadable one is reported already
     unreadable = {n for p in problems if p.kind is ProblemKind.SEGMENT_UNREADABLE for n in p.segments}
     missing = sorted(set(range(1, max(numbers, default=0) + 1)) - set(numbers) - unreadable)
@@ -352,6 +367,20 @@ def load_job(job_dir: Path | str, topics: Iterable[str] = FIGURE_TOPICS, cache_d
         tables[topic] = table
     finished = _has_final_model(job_dir) or _steps_done(tables) >= int(config.get("total_steps", np.iinfo(np.int64).max))
     return JobLog(job_dir.name, job_dir, config, numbers, tables, finished, problems)
+
+
+def _add_open_segment(job_dir: Path, closed: list[Path], topics: list[str], agents: list[str], numbers: list[int],
+                      parts: dict[str, list[tuple[int, dict]]]) -> None:
+    """The open segment that follows the closed ones, if a job is writing one now."""
+    following = max((segment_number(p) for p in closed), default=0) + 1
+    path = Path(str(segment_path(job_dir / LOG_DIR, following)) + PART_SUFFIX)
+    try:
+        decoded = decode_segment(path, topics, agents, open_segment=True)
+    except (FileNotFoundError, CorruptSegmentError):  # none open, or closed or discarded while read
+        return
+    numbers.append(segment_number(path))
+    for topic, columns in decoded["columns"].items():
+        parts[topic].append((segment_number(path), columns))
 
 
 def _config_from_segments(job_dir: Path, segments: list[Path], problems: list[Problem]) -> dict[str, Any]:
@@ -416,9 +445,11 @@ def _steps_done(tables: dict[str, pd.DataFrame]) -> int:
 # ----------------------------------------------------------------------------- one sweep
 
 def load_sweep(sweep_dir: Path | str, topics: Iterable[str] = FIGURE_TOPICS, workers: int | None = None,
-               cache_dir: Path | str | None = None) -> Sweep:
+               cache_dir: Path | str | None = None, include_open: bool = False) -> Sweep:
     """Every job of a sweep folder; ``workers`` processes decode jobs in parallel (default:
-    the cores); with ``cache_dir``, segments decoded before are reused (:class:`SegmentCache`)."""
+    the cores); with ``cache_dir``, segments decoded before are reused (:class:`SegmentCache`);
+    with ``include_open``, running jobs are read up to their open segment's last complete
+    chunk (see :func:`load_job`)."""
     sweep_dir = Path(sweep_dir)
     if not sweep_dir.is_dir():
         raise FileNotFoundError(f"sweep folder {sweep_dir} does not exist")
@@ -433,7 +464,8 @@ def load_sweep(sweep_dir: Path | str, topics: Iterable[str] = FIGURE_TOPICS, wor
     for topic in topics:
         if topic not in TOPIC_FIELDS:
             raise ValueError(f"unknown topic {topic!r}; topics: {', '.join(TOPIC_FIELDS)}")
-    logs = pool_map(load_job, dirs, [topics] * len(dirs), [cache_dir] * len(dirs), workers=workers)
+    logs = pool_map(load_job, dirs, [topics] * len(dirs), [cache_dir] * len(dirs), [include_open] * len(dirs),
+                    workers=workers)
     return assemble_sweep(sweep_dir, logs, topics)
 
 
@@ -445,7 +477,8 @@ def assemble_sweep(sweep_dir: Path, logs: list[JobLog], topics: list[str]) -> Sw
     rows = []
     for log in logs:
         row = {"job_id": log.job_id, "experiment": experiment_of(log.config)}
-        row.update({k: flat[log.job_id].get(k) for k in keys})
+        blank = irrelevant_keys(log.config)
+        row.update({k: None if k in blank else flat[log.job_id].get(k) for k in keys})
         row.update(total_steps=log.config.get("total_steps"), steps_done=_steps_done(log.tables),
                    finished=log.finished, segments=len(log.segments), problems="; ".join(map(str, log.problems)))
         rows.append(row)
@@ -460,26 +493,18 @@ def assemble_sweep(sweep_dir: Path, logs: list[JobLog], topics: list[str]) -> Sw
         counts = np.array([len(log.tables[topic]) for log, _ in parts])
         ends = np.cumsum(counts)
         spans[topic] = {log.job_id: (int(end - n), int(end)) for (log, _), n, end in zip(parts, counts, ends)}
-        # grid values as categoricals (a byte per row, not a float or an object)
-        grid = {key: _repeated_category([row[key] for _, row in parts], counts) for key in ["job_id", *keys]}
+        # plain columns, not categoricals: a groupby by categoricals warns (pandas 2's
+        # observed=False) and adds a row for every combination of values, seen or not
+        grid = {key: _repeated([row[key] for _, row in parts], counts) for key in ["job_id", *keys]}
         payload = pd.concat([log.tables.pop(topic) for log, _ in parts], ignore_index=True)
         tables[topic] = pd.concat([pd.DataFrame(grid), payload], axis=1)
     problems = [p for log in logs for p in log.problems]
     return Sweep(Path(sweep_dir).name, Path(sweep_dir), jobs, tables, keys, configs, problems, spans, tuple(topics))
 
 
-def _repeated_category(values: list, counts: np.ndarray) -> pd.Categorical:
-    """Value i repeated counts[i] times, as a categorical (None: missing)."""
-    keys = [_category_key(v) for v in values]
-    categories = list(dict.fromkeys(k for k in keys if k is not None))
-    try:
-        categories.sort()
-    except TypeError:   # mixed types: keep the order of appearance
-        pass
-    index = {c: i for i, c in enumerate(categories)}
-    codes = np.repeat(np.array([index[k] if k is not None else -1 for k in keys], dtype=np.int32), counts)
-    return pd.Categorical.from_codes(codes, categories=categories)
-
-
-def _category_key(value: Any) -> Any:
-    return str(value) if isinstance(value, (tuple, list, dict)) else value
+def _repeated(values: list, counts: np.ndarray) -> np.ndarray:
+    """Value i repeated counts[i] times, in the dtype pandas gives the values (numbers with
+    a blank: float with NaN; strings: objects, each row pointing at one string per job)."""
+    column = np.empty(len(values), dtype=object)
+    column[:] = values  # lists and tuples stay one value each
+    return np.repeat(pd.Series(column).infer_objects().to_numpy(), counts)

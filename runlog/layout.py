@@ -11,6 +11,7 @@ holds the old layout: :func:`upgrade_moved_keys` reads it in the new one. Files 
 from __future__ import annotations
 
 import copy
+import json
 from typing import Any
 
 #: Keys that moved between tables (in 0.2.0, Algorithm 6.3's settings joined delta in
@@ -23,11 +24,6 @@ MOVED_KEYS: dict[str, str] = {
 }
 
 
-#: Keys added in a later version, with the value every config written before ran with
-#: (in 0.3.0, ``portable_floats``: jobs ran with the machine's own floating point).
-ADDED_KEYS: dict[str, Any] = {"portable_floats": False}
-
-
 def moved_keys_in(config: dict[str, Any]) -> list[tuple[str, str]]:
     """The ``(old, new)`` pairs of :data:`MOVED_KEYS` whose old place ``config`` still uses."""
     in_old_place = []
@@ -38,9 +34,15 @@ def moved_keys_in(config: dict[str, Any]) -> list[tuple[str, str]]:
     return in_old_place
 
 
+#: Top-level keys added after configs were first written, with the value that reproduces
+#: what a config without them did: a resolved config from before reads as complete
+#: (``portable_floats``: jobs ran with the machine's own floating point).
+ADDED_KEYS: dict[str, Any] = {"tensorboard": False, "portable_floats": False}
+
+
 def upgrade_moved_keys(config: dict[str, Any]) -> dict[str, Any]:
-    """A copy of a config dict that slimebot wrote, in this version's layout: the keys of
-    :data:`MOVED_KEYS` in their new places, those of :data:`ADDED_KEYS` filled in."""
+    """A copy of a config dict with the keys of :data:`MOVED_KEYS` in their new places and
+    the :data:`ADDED_KEYS` it predates at their old behaviour."""
     config = copy.deepcopy(config)
     for old, new in moved_keys_in(config):
         (table, key), (new_table, new_key) = old.split("."), new.split(".")
@@ -69,3 +71,19 @@ def set_dotted(table: dict[str, Any], dotted: str, value: Any) -> None:
         if not isinstance(table, dict):
             raise ValueError(f"key {dotted!r}: {part!r} is not a table")
     table[last] = copy.deepcopy(value)
+
+
+#: Top-level keys a job may change and still be the same job: they change no step's
+#: outcome, only how far it runs, how it is checkpointed and what it streams live. A job resumes under changed
+#: values (``agents.job``), its sweep id leaves them out (a raised budget continues the
+#: job in its folder, ``orchestrator.sweep``), and figures never split on them
+#: (``results.experiments``). Not ``torch_threads``: torch's and MKL's sums split by
+#: thread, so 1 and 2 threads give other bits (``agents.portable_floats``).
+RESUMABLE_KEYS = ("total_steps", "checkpoint_every", "tensorboard")
+
+
+def job_identity(config: dict[str, Any]) -> str:
+    """What makes a job the job it is: its resolved config without its name and the
+    :data:`RESUMABLE_KEYS`, as canonical JSON (equal strings: the same job)."""
+    content = {k: v for k, v in config.items() if k != "name" and k not in RESUMABLE_KEYS}
+    return json.dumps(content, sort_keys=True, separators=(",", ":"))
