@@ -15,12 +15,30 @@ forward pass as in a real run), with one torch thread:
 1v1 runs each preset; 2v2 (two PPO teammates updated after every rollout) runs each too,
 under the key ``"2v2"``. Evaluation cost depends on how long episodes last; here the
 learners are untrained, so this is its cost at the start of training.
+
+When both modes of a preset are measured, a last line projects the thesis's program
+(``sweeps/thesis-*.toml``, 129 jobs, 2.98 billion steps) onto :data:`PROJECTION_CORES`
+cores as if every job ran at that preset's rates with evaluation (jobs packed longest
+first, :func:`results.budget.pack`; the queue's and Dask's small overheads left out:
+``slimebot bench sweep --project`` has them).
+
+``--baseline-source DIR`` compares with another source tree (today's code, say: a
+``git worktree add`` of an older commit): each (mode, preset) runs in a fresh process of
+each tree in turn, ``--repeats`` times each, alternating (baseline, this tree, baseline,
+...), so that both see the same machine; the line shows both figures of each run and the
+ratio of their medians. The machine's load changes from one run to the next: read the
+ratios, not the absolute rates. Set ``ATEN_CPU_CAPABILITY`` or ``MKL_CBWR`` in the
+environment and both trees' runs inherit them.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
+import statistics
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -29,12 +47,18 @@ from typing import Any
 from agents.config import PRESETS, JobConfig
 
 MIN_BENCH_STEPS = 16_384  # game steps timed per preset (whole rollouts, at least this many)
+PROJECTION_CORES = 2  # the development machine's
+SOURCE_ROOT = Path(__file__).resolve().parents[1]  # this tree, as --baseline-source names the other
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", action="store_true", help="print the figures as one JSON object")
     parser.add_argument("--presets", nargs="+", default=list(PRESETS), choices=list(PRESETS), help="presets to measure")
     parser.add_argument("--modes", nargs="+", default=["1v1", "2v2"], choices=["1v1", "2v2"], help="modes to measure")
+    parser.add_argument("--baseline-source", type=Path, metavar="DIR",
+                        help="another source tree (e.g. a worktree of an older commit) to measure alternately with this one")
+    parser.add_argument("--repeats", type=int, default=2, metavar="N",
+                        help="with --baseline-source: runs of each tree per (mode, preset) (default 2)")
 
 
 def bench_preset(mode: str, preset: str, min_steps: int = MIN_BENCH_STEPS) -> dict[str, Any]:
@@ -73,9 +97,83 @@ def bench_preset(mode: str, preset: str, min_steps: int = MIN_BENCH_STEPS) -> di
     }
 
 
+def project_thesis_program(rates: dict[str, float], cores: int = PROJECTION_CORES) -> dict[str, float]:
+    """The thesis's program on ``cores`` cores with every job at ``rates`` (steps/s by mode)."""
+    from orchestrator.bench import HOUR_S, PROGRAMS, SWEEPS_DIR, program_jobs
+    from results.budget import pack
+
+    jobs = program_jobs([SWEEPS_DIR / name for name in PROGRAMS["thesis"]])
+    durations = [job.steps / rates[job.mode] for job in jobs]
+    return {"cores": cores, "steps": sum(job.steps for job in jobs), "core_hours": sum(durations) / HOUR_S,
+            "wall_hours": pack(durations, cores) / HOUR_S}
+
+
+def _projection_lines(figures: dict[str, Any], key: str = "steps_per_s_with_eval") -> dict[str, dict[str, float]]:
+    """Per preset measured in both modes, :func:`project_thesis_program` at its rates."""
+    return {preset: project_thesis_program({"1v1": figures[preset][key], "2v2": figures["2v2"][preset][key]})
+            for preset in figures if preset != "2v2" and preset in figures.get("2v2", {})}
+
+
+def _projection_text(preset: str, projection: dict[str, float]) -> str:
+    return (f"thesis program ({projection['steps'] / 1e9:.2f} billion steps) at the {preset} preset's rates: "
+            f"{projection['core_hours']:,.1f} core-hours, {projection['wall_hours']:,.1f} h on {projection['cores']} cores")
+
+
+def run_in_source(source: Path, mode: str, preset: str) -> dict[str, Any]:
+    """One (mode, preset) of ``slimebot bench train`` run by the source tree ``source``, in a fresh process."""
+    code = "import sys; from orchestrator.cli import main; sys.exit(main())"
+    command = [sys.executable, "-c", code, "bench", "train", "--json", "--presets", preset, "--modes", mode]
+    env = {**os.environ, "PYTHONPATH": str(source)}
+    done = subprocess.run(command, cwd=source, env=env, capture_output=True, text=True)
+    if done.returncode:
+        raise RuntimeError(f"bench train in {source} failed:\n{done.stderr}")
+    figures = json.loads(done.stdout)
+    return figures[preset] if mode == "1v1" else figures["2v2"][preset]
+
+
+def compare(args: argparse.Namespace) -> int:
+    """Each (mode, preset) in the baseline tree and in this one, alternately, ``--repeats`` times each."""
+    baseline = args.baseline_source.resolve()
+    if not (baseline / "agents" / "bench.py").is_file():
+        raise ValueError(f"--baseline-source {baseline} is not a slimebot source tree (no agents/bench.py)")
+    keys = ("steps_per_s", "steps_per_s_with_eval")
+    out: dict[str, Any] = {"baseline_source": str(baseline), "source": str(SOURCE_ROOT), "cases": {}}
+    medians: dict[str, dict[str, Any]] = {"baseline": {}, "new": {}}
+    for mode in args.modes:
+        for preset in args.presets:
+            runs: dict[str, list[dict[str, Any]]] = {"baseline": [], "new": []}
+            for _ in range(args.repeats):
+                runs["baseline"].append(run_in_source(baseline, mode, preset))
+                runs["new"].append(run_in_source(SOURCE_ROOT, mode, preset))
+            case = {side: {key: [r[key] for r in side_runs] for key in keys} for side, side_runs in runs.items()}
+            case["ratio"] = {key: statistics.median(case["new"][key]) / statistics.median(case["baseline"][key])
+                             for key in keys}
+            out["cases"][f"{mode} {preset}"] = case
+            for side in ("baseline", "new"):
+                med = {key: statistics.median(case[side][key]) for key in keys}
+                (medians[side] if mode == "1v1" else medians[side].setdefault("2v2", {}))[preset] = med
+            if not args.json:
+                def runs_text(side: str, key: str) -> str:
+                    return " ".join(f"{x:,.0f}" for x in case[side][key])
+                print(f"{mode} {preset:<9} training: {runs_text('baseline', 'steps_per_s')} -> {runs_text('new', 'steps_per_s')} "
+                      f"steps/s ({case['ratio']['steps_per_s']:.2f}x); with evaluation: "
+                      f"{runs_text('baseline', 'steps_per_s_with_eval')} -> {runs_text('new', 'steps_per_s_with_eval')} "
+                      f"({case['ratio']['steps_per_s_with_eval']:.2f}x)", flush=True)
+    out["projection"] = {side: _projection_lines(medians[side]) for side in medians}
+    if args.json:
+        print(json.dumps(out, indent=2))
+    else:
+        for side in ("baseline", "new"):
+            for preset, projection in out["projection"][side].items():
+                print(f"{side}: {_projection_text(preset, projection)}")
+    return 0
+
+
 def main(args: argparse.Namespace) -> int:
     import torch
 
+    if args.baseline_source is not None:
+        return compare(args)
     torch.set_num_threads(1)
     figures: dict[str, Any] = {}
     for mode in args.modes:
@@ -86,6 +184,9 @@ def main(args: argparse.Namespace) -> int:
                 print(f"{mode} {preset:<9} {result['n_games']:>3} games: {result['steps_per_s']:>9,.0f} steps/s training, "
                       f"{result['steps_per_s_with_eval']:>9,.0f} with evaluation "
                       f"({result['eval_episodes']} episodes in {result['eval_s']:.2f} s per {100_000:,} steps)", flush=True)
-    if args.json:
+    if args.json:  # the figures alone: `slimebot bench sweep --project --train-figures` reads them
         print(json.dumps(figures, indent=2))
+    else:
+        for preset, projection in _projection_lines(figures).items():
+            print(_projection_text(preset, projection))
     return 0

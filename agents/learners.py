@@ -5,7 +5,9 @@ A job has one learning agent (1v1: ``learner``) or two (2v2: ``teammate-1``,
 buffer, logger) whose buffer the job fills itself from the batched games
 (:mod:`agents.rollout`), then updates with ``PPO.train()``. The PPO never owns an env:
 several learners share the same games in lockstep, which SB3's ``collect_rollouts``
-cannot do, and resuming bit for bit needs the games' state in the job's hands.
+cannot do, and resuming bit for bit needs the games' state in the job's hands. The
+update is SB3's ``PPO.train`` computed by :class:`agents.fast_ppo.FastUpdate` (the same
+loss, samples and optimizer, in a few large tensor operations) where the policy allows.
 
 The opposing seats are played by an :class:`Opponent`: random buttons before the first
 champion, then the champion's frozen policies, each one forward pass over all games.
@@ -22,6 +24,7 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.logger import KVWriter, Logger
 from stable_baselines3.common.policies import ActorCriticPolicy
 
+from agents import fast_ppo
 from agents.config import ACTIVATIONS, JobConfig
 from agents.fast_policy import sampler
 from envs.actions import N_BUTTONS, random_buttons, to_buttons
@@ -79,6 +82,8 @@ class Learner:
 
     def __post_init__(self) -> None:
         self.sampler = sampler(self.ppo.policy)  # policy(obs), minus SB3's per-call overhead
+        # ppo.train(), minus SB3's per-minibatch overhead
+        self.update = fast_ppo.FastUpdate(self.ppo) if fast_ppo.supports(self.ppo) else None
 
     @property
     def policy(self) -> ActorCriticPolicy:
@@ -108,7 +113,10 @@ class Learner:
             # values) were taken; SB3's own per-minibatch step is off for this learner.
             buffer = self.ppo.rollout_buffer
             buffer.advantages = (buffer.advantages - buffer.advantages.mean()) / (buffer.advantages.std() + 1e-8)
-        self.ppo.train()
+        if self.update is not None:
+            self.update.train()
+        else:
+            self.ppo.train()
         self.ppo.logger.record("time/total_timesteps", steps_done)
         self.ppo.logger.dump(step=steps_done)
         return dict(self.capture.values)

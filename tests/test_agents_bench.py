@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import json
 
+import pytest
+
 from agents import bench
 
 
@@ -20,3 +22,40 @@ def test_bench_json_has_the_documented_shape(capsys, monkeypatch):
         assert figures["n_games"] == 16 and figures["steps_per_rollout"] == 4096 and figures["eval_episodes"] == episodes
         assert figures["steps_per_s"] > 0 and 0 < figures["steps_per_s_with_eval"] < figures["steps_per_s"]
         assert figures["eval_mean_length"] > 0
+
+
+def test_baseline_comparison_alternates_the_trees_and_reports_median_ratios(capsys, monkeypatch, tmp_path):
+    """--baseline-source: each case run by the baseline, then this tree, repeatedly; ratios of the medians."""
+    (tmp_path / "agents").mkdir()
+    (tmp_path / "agents" / "bench.py").write_text("")
+    calls = []
+    rates = {"baseline": iter([10.0, 30.0, 20.0, 1.0, 2.0, 3.0]), "new": iter([25.0, 35.0, 40.0, 3.0, 4.0, 5.0])}
+
+    def fake_run(source, mode, preset):
+        side = "baseline" if source == tmp_path.resolve() else "new"
+        calls.append((side, mode))
+        rate = next(rates[side])
+        return {"steps_per_s": rate, "steps_per_s_with_eval": rate / 2}
+
+    monkeypatch.setattr(bench, "run_in_source", fake_run)
+    parser = argparse.ArgumentParser()
+    bench.add_arguments(parser)
+    args = parser.parse_args(["--json", "--presets", "fast", "--modes", "1v1", "2v2", "--repeats", "3",
+                              "--baseline-source", str(tmp_path)])
+    assert bench.main(args) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert calls == [("baseline", "1v1"), ("new", "1v1")] * 3 + [("baseline", "2v2"), ("new", "2v2")] * 3
+    assert out["cases"]["1v1 fast"]["ratio"]["steps_per_s"] == 35.0 / 20.0
+    assert out["cases"]["2v2 fast"]["ratio"]["steps_per_s_with_eval"] == 4.0 / 2.0
+    # the thesis program at the medians with evaluation: 1v1 10 (baseline) and 17.5 steps/s, 2v2 1 and 2
+    old, new = out["projection"]["baseline"]["fast"], out["projection"]["new"]["fast"]
+    assert old["core_hours"] == pytest.approx((2.5e9 / 10.0 + 0.48e9 / 1.0) / 3600, rel=0.01)
+    assert new["core_hours"] == pytest.approx((2.5e9 / 17.5 + 0.48e9 / 2.0) / 3600, rel=0.01)
+    assert old["core_hours"] / 2 <= old["wall_hours"] < old["core_hours"]
+
+
+def test_projection_packs_the_thesis_program_onto_two_cores():
+    projection = bench.project_thesis_program({"1v1": 20_000.0, "2v2": 10_000.0})
+    assert projection["steps"] == 2_980_000_000 and projection["cores"] == 2
+    assert projection["core_hours"] == pytest.approx((2.5e9 / 20_000 + 0.48e9 / 10_000) / 3600)
+    assert projection["wall_hours"] == pytest.approx(projection["core_hours"] / 2, rel=0.01)

@@ -121,7 +121,8 @@ def test_rollout_advantage_normalization_is_ppo1_s():
     returns = buffer.returns.copy()
     buffer.full = True
     seen = {}
-    learner.ppo.train = lambda: seen.update(advantages=buffer.advantages.copy(), returns=buffer.returns.copy())
+    # the update the learner runs (agents.fast_ppo's, as for every MLP policy), made to show what it sees
+    learner.update.train = lambda: seen.update(advantages=buffer.advantages.copy(), returns=buffer.returns.copy())
     learner.train(steps_done=128, total_steps=1024)
     assert abs(seen["advantages"].mean()) < 1e-6 and abs(seen["advantages"].std() - 1.0) < 1e-4
     assert np.array_equal(seen["returns"], returns)
