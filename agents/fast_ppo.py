@@ -57,19 +57,20 @@ _BUFFER_ARRAYS = ("observations", "actions", "values", "log_probs", "advantages"
 def supports(ppo: PPO) -> bool:
     """Whether :class:`FastUpdate` computes this PPO's update (else use ``ppo.train``)."""
     policy = ppo.policy
-    activations = [m for net in (policy.mlp_extractor.policy_net, policy.mlp_extractor.value_net)
-                   for m in net if not isinstance(m, nn.Linear)] if sampler_supports(policy) else [None]
+    if not sampler_supports(policy):  # an MLP policy of a job's shape
+        return False
+    layers = [*policy.mlp_extractor.policy_net, *policy.mlp_extractor.value_net]
+    defaults = policy.optimizer.defaults
     return (
-        sampler_supports(policy)
-        and isinstance(ppo.action_space, (spaces.Discrete, spaces.MultiBinary))
-        and all(type(m) in _ACTIVATION_BACKWARD for m in activations)
-        and isinstance(policy.optimizer, torch.optim.Adam)
-        and not policy.optimizer.defaults["amsgrad"] and policy.optimizer.defaults["weight_decay"] == 0
+        isinstance(ppo.action_space, (spaces.Discrete, spaces.MultiBinary))
+        and all(isinstance(m, nn.Linear) or type(m) in _ACTIVATION_BACKWARD for m in layers)
+        and isinstance(policy.optimizer, torch.optim.Adam) and not defaults["amsgrad"] and defaults["weight_decay"] == 0
     )
 
 
 class _MLP:
-    """One of the policy's two networks: its hidden layers, then its head."""
+    """One of the policy's two networks: its hidden layers (SB3's MlpExtractor: each Linear
+    followed by its activation), then its head."""
 
     def __init__(self, layers: nn.Sequential, head: nn.Linear):
         linears = [m for m in layers if isinstance(m, nn.Linear)] + [head]
@@ -114,6 +115,7 @@ class FastUpdate:
         for p in self.params:
             self.grad_views[p] = self.flat_grad[offset:offset + p.numel()].view_as(p)
             offset += p.numel()
+        self._adam: _AdamState | None = None  # gathered at each update's first step (the state may have been loaded)
 
     @torch.no_grad()  # the gradient is written by hand: autograd records nothing
     def train(self) -> None:
@@ -124,20 +126,16 @@ class FastUpdate:
         clip_range_vf = None if ppo.clip_range_vf is None else ppo.clip_range_vf(ppo._current_progress_remaining)
         for p in self.params:  # zero_grad(set_to_none) or autograd may have replaced them
             p.grad = self.grad_views[p]
-        self._adam: _AdamState | None = None  # gathered at the first step (the state may have been loaded)
+        self._adam = None
 
         n = buffer.buffer_size * buffer.n_envs
+        data = self._flat_samples(buffer)
+        obs_dim, act_dim = buffer.observations.shape[1], buffer.actions.shape[1]
         stats = []  # per minibatch: policy loss, clip fraction, value loss, entropy loss, approx kl
         kl_first = 0  # the first minibatch of the last epoch (train/approx_kl is that epoch's mean)
-        data = None
         continue_training = True
         for epoch in range(ppo.n_epochs):
-            indices = self._epoch_indices(buffer)
-            if data is None:
-                data = torch.from_numpy(np.concatenate([getattr(buffer, name).reshape(n, -1) for name in _BUFFER_ARRAYS],
-                                                       axis=1, dtype=np.float32))
-                obs_dim = buffer.observations.shape[1]
-                act_dim = buffer.actions.shape[1]
+            indices = np.random.permutation(n)  # RolloutBuffer.get's draw, once per epoch
             kl_first = len(stats)
             for start in range(0, n, ppo.batch_size):
                 batch = torch.index_select(data, 0, torch.from_numpy(indices[start:start + ppo.batch_size]))
@@ -169,14 +167,17 @@ class FastUpdate:
             logger.record("train/clip_range_vf", clip_range_vf)
 
     @staticmethod
-    def _epoch_indices(buffer) -> np.ndarray:
-        """The epoch's sample order, drawn and the buffer flattened exactly as ``RolloutBuffer.get`` does."""
-        indices = np.random.permutation(buffer.buffer_size * buffer.n_envs)
+    def _flat_samples(buffer) -> torch.Tensor:
+        """Every sample as one row [obs, action, value, log-prob, advantage, return], in the
+        buffer's order once ``RolloutBuffer.get`` has flattened it (done here as it does it:
+        the flattening draws nothing, so doing it before the epochs' permutations changes nothing)."""
         if not buffer.generator_ready:
             for name in _BUFFER_ARRAYS:
                 setattr(buffer, name, buffer.swap_and_flatten(getattr(buffer, name)))
             buffer.generator_ready = True
-        return indices
+        n = buffer.buffer_size * buffer.n_envs
+        return torch.from_numpy(np.concatenate([getattr(buffer, name).reshape(n, -1) for name in _BUFFER_ARRAYS],
+                                               axis=1, dtype=np.float32))
 
     def _step(self, batch: torch.Tensor, obs_dim: int, act_dim: int, clip_range: float,
               clip_range_vf: float | None) -> tuple[list[torch.Tensor], torch.Tensor | None]:
