@@ -21,9 +21,9 @@ N_GAMES, N_STEPS, OBS_DIM = 8, 64, 12
 # Float32 rounding: the hand-written gradient sums in another order than autograd's (3e-7 of
 # the gradient's norm measured), and Adam divides by sqrt(v), which magnifies rounding where
 # gradients are small. Measured after two updates: 2e-7 to 1.4e-6 of each tensor's norm
-# (the largest with 48 Adam steps of minibatches of 64), the largest element's difference
-# up to 5e-6 of the tensor's largest value. (SB3's own update with Adam unfused instead of
-# fused differs from the fused one by up to 5e-7 of the norm.)
+# (the largest: minibatches of 64, stopped by target_kl), the largest element's difference
+# up to 5.1e-6 of the tensor's largest value. (SB3's own update with Adam unfused instead of
+# fused differs from the fused one by up to 5.4e-7 of the norm.)
 GRAD_RTOL = 1e-6  # the gradient of one minibatch, relative to its norm, per tensor
 NORM_RTOL = 2e-6  # the parameters after whole updates, relative to the tensor's norm
 MAX_RTOL = 1e-5  # ... their largest element's difference, relative to the tensor's largest value
