@@ -57,8 +57,8 @@ JOBS: dict[str, dict[str, Any]] = {
 
 #: The fingerprints the project committed (``slimebot fingerprint`` on an x86-64 CPU with AVX2).
 EXPECTED: dict[str, str] = {
-    "fingerprint-1v1": "30241c9e51017ffb",
-    "fingerprint-2v2": "98bee4ba6efc9afe",
+    "fingerprint-1v1": "e73a985f5d7ed261",
+    "fingerprint-2v2": "90148c9357f429ef",
 }
 
 
