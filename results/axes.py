@@ -5,7 +5,7 @@ depth, the 2v2 reward); a sweep over anything else (``"ppo.learning_rate" = [3e-
 ``env.n_games``, ...) would only be split per value. Here each such key gets:
 
 - a figure ``fig-axis-<key>``: the episode length against the steps, one curve per value of
-  the key (the mean over seeds, with a band of one standard deviation, as the thesis's
+  the key (the mean over seeds, with the thesis figures' band, as the thesis's
   figures draw seeds); one panel per experiment and per combination of the other keys that
   vary (so that only repeats are averaged);
 - a table ``table-axis-<key>`` (markdown and CSV): per value (and panel), the jobs and
@@ -116,7 +116,7 @@ def axis_figure(sweep: Sweep, key: str, options: FigureOptions = FigureOptions()
     return FigureData(
         stem=f"fig-axis-{stem_of(key)}", number="", title=f"Episode length per value of {key}",
         caption=(f"One curve per value of `{key}`{together}, a swept key no thesis figure compares: the mean over seeds "
-                 "with a band of one standard deviation (a single job: its curve). One panel per experiment and "
+                 "with the band the legend names (a single job: its curve). One panel per experiment and "
                  "combination of the other keys that vary."),
         panels=panels, jobs=shown, columns=min(len(panels), 2))
 

@@ -20,7 +20,6 @@ import warnings
 from typing import Callable, Mapping
 
 import numpy as np
-from scipy.stats import beta
 
 CONFIDENCE = 0.95
 RESAMPLES = 10_000          # bootstrap resamples and random permutations
@@ -31,6 +30,8 @@ def share_interval(k: int, n: int, confidence: float = CONFIDENCE) -> tuple[floa
     """Clopper-Pearson interval of a share ``k / n`` (two-sided, ``confidence``): (0, 1) for n = 0."""
     if n == 0:
         return 0.0, 1.0
+    from scipy.stats import beta  # scipy takes a second to import: only when a verdict is made
+
     a = (1 - confidence) / 2
     low = 0.0 if k == 0 else float(beta.ppf(a, k, n - k + 1))
     high = 1.0 if k == n else float(beta.ppf(1 - a, k + 1, n - k))

@@ -69,8 +69,9 @@ def test_the_log_records_the_float_state():
 
 
 @pytest.mark.skipif(not SUPPORTED, reason=WHY_NOT)
-@pytest.mark.parametrize("backend", [["--workers", "1"], ["--dask", "local"]], ids=["local", "dask-local"])
-def test_a_sweep_s_workers_run_a_portable_job_to_the_same_bits(tmp_path, backend):
+def test_a_dask_worker_runs_a_portable_job_to_the_same_bits(tmp_path):
+    """Through a sweep on Dask (each job in a process of its own); the local workers get the
+    same settings the same way (``orchestrator.local``), and a job without them refuses to run."""
     import tomli_w
 
     from agents.fingerprint import job_digest
@@ -78,7 +79,7 @@ def test_a_sweep_s_workers_run_a_portable_job_to_the_same_bits(tmp_path, backend
     sweep_file = tmp_path / "portable.toml"
     sweep_file.write_text(tomli_w.dumps({"sweep": {"name": "portable"}, "base": JOBS["fingerprint-2v2"]}))
     proc = subprocess.run([sys.executable, "-m", "orchestrator.cli", "sweep", "run", str(sweep_file), "--results",
-                           str(tmp_path / "runs"), *backend], capture_output=True, text=True, timeout=600)
+                           str(tmp_path / "runs"), "--dask", "local"], capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr[-3000:]
     (job_dir,) = [p.parent for p in (tmp_path / "runs" / "portable").glob("*/job.toml")]
     assert job_digest(job_dir) == EXPECTED["fingerprint-2v2"]

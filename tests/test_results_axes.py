@@ -40,7 +40,7 @@ def test_a_learning_rate_grid_gets_a_figure_and_a_table_per_value(tmp_path):
     assert figure.stem == "fig-axis-ppo.learning_rate" and len(figure.panels) == 2  # one per delta
     for panel in figure.panels:
         assert [s.label.split(" (")[0] for s in panel.series] == [f"ppo.learning_rate = {r:g}" for r in RATES]
-        assert all(s.std is not None and "mean of 2 seeds" in s.label for s in panel.series)
+        assert all(s.band is not None and s.band_label and "mean of 2 seeds" in s.label for s in panel.series)
     table = axis_table(sweep, "ppo.learning_rate")
     assert list(table["ppo.learning_rate"]) == [*RATES, *RATES] and set(table["seeds"]) == {2}
     one = table.iloc[0]

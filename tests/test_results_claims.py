@@ -235,19 +235,29 @@ def test_eta12_fails_means_no_play_above_random_at_the_new_depth(tmp_path):
 
 
 def test_higher_delta_less_sensitive_on_the_curve_areas(tmp_path):
+    """Decided at a 4M horizon: the claim's own is the thesis's 20M, under the same rule, and
+    writing 20M-step synthetic logs of 500-step episodes would take most of a minute."""
+    from results.claims import CLAIMS, Facts, decide
+
+    claim = next(c for c in CLAIMS if c.id == "higher-delta-less-sensitive")
+    params = {**claim.params, "horizon": 4 * M}
+
+    def decided(sweep):
+        return decide(Facts(load_sweep(sweep, workers=1)), claim, params)
+
     holds, fails, same, short = (tmp_path / n for n in "abcd")
-    budget = 20 * M
     for sweep, low, high in ((holds, {1.0: 2500, 12.0: 500}, {1.0: 2500, 12.0: 2400}),
                              (fails, {1.0: 2500, 12.0: 2400}, {1.0: 2500, 12.0: 500}),
                              (same, {1.0: 2500, 12.0: 1500}, {1.0: 2500, 12.0: 1500})):
-        area_jobs(sweep, 500.0, low, budget=budget)
-        area_jobs(sweep, 2500.0, high, budget=budget)
-    area_jobs(short, 500.0, {1.0: 2500, 12.0: 500})
-    area_jobs(short, 2500.0, {1.0: 2500, 12.0: 2400})
-    result = assert_verdicts("higher-delta-less-sensitive", holds, fails, same)
-    assert "interval" in result.reason
-    result = verdict(short, "higher-delta-less-sensitive")   # at 4M the curves may still meet
-    assert result.verdict == NOT_ENOUGH and "20M" in result.reason
+        area_jobs(sweep, 500.0, low, budget=4 * M)
+        area_jobs(sweep, 2500.0, high, budget=4 * M)
+    area_jobs(short, 500.0, {1.0: 2500, 12.0: 500}, budget=2 * M)
+    area_jobs(short, 2500.0, {1.0: 2500, 12.0: 2400}, budget=2 * M)
+    got = [decided(sweep) for sweep in (holds, fails, same)]
+    assert [r.verdict for r in got] == [HOLDS, DOES_NOT_HOLD, NOT_ENOUGH], [f"{r.verdict}: {r.reason}; {r.measured}" for r in got]
+    assert "interval" in got[2].reason
+    result = decided(short)   # before the horizon the curves may still meet
+    assert result.verdict == NOT_ENOUGH and "4M" in result.reason
 
 
 def to_24_by(step):
