@@ -26,7 +26,7 @@ import pandas as pd
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from orchestrator.queue import QUEUE_FILENAME, JobQueue  # noqa: E402
-from results.claims import first_step_reaching  # noqa: E402
+from results.jobfacts import first_eval_reaching  # noqa: E402
 from results.loaders import find_sweeps, load_sweep  # noqa: E402
 from runlog.format import EVAL  # noqa: E402
 
@@ -51,7 +51,7 @@ def job_rows(results: Path, length: float) -> pd.DataFrame:
                 "budget": int(config["total_steps"]),
                 "first_eval": float(evals["mean_length"].iloc[0]) if len(evals) else np.nan,
                 "best_eval": float(evals["mean_length"].max()) if len(evals) else np.nan,
-                "left_at": first_step_reaching(evals, length),
+                "left_at": first_eval_reaching(evals, length),
             })
     return pd.DataFrame(rows).sort_values([*GROUP_KEYS, "seed"], ignore_index=True)
 
