@@ -20,6 +20,8 @@ A job file, with every default of a 1v1 job of the ``thesis`` preset::
     portable_floats = false   # true: the same bits on any x86-64 CPU with AVX2, slower
                               # (agents.portable_floats)
     tensorboard = false       # true: stream scalars to <job>/tensorboard/ (pip install slimebot[tensorboard])
+    stop_at_eval_length = 0.0 # > 0: the job ends at its first evaluation with a mean length this
+                              # long (its question answered); 0: it runs total_steps
 
     [env]                     # the game
     training = true
@@ -72,7 +74,7 @@ from typing import Any, get_type_hints
 
 from envs.actions import ACTION_SPACES
 from envs.core import REGION_LINES, ShapingConfig
-from envs.curriculum import Curriculum, CurriculumError
+from envs.curriculum import MAX_EPISODE_STEPS, Curriculum, CurriculumError
 from runlog.layout import moved_keys_in, set_dotted, upgrade_moved_keys
 
 if sys.version_info >= (3, 11):
@@ -225,6 +227,7 @@ class JobConfig:
     torch_threads: int = 1
     portable_floats: bool = False
     tensorboard: bool = False  # live scalars for TensorBoard (agents.live); changes no step's outcome
+    stop_at_eval_length: float = 0.0  # > 0: end at the first evaluation of that mean length (agents.job)
     env: EnvSettings = field(default_factory=EnvSettings)
     curriculum: CurriculumSettings = field(default_factory=CurriculumSettings)
     selfplay: SelfPlaySettings = field(default_factory=SelfPlaySettings)
@@ -372,7 +375,7 @@ class _Validator:
         self.check_moved(d)
         tables = ["env", "curriculum", "selfplay", "ppo", "turn_based"]
         self.check_keys(d, ["name", "mode", "seed", "total_steps", "checkpoint_every", "torch_threads", "portable_floats",
-                            "tensorboard", *tables], "")
+                            "tensorboard", "stop_at_eval_length", *tables], "")
         mode = self.value(d, "mode", "", "1v1", str, choices=MODES)
         name = self.value(d, "name", "", Path(self.source).stem, str)
         if not name:
@@ -388,6 +391,8 @@ class _Validator:
             torch_threads=self.value(d, "torch_threads", "", _JOB.torch_threads, int, low=1, high=256),
             portable_floats=self.value(d, "portable_floats", "", _JOB.portable_floats, bool),
             tensorboard=self.value(d, "tensorboard", "", _JOB.tensorboard, bool),
+            stop_at_eval_length=self.value(d, "stop_at_eval_length", "", _JOB.stop_at_eval_length, float,
+                                           low=0.0, high=MAX_EPISODE_STEPS),
             env=env,
             curriculum=self.curriculum(self.table(d.get("curriculum"), "curriculum"), mode),
             selfplay=self.selfplay(self.table(d.get("selfplay"), "selfplay"), mode),

@@ -16,7 +16,8 @@ The loop, one rollout at a time (Algorithm 6.3 with self-play)::
             evaluate against the champion; if the mean score beats it by more than
             the threshold, the learners become the next champion generation;
             the curriculum takes the mean length: if it reached delta, the depth
-            grows by eta (Algorithm 6.3, envs.curriculum)
+            grows by eta (Algorithm 6.3, envs.curriculum); with stop_at_eval_length,
+            a mean length that long ends the job (its question is answered)
         collect one rollout of every game for every learner (lockstep); PPO-update
         each learner (turn-based: only the one whose turn it is)
         checkpoint every checkpoint_every steps, and on SIGTERM / SIGINT
@@ -197,7 +198,7 @@ class Job:
 
     def _run(self, resumed_from: int | None, on_progress) -> JobResult:
         c, config = self.counters, self.config
-        if c.finished and c.steps_done < config.total_steps:
+        if c.finished and c.steps_done < config.total_steps and not self._answered():
             c.finished = False  # resumed with a larger budget: go on
         if not c.finished and config.tensorboard:
             self._start_live()
@@ -208,7 +209,7 @@ class Job:
             while True:
                 if c.steps_done >= c.next_eval_step:
                     self._evaluate()
-                if c.steps_done >= config.total_steps:
+                if c.steps_done >= config.total_steps or self._answered():
                     break
                 self._rollout_and_update()
                 if self.stop_requested or c.steps_done >= next_checkpoint:
@@ -228,6 +229,12 @@ class Job:
             final_models={l.name: self.out_dir / FINAL_DIR / f"{l.name}.zip" for l in self.learners},
             resumed_from_step=resumed_from,
         )
+
+    def _answered(self) -> bool:
+        """Whether the job's question is answered: with ``stop_at_eval_length``, an evaluation
+        has reached it (the job ends there, and a raised budget does not restart it)."""
+        stop, last = self.config.stop_at_eval_length, self.counters.last_eval_length
+        return stop > 0 and last is not None and last >= stop
 
     def progress(self, checkpoint_step: int) -> dict[str, Any]:
         c = self.counters

@@ -103,6 +103,7 @@ _SECTION = {"type": "object", "additionalProperties": True}  # a job.toml table;
 _CONFIG = _object({
     "name": _STR, "mode": {"type": "string", "enum": ["1v1", "2v2"]}, "seed": _INT, "total_steps": _INT,
     "checkpoint_every": _INT, "torch_threads": _INT, "portable_floats": {"type": "boolean"},
+    "stop_at_eval_length": _NUM,
     "env": _SECTION, "curriculum": _SECTION, "selfplay": _SECTION, "ppo": _SECTION, "turn_based": _SECTION,
 }, others=True, description="the resolved job config, as job.toml holds it")
 

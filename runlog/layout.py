@@ -36,8 +36,9 @@ def moved_keys_in(config: dict[str, Any]) -> list[tuple[str, str]]:
 
 #: Top-level keys added after configs were first written, with the value that reproduces
 #: what a config without them did: a resolved config from before reads as complete
-#: (``portable_floats``: jobs ran with the machine's own floating point).
-ADDED_KEYS: dict[str, Any] = {"tensorboard": False, "portable_floats": False}
+#: (``portable_floats``: jobs ran with the machine's own floating point; ``stop_at_eval_length``:
+#: they ran their total_steps).
+ADDED_KEYS: dict[str, Any] = {"tensorboard": False, "portable_floats": False, "stop_at_eval_length": 0.0}
 
 
 def upgrade_moved_keys(config: dict[str, Any]) -> dict[str, Any]:

@@ -161,3 +161,17 @@ def test_stop_asked_during_the_last_rollout_reaches_the_caller(tmp_path):
         signal.signal(signal.SIGTERM, previous)
     assert result.steps_done >= config.total_steps and (tmp_path / "job" / "final" / "learner.zip").is_file()
     assert received == [signal.SIGTERM]
+
+
+def test_a_job_ends_at_the_evaluation_that_answers_it_and_a_raised_budget_does_not_restart_it(tmp_path):
+    # random play lasts about 430 steps: the first evaluation (at 8,192) already reaches 50
+    config = JobConfig.from_dict({**tomllib.loads(SMOKE_1V1.read_text()), "stop_at_eval_length": 50.0})
+    first = run_job(config, tmp_path / "job")
+    assert first.steps_done == 8_192 and first.last_eval_length >= 50.0
+    assert all(path.is_file() for path in first.final_models.values())
+    again = run_job(config.with_overrides({"total_steps": 49_152}), tmp_path / "job")
+    assert again.steps_done == 8_192
+    evals = [r.payload for r in read_log_dir(tmp_path / "job" / "log") if r.topic == "/eval"]
+    assert [e["step"] for e in evals] == [8_192]
+    with pytest.raises(ValueError, match="stop_at_eval_length"):
+        JobConfig.from_dict({**tomllib.loads(SMOKE_1V1.read_text()), "stop_at_eval_length": -1.0})
