@@ -14,7 +14,11 @@ forward pass as in a real run), with one torch thread:
 
 1v1 runs each preset; 2v2 (two PPO teammates updated after every rollout) runs each too,
 under the key ``"2v2"``. Evaluation cost depends on how long episodes last; here the
-learners are untrained, so this is its cost at the start of training.
+learners are untrained, so this is its cost at the start of training. ``--trained`` adds
+the case late in training, under the key ``"trained"``: the ``fast`` preset in 1v1 at depth
+24 from :data:`TRAINED_POLICY` (a policy trained incrementally to depth 24 whose episodes
+last thousands of steps), against itself as the champion, so that the rollouts' episodes
+and the evaluation are as long as a run's late ones.
 
 When both modes of a preset are measured, a last line projects the thesis's program
 (``sweeps/thesis-*.toml``, 129 jobs, 2.98 billion steps) onto :data:`PROJECTION_CORES`
@@ -47,6 +51,8 @@ from typing import Any
 from agents.config import PRESETS, JobConfig
 
 MIN_BENCH_STEPS = 16_384  # game steps timed per preset (whole rollouts, at least this many)
+# A 1v1 `fast` policy trained to depth 24 (tests/fixtures/trained-1v1-depth24/README.md: how it was made).
+TRAINED_POLICY = Path(__file__).resolve().parents[1] / "tests" / "fixtures" / "trained-1v1-depth24" / "learner.zip"
 PROJECTION_CORES = 2  # the development machine's
 SOURCE_ROOT = Path(__file__).resolve().parents[1]  # this tree, as --baseline-source names the other
 
@@ -57,20 +63,28 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--modes", nargs="+", default=["1v1", "2v2"], choices=["1v1", "2v2"], help="modes to measure")
     parser.add_argument("--baseline-source", type=Path, metavar="DIR",
                         help="another source tree (e.g. a worktree of an older commit) to measure alternately with this one")
+    parser.add_argument("--trained", action="store_true",
+                        help="also measure the fast preset late in training: a trained policy at depth 24, long episodes")
     parser.add_argument("--repeats", type=int, default=2, metavar="N",
                         help="with --baseline-source: runs of each tree per (mode, preset) (default 2)")
 
 
-def bench_preset(mode: str, preset: str, min_steps: int = MIN_BENCH_STEPS) -> dict[str, Any]:
+def bench_preset(mode: str, preset: str, min_steps: int = MIN_BENCH_STEPS, trained: Path | None = None) -> dict[str, Any]:
+    """One (mode, preset) measured; with ``trained`` (a model zip), its policy plays at depth 24."""
     from agents.job import Job
     from agents.learners import frozen_copy
     from runlog.format import RunLog
 
-    config = JobConfig.from_dict({"name": f"bench-{mode}-{preset}", "mode": mode, "total_steps": 10**9,
-                                  "ppo": {"preset": preset}})
+    job_dict: dict[str, Any] = {"name": f"bench-{mode}-{preset}", "mode": mode, "total_steps": 10**9,
+                                "ppo": {"preset": preset}}
+    if trained is not None:
+        job_dict["curriculum"] = {"init_depth": 24.0, "stuck": True, "delta": 3000.0}
+    config = JobConfig.from_dict(job_dict)
     with tempfile.TemporaryDirectory() as tmp:
         job = Job(config, Path(tmp), "bench")
         job.log = RunLog(Path(tmp) / "log", "bench", {"config": config.to_dict(), "versions": {}})
+        if trained is not None:
+            load_policy(job.learners[0].policy, trained)
         job.opponent.policies = [frozen_copy(l.policy) for l in job.learners]
         job._rollout_and_update()  # warm-up
         rollouts = max(1, -(-min_steps // config.steps_per_rollout))
@@ -95,6 +109,17 @@ def bench_preset(mode: str, preset: str, min_steps: int = MIN_BENCH_STEPS) -> di
         "n_games": config.env.n_games,
         "steps_per_rollout": config.steps_per_rollout,
     }
+
+
+def load_policy(policy, model_zip: Path) -> None:
+    """A saved SB3 model's policy parameters into ``policy`` (of the same architecture)."""
+    import io
+    import zipfile
+
+    import torch
+
+    with zipfile.ZipFile(model_zip) as archive:
+        policy.load_state_dict(torch.load(io.BytesIO(archive.read("policy.pth")), map_location="cpu", weights_only=True))
 
 
 def project_thesis_program(rates: dict[str, float], cores: int = PROJECTION_CORES) -> dict[str, float]:
@@ -184,6 +209,12 @@ def main(args: argparse.Namespace) -> int:
                 print(f"{mode} {preset:<9} {result['n_games']:>3} games: {result['steps_per_s']:>9,.0f} steps/s training, "
                       f"{result['steps_per_s_with_eval']:>9,.0f} with evaluation "
                       f"({result['eval_episodes']} episodes in {result['eval_s']:.2f} s per {100_000:,} steps)", flush=True)
+    if args.trained:
+        result = figures["trained"] = bench_preset("1v1", "fast", trained=TRAINED_POLICY)
+        if not args.json:
+            print(f"1v1 fast, trained at depth 24: {result['steps_per_s']:>9,.0f} steps/s training, "
+                  f"{result['steps_per_s_with_eval']:>9,.0f} with evaluation (mean evaluation length "
+                  f"{result['eval_mean_length']:,.0f}; {result['eval_s']:.2f} s per {100_000:,} steps)", flush=True)
     if args.json:  # the figures alone: `slimebot bench sweep --project --train-figures` reads them
         print(json.dumps(figures, indent=2))
     else:

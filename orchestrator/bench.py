@@ -392,12 +392,12 @@ def program_jobs(sweep_files: Sequence[Path]) -> list[ProgramJob]:
 
 def train_rates(figures: dict[str, Any]) -> dict[tuple[str, str], float]:
     """(mode, preset) -> steps/s of one job on one core, from ``slimebot bench train --json``'s figures
-    (1v1 presets at the top, 2v2 ones under ``"2v2"``)."""
+    (1v1 presets at the top, 2v2 ones under ``"2v2"``; ``"trained"``, late in training, is no preset)."""
     rates = {}
     for key, value in figures.items():
         if key == "2v2":
             rates.update({("2v2", preset): result[RATE_KEY] for preset, result in value.items()})
-        else:
+        elif key != "trained":
             rates[("1v1", key)] = value[RATE_KEY]
     return rates
 

@@ -59,3 +59,11 @@ def test_projection_packs_the_thesis_program_onto_two_cores():
     assert projection["steps"] == 2_980_000_000 and projection["cores"] == 2
     assert projection["core_hours"] == pytest.approx((2.5e9 / 20_000 + 0.48e9 / 10_000) / 3600)
     assert projection["wall_hours"] == pytest.approx(projection["core_hours"] / 2, rel=0.01)
+
+
+def test_the_trained_case_plays_the_committed_policy_at_depth_24_with_long_episodes():
+    from agents.bench import TRAINED_POLICY, bench_preset
+
+    result = bench_preset("1v1", "fast", min_steps=8_192, trained=TRAINED_POLICY)
+    # the policy plays about 2,900-step rallies against itself; untrained play lasts about 400
+    assert result["eval_mean_length"] > 1_500 and result["steps_per_s_with_eval"] > 0
