@@ -45,6 +45,8 @@ from pathlib import Path
 from typing import Any
 
 from agents.config import PRESETS, JobConfig
+from runlog.errors import UserInputError
+from runlog.game import MODES
 
 MIN_BENCH_STEPS = 16_384  # game steps timed per preset (whole rollouts, at least this many)
 PROJECTION_CORES = 2  # the development machine's
@@ -54,7 +56,7 @@ SOURCE_ROOT = Path(__file__).resolve().parents[1]  # this tree, as --baseline-so
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", action="store_true", help="print the figures as one JSON object")
     parser.add_argument("--presets", nargs="+", default=list(PRESETS), choices=list(PRESETS), help="presets to measure")
-    parser.add_argument("--modes", nargs="+", default=["1v1", "2v2"], choices=["1v1", "2v2"], help="modes to measure")
+    parser.add_argument("--modes", nargs="+", default=list(MODES), choices=MODES, help="modes to measure")
     parser.add_argument("--baseline-source", type=Path, metavar="DIR",
                         help="another source tree (e.g. a worktree of an older commit) to measure alternately with this one")
     parser.add_argument("--repeats", type=int, default=2, metavar="N",
@@ -135,7 +137,7 @@ def compare(args: argparse.Namespace) -> int:
     """Each (mode, preset) in the baseline tree and in this one, alternately, ``--repeats`` times each."""
     baseline = args.baseline_source.resolve()
     if not (baseline / "agents" / "bench.py").is_file():
-        raise ValueError(f"--baseline-source {baseline} is not a slimebot source tree (no agents/bench.py)")
+        raise UserInputError(f"--baseline-source {baseline} is not a slimebot source tree (no agents/bench.py)")
     keys = ("steps_per_s", "steps_per_s_with_eval")
     out: dict[str, Any] = {"baseline_source": str(baseline), "source": str(SOURCE_ROOT), "cases": {}}
     medians: dict[str, dict[str, Any]] = {"baseline": {}, "new": {}}

@@ -22,6 +22,7 @@ from typing import Any
 
 import torch
 
+from runlog.errors import UserInputError
 from runlog.format import fsync_dir
 
 MAGIC = b"SLIMEBOT-CHECKPOINT 1"
@@ -29,8 +30,9 @@ SUFFIX = ".pt"
 KEEP = 3  # checkpoints kept on disk: the newest and two to fall back on
 
 
-class CorruptCheckpointError(ValueError):
-    """A checkpoint file that fails its checksum or cannot be decoded; the message names it."""
+class CorruptCheckpointError(UserInputError):
+    """A checkpoint file that fails its checksum or cannot be decoded; the message names it (the
+    user can remove it, or the job folder)."""
 
 
 def checkpoint_path(directory: Path, step: int) -> Path:

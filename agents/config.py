@@ -2,12 +2,13 @@
 
 Everything a job does is a function of its :class:`JobConfig`. :meth:`JobConfig.from_dict`
 is the single place where input is checked: an unknown or misspelt key, a value of the
-wrong type or out of range is a ``ValueError`` naming the source file, the dotted key and
-what is allowed, before any work starts. Defaults that depend on the mode or on the PPO
-preset are resolved there too, so :meth:`JobConfig.to_dict` writes the full, resolved
-config (what ran, exactly). That dict is the one form a job travels in (through the sweep
-queue, into checkpoints and ``job.toml``); where it arrives, :meth:`JobConfig.from_resolved`
-checks that it is complete and rebuilds the dataclasses without resolving anything again.
+wrong type or out of range is a :class:`runlog.errors.UserInputError` naming the source
+file, the dotted key and what is allowed, before any work starts. Defaults that depend on
+the mode or on the PPO preset are resolved there too, so :meth:`JobConfig.to_dict` writes
+the full, resolved config (what ran, exactly). That dict is the one form a job travels in
+(through the sweep queue, into checkpoints and ``job.toml``); where it arrives,
+:meth:`JobConfig.from_resolved` checks that it is complete and rebuilds the dataclasses
+without resolving anything again.
 
 A job file, with every default of a 1v1 job of the ``thesis`` preset::
 
@@ -71,8 +72,10 @@ from pathlib import Path
 from typing import Any, get_type_hints
 
 from envs.actions import ACTION_SPACES
-from envs.core import REGION_LINES, ShapingConfig
+from envs.core import REGION_AXES, REGION_LINES, REWARDS, ShapingConfig
 from envs.curriculum import Curriculum, CurriculumError
+from runlog.errors import UserInputError
+from runlog.game import HORIZON_1V1, MODES
 from runlog.layout import moved_keys_in, set_dotted, upgrade_moved_keys
 
 if sys.version_info >= (3, 11):
@@ -80,9 +83,8 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
-MODES = ("1v1", "2v2")
-REWARDS = ("common", "shaped")
-REGION_AXES = ("auto", "x", "z")
+#: env.region_axis: the game's axes, or "auto" (JobConfig.region_axis picks one)
+REGION_AXIS_CHOICES = ("auto", *REGION_AXES)
 # A job plays the 18 actions the thesis describes (section 7.4.1, Table 7.1); its trainer's
 # MultiBinary(5), which the envs' adapters keep as their default, left random play at
 # depth 0 less often at the thesis's recipe (docs/learning-checks.md).
@@ -165,7 +167,7 @@ def read_toml(path: Path, kind: str) -> dict[str, Any]:
     try:
         return tomllib.loads(path.read_text())
     except tomllib.TOMLDecodeError as err:
-        raise ValueError(f"{path}: not valid TOML: {err}") from err
+        raise UserInputError(f"{path}: not valid TOML: {err}") from err
 
 
 @dataclass(frozen=True)
@@ -220,7 +222,7 @@ class JobConfig:
     name: str
     mode: str = "1v1"
     seed: int = 0
-    total_steps: int = 20_000_000
+    total_steps: int = HORIZON_1V1
     checkpoint_every: int = 500_000
     torch_threads: int = 1
     portable_floats: bool = False
@@ -268,7 +270,7 @@ class JobConfig:
                                kwargs=ppo)
         config = _rebuild(cls, {**d, "ppo": settings}, source, "")
         if config.to_dict() != d:
-            raise ValueError(f"{source}: not a resolved job config (JobConfig.to_dict() writes it differently)")
+            raise UserInputError(f"{source}: not a resolved job config (JobConfig.to_dict() writes it differently)")
         return config
 
     def to_dict(self) -> dict[str, Any]:
@@ -290,14 +292,14 @@ class JobConfig:
         for dotted, value in overrides.items():
             try:
                 set_dotted(d, dotted, value)
-            except ValueError as err:
-                raise ValueError(f"{source}: {err}") from err
+            except UserInputError as err:
+                raise UserInputError(f"{source}: {err}") from err
         return JobConfig.from_dict(d, source=source)
 
 
 def _table_of(d: dict[str, Any], key: str, source: str) -> dict[str, Any]:
     if not isinstance(d.get(key), dict):
-        raise ValueError(f"{source}: not a resolved job config (no [{key}] table)")
+        raise UserInputError(f"{source}: not a resolved job config (no [{key}] table)")
     return d[key]
 
 
@@ -306,8 +308,8 @@ def _rebuild(cls: type, d: dict[str, Any], source: str, prefix: str) -> Any:
     names = [f.name for f in fields(cls)]
     if set(d) != set(names):
         odd = sorted(set(d) ^ set(names))
-        raise ValueError(f"{source}: not a resolved job config (key {prefix + odd[0]!r} "
-                         f"{'is unknown' if odd[0] in d else 'is missing'})")
+        raise UserInputError(f"{source}: not a resolved job config (key {prefix + odd[0]!r} "
+                             f"{'is unknown' if odd[0] in d else 'is missing'})")
     hints = get_type_hints(cls)
     values = {}
     for f in fields(cls):
@@ -326,8 +328,8 @@ class _Validator:
     def __init__(self, source: str):
         self.source = source
 
-    def fail(self, key: str, problem: str) -> ValueError:
-        return ValueError(f"{self.source}: key {key!r} {problem}")
+    def fail(self, key: str, problem: str) -> UserInputError:
+        return UserInputError(f"{self.source}: key {key!r} {problem}")
 
     def table(self, d: Any, name: str) -> dict[str, Any]:
         if d is None:
@@ -416,7 +418,7 @@ class _Validator:
             action_space=self.value(d, "action_space", p, default.action_space, str, choices=ACTION_SPACES),
             n_games=self.value(d, "n_games", p, PRESETS[preset]["n_games"], int, low=1, high=4096),
             reward=self.value(d, "reward", p, default.reward, str, choices=REWARDS),
-            region_axis=self.value(d, "region_axis", p, default.region_axis, str, choices=REGION_AXES),
+            region_axis=self.value(d, "region_axis", p, default.region_axis, str, choices=REGION_AXIS_CHOICES),
             region_line=self.value(d, "region_line", p, default.region_line, str, choices=REGION_LINES),
             shaping=self.shaping(self.table(d.get("shaping"), "env.shaping")),
         )

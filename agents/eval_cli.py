@@ -31,8 +31,9 @@ from agents.job import package_versions
 from agents.learners import Learner, Opponent, _CaptureFormat
 from agents.replay.models import final_depth, job_config
 from envs.core import GameConfig
-from envs.curriculum import MAX_DEPTH
+from runlog.errors import UserInputError
 from runlog.format import AGENT_NAMES, CHAMPIONS_DIR, FINAL_DIR, JOB_TOML, RECALL, RECALL_DIR, RunLog, closed_segments
+from runlog.game import MAX_DEPTH
 
 RECALL_EVAL_INDEX = 1_000_000   # evaluation numbers far past any job's own (their games' seeds differ)
 DEFAULT_DEPTHS = (0.0, 4.0, 8.0, 12.0, 16.0, 20.0, 24.0)
@@ -66,7 +67,7 @@ def evaluate_saved(job_dir: Path | str, depths, episodes: int | None = None) -> 
                                 "only a finished job can be evaluated")
     bad = [d for d in depths if not 0.0 <= d <= MAX_DEPTH]
     if bad or (episodes is not None and episodes < 1):
-        raise ValueError(f"depths must lie in [0, {MAX_DEPTH:g}] and --episodes be at least 1 (got {bad or episodes})")
+        raise UserInputError(f"depths must lie in [0, {MAX_DEPTH:g}] and --episodes be at least 1 (got {bad or episodes})")
     models = [PPO.load(job_dir / FINAL_DIR / f"{n}.zip", device="cpu") for n in names]
     learners = [Learner(name=n, seat=seat, ppo=ppo, capture=_CaptureFormat()) for seat, (n, ppo) in enumerate(zip(names, models))]
     step = int(models[0].num_timesteps)

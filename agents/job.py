@@ -55,6 +55,7 @@ from agents.portable_floats import check_process, float_state
 from agents.rollout import GameStream, collect_rollout
 from envs.core import GameConfig, SlimeVolleyCore
 from envs.curriculum import DepthCurriculum
+from runlog.errors import UserInputError
 from runlog.format import (CHAMPION, CHAMPIONS_DIR, CHECKPOINTS_DIR, EPISODE, EVAL, FINAL_DIR, INCREMENT, JOB_TOML, LOG_DIR,
                            UPDATE, RunLog)
 from runlog.layout import RESUMABLE_KEYS, dotted_items, upgrade_moved_keys
@@ -357,12 +358,12 @@ class Job:
         saved, now = dotted_items(upgrade_moved_keys(saved)), dotted_items(self.config.to_dict())
         differ = sorted(k for k in set(saved) | set(now) if k not in RESUMABLE_KEYS and saved.get(k) != now.get(k))
         if differ:
-            raise ValueError(f"{self.out_dir} holds a checkpoint ({path.name}) of another job config "
-                             f"(differs in {', '.join(differ)}); use the same config or another --out folder")
+            raise UserInputError(f"{self.out_dir} holds a checkpoint ({path.name}) of another job config "
+                                 f"(differs in {', '.join(differ)}); use the same config or another --out folder")
 
     def _set_state(self, state: dict[str, Any]) -> None:
         if state.get("format") != CHECKPOINT_FORMAT:
-            raise ValueError(f"checkpoint format {state.get('format')!r} is not {CHECKPOINT_FORMAT}")
+            raise UserInputError(f"checkpoint format {state.get('format')!r} is not {CHECKPOINT_FORMAT}")
         self.counters = Counters(**state["counters"])
         for learner, saved in zip(self.learners, state["learners"]):
             learner.set_state(saved)

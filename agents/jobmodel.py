@@ -26,6 +26,7 @@ from stable_baselines3 import PPO
 
 from agents.replay.models import champion_side, final_depth, job_config, job_folder, load_model, model_files
 from envs.actions import N_BUTTONS
+from runlog.errors import UserInputError
 from runlog.format import AGENT_NAMES, CHAMPIONS_DIR
 
 OPPONENTS = ("champion", "random")
@@ -53,9 +54,9 @@ def load_job_model(job: Path | str, agent: str | None = None, *, n_games: int = 
     names = AGENT_NAMES[config.mode]
     agent = agent or names[0]
     if agent not in names:
-        raise ValueError(f"{job}: a {config.mode} job's agents are {', '.join(names)}, not {agent!r}")
+        raise UserInputError(f"{job}: a {config.mode} job's agents are {', '.join(names)}, not {agent!r}")
     if opponent not in OPPONENTS:
-        raise ValueError(f"opponent must be one of {OPPONENTS}, got {opponent!r}")
+        raise UserInputError(f"opponent must be one of {OPPONENTS}, got {opponent!r}")
     path = next(p for p in model_files(job) if p.stem == agent)
     load_model(path)  # the model's own checks: a clear error for a damaged or foreign file
 
@@ -72,7 +73,7 @@ def load_job_model(job: Path | str, agent: str | None = None, *, n_games: int = 
                                  shaping=config.env.shaping, **settings)
     elif env == "gym":
         if config.mode != "1v1":
-            raise ValueError(f"{job}: the gymnasium env is 1v1; a {config.mode} job's model loads with env='vec'")
+            raise UserInputError(f"{job}: the gymnasium env is 1v1; a {config.mode} job's model loads with env='vec'")
         import gymnasium as gym
 
         from envs import ENV_ID
@@ -80,7 +81,7 @@ def load_job_model(job: Path | str, agent: str | None = None, *, n_games: int = 
         made = gym.make(ENV_ID, action_space=config.env.action_space, opponent=other, training=config.env.training,
                         **settings)
     else:
-        raise ValueError(f"env must be 'vec' or 'gym', got {env!r}")
+        raise UserInputError(f"env must be 'vec' or 'gym', got {env!r}")
     return PPO.load(path, env=made, device=device, **ppo_kwargs), made
 
 

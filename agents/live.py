@@ -22,6 +22,8 @@ from typing import Any
 
 from stable_baselines3.common.logger import KVWriter
 
+from runlog.errors import UserInputError
+
 TENSORBOARD_DIR = "tensorboard"
 JOB_RUN = "job"
 FLUSH_S = 5  # how stale the files may be while a job runs (SummaryWriter's default: 120 s)
@@ -42,8 +44,8 @@ def _summary_writer():
     try:
         from torch.utils.tensorboard import SummaryWriter
     except ImportError:
-        # a ValueError: the job asks for what this machine lacks; the CLI prints one line
-        raise ValueError(MISSING) from None
+        # the job asks for what this machine lacks: the CLI prints one line
+        raise UserInputError(MISSING) from None
     return SummaryWriter
 
 

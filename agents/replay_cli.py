@@ -13,8 +13,9 @@ from pathlib import Path
 import torch
 
 from agents.replay import OPPONENTS, replay
-from envs.curriculum import MAX_DEPTH
 from envs.drawing import count_frames
+from runlog.errors import UserInputError
+from runlog.game import MAX_DEPTH
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -40,11 +41,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def main(args: argparse.Namespace) -> int:
     if args.episodes < 1:
-        raise ValueError(f"--episodes must be at least 1, got {args.episodes}")
+        raise UserInputError(f"--episodes must be at least 1, got {args.episodes}")
     if args.max_steps is not None and args.max_steps < 1:
-        raise ValueError(f"--max-steps must be at least 1, got {args.max_steps}")
+        raise UserInputError(f"--max-steps must be at least 1, got {args.max_steps}")
     if args.depth is not None and not 0.0 <= args.depth <= MAX_DEPTH:
-        raise ValueError(f"--depth must be in [0, {MAX_DEPTH:g}], got {args.depth:g}")
+        raise UserInputError(f"--depth must be in [0, {MAX_DEPTH:g}], got {args.depth:g}")
     torch.set_num_threads(1)  # one game: a tiny forward pass per step, where threads only cost
     result = replay(args.model, args.out, opponent=args.opponent, depth=args.depth, episodes=args.episodes,
                     max_steps=args.max_steps, seed=args.seed, deterministic=args.deterministic,

@@ -29,6 +29,9 @@ import subprocess
 import sys
 import time
 
+from runlog.errors import UserInputError
+from runlog.game import MODES
+
 SIZES = (1, 64, 256, 1024)
 GYMNASIUM_SIZES = (64, 256)
 GYMNASIUM_MODES = ("vector_entry_point", "sync")
@@ -45,9 +48,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def main(args: argparse.Namespace) -> int:
     if args.repeats < 1:
-        raise ValueError(f"--repeats must be >= 1, got {args.repeats}")
+        raise UserInputError(f"--repeats must be >= 1, got {args.repeats}")
     if args.seconds <= 0:
-        raise ValueError(f"--seconds must be > 0, got {args.seconds}")
+        raise UserInputError(f"--seconds must be > 0, got {args.seconds}")
     result = _run_child(args.repeats, args.seconds)
     if args.json:
         print(json.dumps(result))
@@ -119,7 +122,7 @@ def _child(repeats: int, seconds: float) -> dict:
         cpu = min(os.sched_getaffinity(0))
         os.sched_setaffinity(0, {cpu})
     load_before = os.getloadavg()[0]
-    figures = {mode: {str(n): round(_measure(mode, n, repeats, seconds)) for n in SIZES} for mode in ("1v1", "2v2")}
+    figures = {mode: {str(n): round(_measure(mode, n, repeats, seconds)) for n in SIZES} for mode in MODES}
     gymnasium = {v: {str(n): round(_measure_gymnasium(v, n, repeats, seconds)) for n in GYMNASIUM_SIZES}
                  for v in GYMNASIUM_MODES}
     # other processes on the machine slow the measurement down: say how busy it was

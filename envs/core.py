@@ -34,8 +34,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from envs.actions import BACKWARD, FORWARD, JUMP, LEFT, N_BUTTONS, RIGHT
-from envs.curriculum import MAX_DEPTH, MAX_EPISODE_STEPS, DepthCurriculum
+from envs.curriculum import DepthCurriculum
 from envs.rng import stream_keys, uniforms
+from runlog.game import MAX_DEPTH, MAX_EPISODE_STEPS, MODES, OBS_DIM, PLAYERS
 
 # --- Constants of the game (docs/environment.md) ---------------------------------------
 COURT_HALF_LENGTH = 24.0  # x in [-24, 24]
@@ -57,7 +58,6 @@ SERVE_POSITION = (0.0, 10.5, 0.0)
 SERVE_DELAY_FRAMES = 30
 TEAMMATE_NUDGE = 0.04
 OBS_SCALE = 10.0
-MODES = ("1v1", "2v2")
 REWARDS = ("common", "shaped")
 REGION_AXES = ("x", "z")
 #: Who owns z = 0 when the regions split along z (docs/environment.md): on a court with no
@@ -147,11 +147,11 @@ class GameConfig:
 
     @property
     def n_players(self) -> int:
-        return 2 if self.mode == "1v1" else 4
+        return PLAYERS[self.mode]
 
     @property
     def obs_dim(self) -> int:
-        return 18 if self.mode == "1v1" else 30
+        return OBS_DIM[self.mode]
 
 
 @dataclass

@@ -14,14 +14,11 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-#: The court's full depth (z); the curriculum grows the depth from its start up to this.
-MAX_DEPTH = 24.0
-#: The game's time limit in steps (``envs.core.GameConfig.max_steps``): an evaluation's mean
-#: episode length never exceeds it, so a larger delta would never be reached.
-MAX_EPISODE_STEPS = 3000
+from runlog.errors import UserInputError
+from runlog.game import MAX_DEPTH, MAX_EPISODE_STEPS
 
 
-class CurriculumError(ValueError):
+class CurriculumError(UserInputError):
     """A curriculum setting out of range: ``key`` names the setting, ``problem`` what is wrong."""
 
     def __init__(self, key: str, problem: str):

@@ -27,7 +27,8 @@ import numpy as np
 from PIL import Image, ImageDraw, ImageFont
 
 from envs.core import BALL_RADIUS, COURT_HALF_LENGTH, DT, NET_HALF_WIDTH, NET_HEIGHT, PLAYER_RADIUS, STUB_RADIUS
-from envs.curriculum import MAX_DEPTH
+from runlog.errors import UserInputError
+from runlog.game import MAX_DEPTH
 
 FPS = round(1.0 / DT)  # one frame per game step: the video plays in real time
 SIDE_VIEW_HEIGHT = 24.0  # the side view shows y in [0, 24]; a higher ball is marked at the top
@@ -268,11 +269,11 @@ def ffmpeg_executable() -> str | None:
 
 def video_path(out: Path | str) -> Path:
     """The file the video goes to: ``out`` itself, or ``out`` as a GIF when it asks for
-    MP4 and no ffmpeg is there. Raises ``ValueError`` for another suffix."""
+    MP4 and no ffmpeg is there. Raises :class:`UserInputError` for another suffix."""
     out = Path(out)
     suffix = out.suffix.lower()
     if suffix not in VIDEO_SUFFIXES:
-        raise ValueError(f"video file {out}: the suffix must be one of {', '.join(VIDEO_SUFFIXES)}, got {out.suffix!r}")
+        raise UserInputError(f"video file {out}: the suffix must be one of {', '.join(VIDEO_SUFFIXES)}, got {out.suffix!r}")
     if suffix == ".mp4" and ffmpeg_executable() is None:
         return out.with_suffix(".gif")
     return out

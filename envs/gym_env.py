@@ -28,10 +28,10 @@ import numpy as np
 
 from envs.actions import DEFAULT_ACTION_SPACE, N_BUTTONS, check_action_space, random_buttons
 from envs.core import DT
-from envs.curriculum import MAX_EPISODE_STEPS
 from envs.spaces import DepthControl
 from envs.spaces import action_space as make_action_space
 from envs.spaces import Opponent, actions_to_buttons, episode_info, make_core, observation_space, opponent_buttons, truncated
+from runlog.game import MAX_EPISODE_STEPS
 
 if TYPE_CHECKING:
     from envs.render import GameFrames, Window

@@ -31,10 +31,10 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from envs.actions import DEFAULT_ACTION_SPACE
-from envs.curriculum import MAX_EPISODE_STEPS
 from envs.spaces import action_space as make_action_space
 from envs.spaces import (LearnerSeats, Opponent, RandomButtons, episode_arrays, make_core, observation_space,
                          truncated, vector_info)
+from runlog.game import MAX_EPISODE_STEPS
 
 
 class SlimebotVolleyVectorEnv(LearnerSeats, VectorEnv):

@@ -17,10 +17,10 @@ from pettingzoo import ParallelEnv
 
 from envs.actions import DEFAULT_ACTION_SPACE, N_BUTTONS, check_action_space
 from envs.core import ShapingConfig
-from envs.curriculum import MAX_EPISODE_STEPS
 from envs.spaces import DepthControl
 from envs.spaces import action_space as make_action_space
 from envs.spaces import actions_to_buttons, episode_info, make_core, observation_space, truncated
+from runlog.game import MAX_EPISODE_STEPS
 
 AGENTS = ("right_1", "right_2", "left_1", "left_2")
 

@@ -17,7 +17,8 @@ from gymnasium import spaces
 
 from envs.actions import N_BUTTONS, N_DISCRETE, check_action_space, discrete_to_buttons, random_buttons
 from envs.core import EpisodeStats, GameConfig, ShapingConfig, SlimeVolleyCore
-from envs.curriculum import MAX_EPISODE_STEPS, DepthCurriculum
+from envs.curriculum import DepthCurriculum
+from runlog.game import MAX_EPISODE_STEPS
 
 #: A batched policy for the seats the adapter does not expose: observations [M, obs_dim]
 #: to actions [M, 5] (buttons) or [M] (Discrete(18)).

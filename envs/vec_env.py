@@ -36,9 +36,9 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices,
 
 from envs.actions import DEFAULT_ACTION_SPACE
 from envs.core import ShapingConfig
-from envs.curriculum import MAX_EPISODE_STEPS
 from envs.spaces import action_space as make_action_space
 from envs.spaces import LearnerSeats, Opponent, RandomButtons, episode_info, make_core, observation_space, truncated
+from runlog.game import MAX_EPISODE_STEPS
 
 __all__ = ["RandomButtons", "SlimeVolleyVecEnv"]
 

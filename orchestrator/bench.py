@@ -81,6 +81,8 @@ from typing import Any, Callable, Sequence
 from orchestrator.local import LocalBackend
 from orchestrator.queue import QUEUE_FILENAME, JobQueue, JobRow, new_owner_id
 from orchestrator.worker import queue_writes_per_s, run_claimed_job
+from runlog.errors import UserInputError
+from runlog.game import MODES
 
 MINUTE_S = 60.0
 HOUR_S = 3600.0
@@ -103,7 +105,6 @@ PROGRAMS: dict[str, tuple[str, ...]] = {
 PROJECTION_CORES = (16, 128, 1024)
 RATE_KEY = "steps_per_s_with_eval"  # the figure of `slimebot bench train --json` a job runs at
 DEFAULT_FS_CHECKPOINTS_PER_S = 10.0
-MODES = ("1v1", "2v2")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -305,7 +306,7 @@ def sustained_rate(finish_times: Sequence[float], window: tuple[float, float] = 
     first, last = (round(share * (len(times) - 1)) for share in window)
     span = times[last] - times[first] if times else 0.0
     if span <= 0:
-        raise ValueError(f"{len(times)} finish times are too few to time a sustained rate; run more jobs")
+        raise UserInputError(f"{len(times)} finish times are too few to time a sustained rate; run more jobs")
     return (last - first) / span
 
 
@@ -444,8 +445,8 @@ def project_program(jobs: Sequence[ProgramJob], steps_per_s: dict[tuple[str, str
     missing = sorted({(job.mode, job.preset) for job in jobs} - set(steps_per_s))
     if missing:
         mode, preset = missing[0]
-        raise ValueError(f"no per-job rate for {', '.join(f'{m} {p}' for m, p in missing)}: give "
-                         f"--rate {mode}:{preset}=STEPS_PER_S, or --train-figures with that preset measured")
+        raise UserInputError(f"no per-job rate for {', '.join(f'{m} {p}' for m, p in missing)}: give "
+                             f"--rate {mode}:{preset}=STEPS_PER_S, or --train-figures with that preset measured")
     durations = [job.steps / steps_per_s[job.mode, job.preset] + rates.task_overhead_s for job in jobs]
     checkpoints = sum(job.checkpoints for job in jobs)
     longest = max(range(len(jobs)), key=durations.__getitem__)
@@ -493,7 +494,7 @@ def _load_json(path: Path, what: str) -> dict[str, Any]:
     try:
         return json.loads(Path(path).read_text())
     except json.JSONDecodeError as err:
-        raise ValueError(f"{path}: not JSON ({err}); give the --json output of {what}") from None
+        raise UserInputError(f"{path}: not JSON ({err}); give the --json output of {what}") from None
 
 
 def _projection_inputs(args: argparse.Namespace) -> tuple[dict[tuple[str, str], float], dict[str, Any]]:
@@ -501,12 +502,12 @@ def _projection_inputs(args: argparse.Namespace) -> tuple[dict[tuple[str, str], 
     steps_per_s = train_rates(_load_json(args.train_figures, "'slimebot bench train'")) if args.train_figures else {}
     steps_per_s.update(dict(args.rate))
     if not steps_per_s:
-        raise ValueError("--project needs the per-job rates: --train-figures FILE (of 'slimebot bench train --json') "
-                         "or --rate [MODE:]PRESET=STEPS_PER_S")
+        raise UserInputError("--project needs the per-job rates: --train-figures FILE (of 'slimebot bench train --json') "
+                             "or --rate [MODE:]PRESET=STEPS_PER_S")
     earlier = _load_json(args.sweep_figures, "'slimebot bench sweep --launcher --dask'") if args.sweep_figures else {}
     for mode in ("launcher", "dask"):
         if not getattr(args, mode) and mode not in earlier:
-            raise ValueError(f"--project needs the {mode} figures: add --{mode}, or --sweep-figures FILE of a run with it")
+            raise UserInputError(f"--project needs the {mode} figures: add --{mode}, or --sweep-figures FILE of a run with it")
     return steps_per_s, earlier
 
 

@@ -9,6 +9,10 @@ A command module exposes two functions:
 
     add_arguments(parser: argparse.ArgumentParser) -> None
     main(args: argparse.Namespace) -> int        # the process exit code
+
+Bad input the user can fix (a :class:`runlog.errors.UserInputError`, or a file that is not
+there) is printed as one line and exits with code 2, as argparse's own errors do. Any other
+exception is a bug: it escapes with its traceback (exit code 1), which a bug report needs.
 """
 
 from __future__ import annotations
@@ -18,6 +22,8 @@ import difflib
 import importlib
 import importlib.metadata
 import sys
+
+from runlog.errors import UserInputError
 
 HELP_FLAGS = ("-h", "--help")
 
@@ -39,13 +45,6 @@ BENCHES: dict[str, tuple[str, str]] = {
     "figures": ("results.bench", "time and memory to regenerate every figure"),
     "replay": ("agents.replay.bench", "frames per second to play, draw and write a replay"),
 }
-
-
-class UsageError(ValueError):
-    """Bad input from the user: printed as one clear line, exit code 2.
-
-    A ``ValueError``, so that it is caught as one even when this module runs as
-    ``python -m orchestrator.cli`` (where it is ``__main__.UsageError``)."""
 
 
 def _command_parser(prog: str, module_name: str, help_text: str) -> tuple[argparse.ArgumentParser, object]:
@@ -123,8 +122,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(rest)
     try:
         return int(module.main(args) or 0)
-    except (ValueError, FileNotFoundError) as err:  # UsageError is a ValueError
-        # Bad input: one line naming the problem, not a traceback.
+    except (UserInputError, FileNotFoundError) as err:
+        # Bad input: one line naming the problem, not a traceback (a bug's error keeps its own).
         print(f"{prog}: error: {err}", file=sys.stderr)
         return 2
     except BrokenPipeError:

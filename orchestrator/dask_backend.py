@@ -92,6 +92,7 @@ from agents.portable_floats import portable_environment
 from orchestrator.local import describe_exit, sigterm_as_interrupt
 from orchestrator.queue import JobQueue, new_owner_id
 from orchestrator.worker import DEFAULT_JOB_FUNCTION, RENEWALS_PER_LEASE
+from runlog.errors import UserInputError
 from runlog.mainscript import GUARD_HINT, unguarded_main_line
 
 TICK_S = 0.5
@@ -104,7 +105,7 @@ _ADDRESS = re.compile(r"^(tcp|tls|ucx|ws|wss)://[^\s/:]+:\d+/?$")
 def check_address(address: str) -> None:
     """``local`` or a scheduler address such as ``tcp://10.0.0.5:8786``."""
     if address != "local" and not _ADDRESS.match(address):
-        raise ValueError(f"--dask {address!r}: give a scheduler address such as tcp://HOST:8786, or 'local'")
+        raise UserInputError(f"--dask {address!r}: give a scheduler address such as tcp://HOST:8786, or 'local'")
 
 
 def scheduler_address_from_file(path: Path) -> str:
@@ -112,12 +113,12 @@ def scheduler_address_from_file(path: Path) -> str:
     try:
         address = json.loads(Path(path).read_text())["address"]
     except FileNotFoundError:
-        raise ValueError(f"--dask-scheduler-file {path}: no such file (a scheduler started with "
-                         f"'dask scheduler --scheduler-file {path}' writes it)") from None
+        raise UserInputError(f"--dask-scheduler-file {path}: no such file (a scheduler started with "
+                             f"'dask scheduler --scheduler-file {path}' writes it)") from None
     except (ValueError, KeyError, TypeError):
-        raise ValueError(f"--dask-scheduler-file {path}: not a Dask scheduler file (no \"address\" in it)") from None
+        raise UserInputError(f"--dask-scheduler-file {path}: not a Dask scheduler file (no \"address\" in it)") from None
     if not _ADDRESS.match(str(address)):
-        raise ValueError(f"--dask-scheduler-file {path}: {address!r} is not a scheduler address")
+        raise UserInputError(f"--dask-scheduler-file {path}: {address!r} is not a scheduler address")
     return address
 
 
@@ -183,9 +184,9 @@ def _local_cluster(workers: int):
     unguarded = unguarded_main_line()
     if unguarded is not None:  # its worker processes would re-run the script: refuse before a loop starts
         script, line = unguarded
-        raise ValueError(f"{script}, line {line}: a local Dask cluster's worker processes re-run this script from "
-                         f"the top; {GUARD_HINT}, or run on local worker processes (workers=N, client=None), "
-                         "which need no guard")
+        raise UserInputError(f"{script}, line {line}: a local Dask cluster's worker processes re-run this script from "
+                             f"the top; {GUARD_HINT}, or run on local worker processes (workers=N, client=None), "
+                             "which need no guard")
 
     # The cluster's processes ignore SIGINT (the disposition is inherited), so that Ctrl-C
     # reaches only the launcher, which stops the jobs in order.

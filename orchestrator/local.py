@@ -36,6 +36,7 @@ from typing import Callable, Iterator
 from agents.portable_floats import portable_environment
 from orchestrator.queue import FINISHED_STATES, JobQueue, new_owner_id
 from orchestrator.worker import DEFAULT_JOB_FUNCTION, worker_loop
+from runlog.errors import UserInputError
 
 TICK_S = 0.5
 
@@ -76,8 +77,8 @@ def workers_need_portable_floats(queue: JobQueue) -> bool:
         if row.state not in FINISHED_STATES:
             kinds.setdefault(bool(row.config.get("portable_floats", False)), row.id)
     if len(kinds) > 1:
-        raise ValueError(f"jobs {kinds[True]} (portable_floats = true) and {kinds[False]} (false) cannot share "
-                         "local workers: put them in two sweeps, or run this one on Dask (--dask local)")
+        raise UserInputError(f"jobs {kinds[True]} (portable_floats = true) and {kinds[False]} (false) cannot share "
+                             "local workers: put them in two sweeps, or run this one on Dask (--dask local)")
     return True in kinds
 
 

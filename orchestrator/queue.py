@@ -37,6 +37,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable
 
+from runlog.errors import UserInputError
 from runlog.layout import RESUMABLE_KEYS, job_identity
 
 QUEUE_FILENAME = "queue.sqlite"
@@ -255,14 +256,14 @@ class JobQueue:
             return False
         now = time.time()
         if row.state == "running" and (row.lease_expires or 0) >= now:
-            raise ValueError(f"job {row.id} is running under {row.lease_owner}: its "
-                             f"{', '.join(k for k in RESUMABLE_KEYS if config.get(k) != row.config.get(k))} "
-                             "cannot change until it stops (wait for it, or cancel it)")
+            raise UserInputError(f"job {row.id} is running under {row.lease_owner}: its "
+                                 f"{', '.join(k for k in RESUMABLE_KEYS if config.get(k) != row.config.get(k))} "
+                                 "cannot change until it stops (wait for it, or cancel it)")
         total, old_total = int(config["total_steps"]), int(row.config["total_steps"])
         ran = max(row.steps_done or 0, old_total if row.state == "done" else 0)
         if total < ran:
-            raise ValueError(f"job {row.id} has run {ran:,} steps, more than the sweep's total_steps = {total:,}; "
-                             "a budget can only grow (a shorter run is another sweep: another --results folder)")
+            raise UserInputError(f"job {row.id} has run {ran:,} steps, more than the sweep's total_steps = {total:,}; "
+                                 "a budget can only grow (a shorter run is another sweep: another --results folder)")
         self._db.execute("UPDATE jobs SET config = ?, steps_total = ? WHERE id = ?",
                          (json.dumps(config, sort_keys=True), total, row.id))
         if row.state == "done" and total > old_total:  # it continues from its final checkpoint
@@ -281,12 +282,12 @@ class JobQueue:
         with self._transaction():
             unknown = sorted(set(wanted) - set(self.job_ids()))
             if unknown:
-                raise ValueError(f"unknown job id(s) {unknown}; 'slimebot sweep status' lists them")
+                raise UserInputError(f"unknown job id(s) {unknown}; 'slimebot sweep status' lists them")
             removed = self.meta("removed", {})
             for job_id in wanted:
                 row = self.job(job_id)
                 if row.state == "running" and (row.lease_expires or 0) >= time.time():
-                    raise ValueError(f"job {job_id} is running: cancel it first ('slimebot sweep cancel {job_id}')")
+                    raise UserInputError(f"job {job_id} is running: cancel it first ('slimebot sweep cancel {job_id}')")
                 removed[job_id] = job_identity(row.config)
                 self._db.execute("DELETE FROM jobs WHERE id = ?", (job_id,))
             self.set_meta("removed", removed)
@@ -493,7 +494,7 @@ class JobQueue:
             if wanted is not None:
                 unknown = sorted(set(wanted) - set(self.job_ids()))
                 if unknown:
-                    raise ValueError(f"unknown job id(s) {unknown}; 'slimebot sweep status' lists them")
+                    raise UserInputError(f"unknown job id(s) {unknown}; 'slimebot sweep status' lists them")
             placeholders = ", ".join("?" for _ in from_states)
             rows = self._db.execute(f"SELECT id FROM jobs WHERE state IN ({placeholders})", from_states).fetchall()
             ids = [r["id"] for r in rows if wanted is None or r["id"] in wanted]

@@ -46,6 +46,7 @@ from pathlib import Path
 from typing import Any
 
 from agents.config import JobConfig, read_toml
+from runlog.errors import UserInputError
 from runlog.layout import RESUMABLE_KEYS, dotted_items, set_dotted
 
 SWEEP_TABLES = {"sweep", "base", "grid", "jobs"}
@@ -87,25 +88,25 @@ def parse_sweep(data: dict[str, Any], source: Path | str) -> Sweep:
     source = Path(source)
     unknown = sorted(set(data) - SWEEP_TABLES)
     if unknown:
-        raise ValueError(f"{source}: unknown key(s) {unknown}; a sweep file has {sorted(SWEEP_TABLES)}")
+        raise UserInputError(f"{source}: unknown key(s) {unknown}; a sweep file has {sorted(SWEEP_TABLES)}")
     header = _table(data, "sweep", source)
     unknown = sorted(set(header) - SWEEP_KEYS)
     if unknown:
-        raise ValueError(f"{source}: unknown key(s) {unknown} in [sweep]; allowed: {sorted(SWEEP_KEYS)}")
+        raise UserInputError(f"{source}: unknown key(s) {unknown} in [sweep]; allowed: {sorted(SWEEP_KEYS)}")
     name = header.get("name", source.stem)
     if not isinstance(name, str) or not _NAME_PATTERN.match(name):
-        raise ValueError(
+        raise UserInputError(
             f"{source}: [sweep] name = {name!r} must be a folder name (letters, digits, '.', '_', '-')"
         )
     description = header.get("description", "")
     if not isinstance(description, str):
-        raise ValueError(f"{source}: [sweep] description must be a string, not {type(description).__name__}")
+        raise UserInputError(f"{source}: [sweep] description must be a string, not {type(description).__name__}")
 
     base = _table(data, "base", source)
     axes = _grid_axes(_table(data, "grid", source), source)
     explicit = data.get("jobs", [])
     if not isinstance(explicit, list) or not all(isinstance(j, dict) for j in explicit):
-        raise ValueError(f"{source}: 'jobs' must be an array of tables ([[jobs]])")
+        raise UserInputError(f"{source}: 'jobs' must be an array of tables ([[jobs]])")
 
     raw_jobs: list[tuple[str, dict[str, Any]]] = []  # (readable id prefix, job dict)
     if axes:
@@ -127,8 +128,8 @@ def parse_sweep(data: dict[str, Any], source: Path | str) -> Sweep:
     for number, (prefix, raw) in enumerate(raw_jobs):
         job_id = f"{prefix}-{config_hash(raw)}"
         if job_id in seen:
-            raise ValueError(f"{source}: jobs {seen[job_id]} and {number} have the same config (id {job_id}; "
-                             f"{', '.join(RESUMABLE_KEYS)} do not make another job)")
+            raise UserInputError(f"{source}: jobs {seen[job_id]} and {number} have the same config (id {job_id}; "
+                                 f"{', '.join(RESUMABLE_KEYS)} do not make another job)")
         seen[job_id] = number
         raw["name"] = job_id
         config = JobConfig.from_dict(raw, source=f"{source}, job {job_id}")  # the one validation
@@ -146,7 +147,7 @@ def config_hash(raw: dict[str, Any]) -> str:
 def _table(data: dict[str, Any], key: str, source: Path) -> dict[str, Any]:
     value = data.get(key, {})
     if not isinstance(value, dict):
-        raise ValueError(f"{source}: '{key}' must be a table ([{key}]), not {type(value).__name__}")
+        raise UserInputError(f"{source}: '{key}' must be a table ([{key}]), not {type(value).__name__}")
     return value
 
 
@@ -156,11 +157,11 @@ def _grid_axes(grid: dict[str, Any], source: Path) -> dict[str, list]:
     axes: dict[str, list] = {}
     for key, value in dotted_items(grid).items():
         if not isinstance(value, list):
-            raise ValueError(f"{source}: [grid] {key} must be a list of values, not {value!r}")
+            raise UserInputError(f"{source}: [grid] {key} must be a list of values, not {value!r}")
         if not value:
-            raise ValueError(f"{source}: [grid] {key} is empty; give it at least one value")
+            raise UserInputError(f"{source}: [grid] {key} is empty; give it at least one value")
         if len({json.dumps(v, sort_keys=True) for v in value}) != len(value):
-            raise ValueError(f"{source}: [grid] {key} repeats a value: {value}")
+            raise UserInputError(f"{source}: [grid] {key} repeats a value: {value}")
         axes[key] = value
     return axes
 

@@ -40,6 +40,7 @@ from orchestrator.backend import Backend
 from orchestrator.queue import QUEUE_FILENAME, JobQueue, SyncResult
 from orchestrator.status import find_sweeps, format_table, job_status, totals
 from orchestrator.sweep import Sweep, read_sweep_file
+from runlog.errors import UserInputError
 from runlog.layout import MOVED_KEYS, moved_keys_in
 
 REMOVED_DIR = "removed"  # a sweep folder's removed jobs, kept aside
@@ -155,7 +156,7 @@ def _check_extras(sweep: Sweep, backend: Backend) -> None:
         from agents.live import MISSING, available
 
         if not available():
-            raise ValueError(f"{sweep.source}: {MISSING}")
+            raise UserInputError(f"{sweep.source}: {MISSING}")
 
 
 def _run_backend(backend: Backend, db_path: Path, sweep_dir: Path, progress: bool) -> tuple[list[dict[str, Any]], bool]:
@@ -178,11 +179,11 @@ def _make_backend(args: argparse.Namespace) -> Backend:
         from orchestrator.dask_backend import scheduler_address_from_file
 
         if dask is not None:
-            raise ValueError("give --dask or --dask-scheduler-file, not both")
+            raise UserInputError("give --dask or --dask-scheduler-file, not both")
         dask = scheduler_address_from_file(args.dask_scheduler_file)
     if dask is not None and dask != "local" and args.workers is not None:
-        raise ValueError(f"--workers sizes this machine's workers; the cluster at {dask} has its own "
-                         "(start more 'dask worker' processes instead)")
+        raise UserInputError(f"--workers sizes this machine's workers; the cluster at {dask} has its own "
+                             "(start more 'dask worker' processes instead)")
     return _backend(dask, args.workers, args.lease_seconds, args.max_attempts)
 
 
@@ -190,12 +191,12 @@ def _backend(dask: Any, workers: int | None, lease_s: float, max_attempts: int) 
     """Local worker processes (``dask`` is ``None``), or the Dask cluster ``dask`` names: a
     scheduler address, ``"local"``, a ``Client`` or a cluster object."""
     if max_attempts < 1:
-        raise ValueError(f"--max-attempts must be at least 1, got {max_attempts}")
+        raise UserInputError(f"--max-attempts must be at least 1, got {max_attempts}")
     if lease_s <= 0:
-        raise ValueError(f"--lease-seconds must be positive, got {lease_s}")
+        raise UserInputError(f"--lease-seconds must be positive, got {lease_s}")
     workers = (os.cpu_count() or 1) if workers is None else workers
     if workers < 1:
-        raise ValueError(f"--workers must be at least 1, got {workers}")
+        raise UserInputError(f"--workers must be at least 1, got {workers}")
     if dask is None:
         from orchestrator.local import LocalBackend
 
@@ -216,11 +217,11 @@ def _prepare_queue(sweep: Sweep, sweep_dir: Path, db_path: Path, allow_changes: 
     with JobQueue(db_path, create=True) as queue:
         try:
             sync = queue.sync_jobs([(job.id, job.config) for job in sweep.jobs], add_new=allow_changes)
-        except ValueError as err:
-            raise ValueError(f"{sweep.source}: {err}") from None
+        except UserInputError as err:
+            raise UserInputError(f"{sweep.source}: {err}") from None
         new, gone = sync.new, sync.gone
         if not sync.was_empty and (new or gone) and not allow_changes:
-            raise ValueError(
+            raise UserInputError(
                 f"{sweep.source}: the sweep's jobs changed since {sweep_dir} was made "
                 f"({len(new)} new, {len(gone)} no longer in the file, e.g. {(new or gone)[0]}){_layout_hint(queue)}; "
                 "rerun with --allow-changes to add the new jobs (the existing ones are kept as they are), "
@@ -277,7 +278,7 @@ def _one_sweep(args: argparse.Namespace) -> Path:
     sweeps = find_sweeps(args.results, args.sweep)
     if len(sweeps) > 1:
         names = ", ".join(d.name for d in sweeps)
-        raise ValueError(f"{args.results} holds several sweeps ({names}); choose one with --sweep NAME")
+        raise UserInputError(f"{args.results} holds several sweeps ({names}); choose one with --sweep NAME")
     return sweeps[0]
 
 

@@ -1,7 +1,10 @@
 """From a sweep's logs to the thesis's figures and tables: loaders, figures, tables, the report.
 
-Logs in, pictures out; nothing here imports torch or ``agents/``. The log format itself
-(topics, schemas, writer and reader) is :mod:`runlog.format`, beneath this and ``agents/``.
+Logs in, pictures out; nothing here imports torch, the game (``envs/``), ``agents/`` or
+``orchestrator/`` (``tests/test_ground_floor.py`` imports every module with them blocked).
+The log format itself (topics, schemas, writer and reader) is :mod:`runlog.format`, and the
+game's words (modes, the depth range, the thesis's horizons) are :mod:`runlog.game`, both
+beneath this and ``agents/``.
 
 
 - ``loaders``: a sweep's segments into pandas DataFrames (``load_sweep``).

@@ -33,6 +33,8 @@ import psutil
 
 from results.figures import THESIS_DELTAS, THESIS_ETAS
 from results.synthetic import job_config, job_id_of, simulate_incremental_run, write_job
+from runlog.errors import UserInputError
+from runlog.game import HORIZON_1V1
 
 TARGET_SECONDS = 60.0
 TARGET_PEAK_MB = 2048.0
@@ -43,7 +45,7 @@ SAMPLE_S = 0.02
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument("--seeds", type=int, default=10, help="seeds per (delta, eta) (default: 10, the thesis's)")
-    parser.add_argument("--steps", type=int, default=20_000_000, help="steps per job (default: 20M)")
+    parser.add_argument("--steps", type=int, default=HORIZON_1V1, help="steps per job (default: 20M)")
     parser.add_argument("--cache", type=Path, default=Path(tempfile.gettempdir()) / "slimebot-bench-figures",
                         help="where the synthetic sweep is kept between runs")
     parser.add_argument("--workers", type=int, default=None, help="passed to slimebot figures (default: the number of cores)")
@@ -107,7 +109,7 @@ def _measure(command: list[str]) -> tuple[float, float, float, str]:
 
 def main(args: argparse.Namespace) -> int:
     if args.seeds < 1 or args.steps < 100_000:
-        raise ValueError("--seeds must be at least 1 and --steps at least 100000")
+        raise UserInputError("--seeds must be at least 1 and --steps at least 100000")
     log = (lambda *a: print(*a, file=sys.stderr)) if args.json else print
     sweep, messages = synthetic_sweep(args.cache, args.seeds, args.steps, log)
     out = Path(tempfile.mkdtemp(prefix="slimebot-bench-figures-out-"))

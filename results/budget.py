@@ -19,11 +19,12 @@ import pandas as pd
 from results.experiments import EXPERIMENTS, INCREMENTAL, STATIONARY, TEAM_2D, TEAM_3D
 from results.loaders import Sweep
 from runlog.format import EPISODE
+from runlog.game import HORIZON_1V1
 
 # The thesis's program (chapter 8): jobs and steps per job for each experiment.
 THESIS_PROGRAM = {
-    STATIONARY: (5, 20_000_000),        # depths 0, 4, 6, 8, 24
-    INCREMENTAL: (120, 20_000_000),     # 4 deltas x 3 etas x 10 seeds
+    STATIONARY: (5, HORIZON_1V1),       # depths 0, 4, 6, 8, 24
+    INCREMENTAL: (120, HORIZON_1V1),    # 4 deltas x 3 etas x 10 seeds
     TEAM_2D: (2, 40_000_000),           # common, shaped
     TEAM_3D: (2, 200_000_000),          # common, shaped
 }

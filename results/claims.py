@@ -46,7 +46,6 @@ from typing import Callable
 import numpy as np
 import pandas as pd
 
-from envs.curriculum import MAX_DEPTH
 from results.curves import episode_curve, on_grid, step_grid
 from results.experiments import INCREMENTAL, STATIONARY, TEAM_2D, TEAM_3D, flatten_config
 from results.figures import FigureOptions, Runs, experiment_runs, fmt, millions
@@ -56,6 +55,7 @@ from results.stats import bootstrap_interval, deciding_counts, logrank_p, permut
 from results.survival import kaplan_meier
 from results.table import DEFAULT_THRESHOLD, job_times
 from runlog.format import EPISODE, EVAL, INCREMENT, RECALL
+from runlog.game import HORIZON_1V1, HORIZON_2D_TEAM, HORIZON_3D_COMMON, HORIZON_3D_SHAPED, MAX_DEPTH
 
 HOLDS, DOES_NOT_HOLD, NOT_ENOUGH = "holds", "does not hold", "not enough data"
 VERDICTS = (HOLDS, DOES_NOT_HOLD, NOT_ENOUGH)
@@ -74,10 +74,6 @@ SIMILAR_REWARD = 0.5               # rewards within half a point per episode (a 
 VANISHED = 0.05                    # at most 5% of an episode's steps in the teammate's region
 DIP_WINDOW = 200_000               # at most this many steps of training episodes before / after an increment
 DIAMETER = 3.0                     # the player's diameter (section 8.1.2)
-HORIZON_1V1 = 20_000_000           # the thesis's budget per single-agent run (8.1.1, 8.1.2)
-HORIZON_2D_TEAM = 20_000_000       # "In fewer than 20 million timesteps" the 2D teams play optimally (8.2.1)
-HORIZON_3D_COMMON = 40_000_000     # "after 40 million timesteps" (8.2.2, common reward)
-HORIZON_3D_SHAPED = 200_000_000    # "a training horizon close to 200 million timesteps" (8.2.2, shaped reward)
 DEPTH0_BY = 4_000_000              # "before 4 million timesteps the agent was already playing optimally"
 
 

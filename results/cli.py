@@ -25,6 +25,7 @@ from results.plotting import FORMATS, save_all
 from results.report import REPORT_NAME, MadeFigure, ReportSection, SweepReport, TableResult, write_report
 from results.survival import km_markdown, km_table, survival_figure
 from results.table import DEFAULT_THRESHOLD, heatmap_figure, job_times, summarize, table_markdown
+from runlog.errors import UserInputError
 
 
 CACHE_DIR = ".decoded-segments"
@@ -161,9 +162,9 @@ def main(args: argparse.Namespace) -> int:
     formats = tuple(f.strip().lower() for f in args.formats.split(",") if f.strip())
     unknown = [f for f in formats if f not in ("png", "pdf", "svg")]
     if unknown or not formats:
-        raise ValueError(f"--format {args.formats!r}: choose from png, pdf, svg")
+        raise UserInputError(f"--format {args.formats!r}: choose from png, pdf, svg")
     if args.workers is not None and args.workers < 1:
-        raise ValueError(f"--workers must be at least 1, not {args.workers}")
+        raise UserInputError(f"--workers must be at least 1, not {args.workers}")
     options = FigureOptions(length=args.length, window=args.window, band=args.band)
     sweeps = find_sweeps(args.results, args.sweep)
 

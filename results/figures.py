@@ -22,14 +22,15 @@ from typing import Any, Callable
 
 import numpy as np
 
-from envs.curriculum import MAX_DEPTH
 from results.curves import DEFAULT_WINDOW, GRID_POINTS, Curve, episode_curve, eval_curve, seed_band, step_grid, thin, values_at
 from results.experiments import (DELTA, ETA, EXPERIMENTS, INCREMENTAL, INIT_DEPTH, REWARD, SEED, STATIONARY, TEAM_2D,
                                  TEAM_3D, facet_keys, flatten_config)
 from results.figure_data import FigureData, Markers, Panel, Series, Skipped
 from results.jobfacts import dominant_teammate, final_depth, step_reaching_depth
 from results.loaders import Sweep
+from runlog.errors import UserInputError
 from runlog.format import AGENT_NAMES, EPISODE, EVAL, INCREMENT
+from runlog.game import MAX_DEPTH
 
 LENGTH_SOURCES = ("train", "eval", "both")
 BAND_KINDS = {"bootstrap": "95% bootstrap interval of the mean over seeds", "std": "\u00b11 std over seeds"}
@@ -168,11 +169,11 @@ class FigureOptions:
 
     def __post_init__(self):
         if self.length not in LENGTH_SOURCES:
-            raise ValueError(f"length source {self.length!r} unknown; choose one of {', '.join(LENGTH_SOURCES)}")
+            raise UserInputError(f"length source {self.length!r} unknown; choose one of {', '.join(LENGTH_SOURCES)}")
         if self.band not in BAND_KINDS:
-            raise ValueError(f"band {self.band!r} unknown; choose one of {', '.join(BAND_KINDS)}")
+            raise UserInputError(f"band {self.band!r} unknown; choose one of {', '.join(BAND_KINDS)}")
         if self.window < 1:
-            raise ValueError(f"rolling window must be at least 1 episode, not {self.window}")
+            raise UserInputError(f"rolling window must be at least 1 episode, not {self.window}")
 
 
 class Runs:

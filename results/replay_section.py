@@ -19,6 +19,7 @@ from pathlib import Path
 
 from results.loaders import Sweep, job_dirs
 from results.report import ReportSection
+from runlog.errors import UserInputError
 from runlog.format import FINAL_DIR
 
 FINAL_MODELS = (("learner.zip",), ("teammate-1.zip", "teammate-2.zip"))  # 1v1, 2v2
@@ -43,7 +44,7 @@ def sections(args: argparse.Namespace, sweep: Sweep, out_dir: Path) -> list[Repo
     if not getattr(args, "replays", False):
         return []
     if args.replay_steps < 1:
-        raise ValueError(f"--replay-steps must be at least 1, got {args.replay_steps}")
+        raise UserInputError(f"--replay-steps must be at least 1, got {args.replay_steps}")
     replay_dir = Path(out_dir) / REPLAY_DIR
     lines, skipped = [], []
     for job_dir in job_dirs(sweep.path):

@@ -18,8 +18,8 @@ from typing import Any
 import numpy as np
 import tomli_w
 
-from envs.curriculum import MAX_DEPTH, MAX_EPISODE_STEPS
 from runlog.format import AGENT_NAMES, CHAMPION, EPISODE, EVAL, INCREMENT, JOB_TOML, LOG_DIR, RunLog
+from runlog.game import HORIZON_1V1, MAX_DEPTH, MAX_EPISODE_STEPS
 
 RANDOM_PLAY_LENGTH = 450.0   # the thesis: random play lasts about 450 steps
 
@@ -41,7 +41,7 @@ class SyntheticRun:
     champions: list[tuple[int, int, float]] = field(default_factory=list)            # step, generation, score
 
 
-def job_config(*, mode: str = "1v1", seed: int = 0, total_steps: int = 20_000_000, delta: float = 500.0,
+def job_config(*, mode: str = "1v1", seed: int = 0, total_steps: int = HORIZON_1V1, delta: float = 500.0,
                eta: float = 1.0, init_depth: float = 0.0, stuck: bool = False, reward: str = "common",
                eval_every: int = 100_000, eval_episodes: int = 100, checkpoint_every: int = 1_000_000,
                name: str = "synthetic") -> dict[str, Any]:

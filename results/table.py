@@ -23,13 +23,13 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from envs.curriculum import MAX_DEPTH
 from results.experiments import DELTA, ETA, SEED
 from results.figure_data import FigureData, Heatmap, Panel
 from results.figures import Runs, fmt, millions
 from results.jobfacts import first_eval_reaching, step_reaching_depth
 from results.stats import bootstrap_interval
 from runlog.format import EVAL, INCREMENT
+from runlog.game import MAX_DEPTH
 
 DEFAULT_THRESHOLD = 2500.0     # "close to the optimal episode length of 3000" (section 8.1.2)
 MEASURES = {

@@ -1,5 +1,11 @@
-"""The log format of a training run, the ground floor of the project: :mod:`runlog.format`.
+"""The ground floor of the project: what every other package stands on and none of them owns.
 
-``agents/`` writes logs through it and ``results/`` reads them through it; it imports
-neither of them (nor torch, nor the game).
+- :mod:`runlog.game`: the game's shared words (modes, seats, observation sizes, the depth
+  range, the episode limit, the thesis's horizons).
+- :mod:`runlog.format`: the log format of a training run (topics, schemas, writer, reader);
+  ``agents/`` writes logs through it and ``results/`` reads them through it.
+- :mod:`runlog.layout`: the job config's dotted keys; :mod:`runlog.mainscript`: whether the
+  main script may be re-run by spawned processes.
+
+It imports none of the project's other packages (nor torch, nor gymnasium).
 """

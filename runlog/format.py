@@ -42,6 +42,8 @@ import zstandard
 from mcap.opcode import Opcode
 from mcap.writer import MCAP0_MAGIC, CompressionType, Writer
 
+from runlog.game import MODES
+
 # --- the topics -----------------------------------------------------------------------
 # Writers and readers name topics by these constants; when each is written and what it
 # holds are TOPIC_DESCRIPTIONS and TOPIC_FIELDS below.
@@ -101,7 +103,7 @@ _SECTION = {"type": "object", "additionalProperties": True}  # a job.toml table;
 #: ``/job``'s ``config``: the resolved job config (``job.toml``); its tables are open because
 #: ``agents.config.JobConfig`` owns their keys (and ``ppo`` takes any stable-baselines3 keyword).
 _CONFIG = _object({
-    "name": _STR, "mode": {"type": "string", "enum": ["1v1", "2v2"]}, "seed": _INT, "total_steps": _INT,
+    "name": _STR, "mode": {"type": "string", "enum": list(MODES)}, "seed": _INT, "total_steps": _INT,
     "checkpoint_every": _INT, "torch_threads": _INT, "portable_floats": {"type": "boolean"},
     "env": _SECTION, "curriculum": _SECTION, "selfplay": _SECTION, "ppo": _SECTION, "turn_based": _SECTION,
 }, others=True, description="the resolved job config, as job.toml holds it")

@@ -14,6 +14,8 @@ import copy
 import json
 from typing import Any
 
+from runlog.errors import UserInputError
+
 #: Keys that moved between tables (in 0.2.0, Algorithm 6.3's settings joined delta in
 #: ``[curriculum]``): the old place -> the new one.
 MOVED_KEYS: dict[str, str] = {
@@ -69,7 +71,7 @@ def set_dotted(table: dict[str, Any], dotted: str, value: Any) -> None:
     for part in parents:
         table = table.setdefault(part, {})
         if not isinstance(table, dict):
-            raise ValueError(f"key {dotted!r}: {part!r} is not a table")
+            raise UserInputError(f"key {dotted!r}: {part!r} is not a table")
     table[last] = copy.deepcopy(value)
 
 

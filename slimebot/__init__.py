@@ -52,7 +52,7 @@ def _check_not_shadowed() -> None:
 
 
 _check_not_shadowed()
-importlib.import_module("envs")  # registers SlimebotVolley-v0 (gymnasium.make("slimebot:SlimebotVolley-v0"))
+importlib.import_module("envs")  # registers SlimebotVolley-v0 with gymnasium, now or once it is imported
 
 
 def __getattr__(name: str):

@@ -88,3 +88,38 @@ def test_figures_help_imports_no_plotting_or_survival_library():
     proc = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.strip().splitlines()[-1] == "[]"
+
+
+# --- usage errors and bugs ------------------------------------------------------------
+# `slimebot sweep status` with its search for sweep folders replaced by one that raises:
+# what the command line does with an error from deep inside a command.
+RAISING_INSIDE = """
+import sys
+import orchestrator.sweep_cli
+from orchestrator.cli import main
+from runlog.errors import UserInputError
+
+def find_sweeps(results, name):
+    raise {error}("{message}")
+
+orchestrator.sweep_cli.find_sweeps = find_sweeps
+sys.exit(main(["sweep", "status", "--results", "runs"]))
+"""
+
+
+def raising_inside(error: str, message: str) -> subprocess.CompletedProcess:
+    script = RAISING_INSIDE.format(error=error, message=message)
+    return subprocess.run([sys.executable, "-c", script], cwd=REPO, capture_output=True, text=True, timeout=120)
+
+
+def test_a_bug_inside_a_command_keeps_its_traceback_and_exits_1():
+    proc = raising_inside("ValueError", "a bug deep inside")
+    assert proc.returncode == 1, proc.stderr
+    assert "Traceback (most recent call last)" in proc.stderr and "in find_sweeps" in proc.stderr
+    assert proc.stderr.strip().splitlines()[-1] == "ValueError: a bug deep inside"
+
+
+def test_bad_input_found_inside_a_command_is_one_line_and_exits_2():
+    proc = raising_inside("UserInputError", "runs: no sweep here")
+    assert proc.returncode == 2
+    assert proc.stderr == "slimebot sweep: error: runs: no sweep here\n"

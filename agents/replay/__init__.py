@@ -14,6 +14,7 @@ from agents.replay.models import Side, champion_side, final_depth, job_config, j
 from agents.replay.play import play
 from agents.replay.scene import write_scene
 from envs.drawing import Trajectory, video_path, write_video
+from runlog.errors import UserInputError
 
 OPPONENTS = ("champion", "random")
 
@@ -33,8 +34,8 @@ def resolve_opponent(spec: str | None, job: Path | None, notes: list[str]) -> Si
     if spec == "champion" or spec is None:
         if job is None:
             if spec == "champion":
-                raise ValueError("--opponent champion needs a job folder (with champions/); "
-                                 "this model is not inside one: use --opponent random or --opponent MODEL")
+                raise UserInputError("--opponent champion needs a job folder (with champions/); "
+                                     "this model is not inside one: use --opponent random or --opponent MODEL")
             notes.append("opponent: random buttons (the model is not inside a job folder)")
             return Side.random()
         try:
@@ -67,9 +68,9 @@ def replay(model: Path | str, out: Path | str | None, opponent: str | None = Non
     if with_scene:
         scene_path = Path(scene) if scene is not None else (Path(out).with_suffix(".mcap") if out is not None else None)
     if scene_path is not None and scene_path.suffix.lower() != ".mcap":
-        raise ValueError(f"scene file {scene_path}: the suffix must be .mcap")
+        raise UserInputError(f"scene file {scene_path}: the suffix must be .mcap")
     if video is None and scene_path is None:
-        raise ValueError("nothing to write: give a video file, a scene file, or both")
+        raise UserInputError("nothing to write: give a video file, a scene file, or both")
     notes: list[str] = []
     model = Path(model)
     right = load_side(model)
@@ -77,8 +78,8 @@ def replay(model: Path | str, out: Path | str | None, opponent: str | None = Non
     config = job_config(job) if job is not None else None
     left = resolve_opponent(opponent, job, notes)
     if left.mode is not None and left.mode != right.mode:
-        raise ValueError(f"the opponent ({left.name}) is a {left.mode} model but {model} is {right.mode}: "
-                         f"both sides must play the same mode (1v1 models see 18 numbers, 2v2 models 30)")
+        raise UserInputError(f"the opponent ({left.name}) is a {left.mode} model but {model} is {right.mode}: "
+                             f"both sides must play the same mode (1v1 models see 18 numbers, 2v2 models 30)")
     if depth is None:
         if config is not None:
             depth = final_depth(job, config)

@@ -29,6 +29,8 @@ from agents.replay.scene import write_scene
 from envs.core import GameConfig
 from envs.drawing import FrameDrawer, ffmpeg_executable, write_video
 from envs.spaces import action_space, observation_space
+from runlog.errors import UserInputError
+from runlog.game import MODES
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -66,10 +68,10 @@ def measure(mode: str, steps: int, folder: Path) -> dict[str, float]:
 
 def main(args: argparse.Namespace) -> int:
     if args.steps < 1:
-        raise ValueError(f"--steps must be >= 1, got {args.steps}")
+        raise UserInputError(f"--steps must be >= 1, got {args.steps}")
     torch.set_num_threads(1)
     with tempfile.TemporaryDirectory() as folder:
-        result = {mode: measure(mode, args.steps, Path(folder)) for mode in ("1v1", "2v2")}
+        result = {mode: measure(mode, args.steps, Path(folder)) for mode in MODES}
     result["steps"] = args.steps
     if args.json:
         print(json.dumps(result))

@@ -28,9 +28,11 @@ from stable_baselines3.common.policies import BasePolicy
 from agents.champions import ChampionStore
 from agents.config import JobConfig, read_toml
 from envs.actions import N_BUTTONS, N_DISCRETE, random_buttons, to_buttons
+from runlog.errors import UserInputError
 from runlog.format import AGENT_NAMES, CHAMPIONS_DIR, FINAL_DIR, INCREMENT, JOB_TOML, LOG_DIR, read_log_dir
+from runlog.game import MODES, OBS_DIM
 
-OBS_DIM_TO_MODE = {18: "1v1", 30: "2v2"}
+OBS_DIM_TO_MODE = {dim: mode for mode, dim in OBS_DIM.items()}
 
 
 @dataclass
@@ -65,18 +67,18 @@ def load_model(path: Path) -> tuple[BasePolicy, str, str]:
     try:
         model = PPO.load(path, device="cpu")
     except Exception as err:  # a zip that is not an SB3 model fails in many ways
-        raise ValueError(f"{path} is not a stable-baselines3 PPO model: {type(err).__name__}: {err}") from err
+        raise UserInputError(f"{path} is not a stable-baselines3 PPO model: {type(err).__name__}: {err}") from err
     shape = model.observation_space.shape
     mode = OBS_DIM_TO_MODE.get(shape[0]) if shape is not None and len(shape) == 1 else None
     if mode is None:
-        raise ValueError(f"{path}: observations of shape {shape} are neither 1v1 (18 numbers) nor 2v2 (30)")
+        raise UserInputError(f"{path}: observations of shape {shape} are neither 1v1 (18 numbers) nor 2v2 (30)")
     space = model.action_space
     if isinstance(space, spaces.MultiBinary) and space.n == N_BUTTONS:
         encoding = "multibinary"
     elif isinstance(space, spaces.Discrete) and space.n == N_DISCRETE:
         encoding = "discrete"
     else:
-        raise ValueError(f"{path}: action space {space} is neither MultiBinary(5) nor Discrete(18)")
+        raise UserInputError(f"{path}: action space {space} is neither MultiBinary(5) nor Discrete(18)")
     model.policy.set_training_mode(False)
     return model.policy, mode, encoding
 
@@ -88,17 +90,17 @@ def model_files(path: Path) -> list[Path]:
         raise FileNotFoundError(f"{path} does not exist (expected a job folder, a folder of models or a model .zip)")
     if path.is_file():
         if path.suffix != ".zip":
-            raise ValueError(f"{path}: a model file is a stable-baselines3 .zip")
+            raise UserInputError(f"{path}: a model file is a stable-baselines3 .zip")
         pair = [path.with_name(f"{name}.zip") for name in AGENT_NAMES["2v2"]]
         return pair if path in pair and all(p.is_file() for p in pair) else [path]
     folder = path / FINAL_DIR if (path / JOB_TOML).is_file() or (path / FINAL_DIR).is_dir() else path
     if (path / JOB_TOML).is_file() and not folder.is_dir():
         raise FileNotFoundError(f"job folder {path} has no {FINAL_DIR}/ models yet (has the job finished?)")
-    for mode in ("1v1", "2v2"):
+    for mode in MODES:
         files = [folder / f"{name}.zip" for name in AGENT_NAMES[mode]]
         if all(f.is_file() for f in files):
             return files
-    expected = " or ".join(" + ".join(f"{n}.zip" for n in AGENT_NAMES[m]) for m in ("1v1", "2v2"))
+    expected = " or ".join(" + ".join(f"{n}.zip" for n in AGENT_NAMES[m]) for m in MODES)
     raise FileNotFoundError(f"{folder} holds no models ({expected})")
 
 
@@ -109,8 +111,8 @@ def load_side(path: Path, name: str | None = None) -> Side:
     modes = {mode for _, mode, _ in loaded}
     encodings = {encoding for _, _, encoding in loaded}
     if len(modes) > 1 or len(encodings) > 1:
-        raise ValueError(f"{path}: the models {', '.join(map(str, files))} disagree in mode or action space "
-                         f"({', '.join(sorted(modes | encodings))})")
+        raise UserInputError(f"{path}: the models {', '.join(map(str, files))} disagree in mode or action space "
+                             f"({', '.join(sorted(modes | encodings))})")
     return Side(name=name or describe(files), policies=[policy for policy, _, _ in loaded],
                 mode=modes.pop(), action_space=encodings.pop())
 

@@ -18,8 +18,9 @@ import torch
 
 from agents.replay.models import Side
 from envs.core import GameConfig, SlimeVolleyCore, bodies_from_observation
-from envs.curriculum import MAX_DEPTH, DepthCurriculum
+from envs.curriculum import DepthCurriculum
 from envs.drawing import Trajectory
+from runlog.game import MAX_DEPTH
 
 
 def play(right: Side, left: Side, mode: str, depth: float, episodes: int = 1, max_steps: int | None = None,

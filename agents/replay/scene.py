@@ -32,8 +32,9 @@ from google.protobuf.timestamp_pb2 import Timestamp
 from mcap_protobuf.writer import Writer
 
 from envs.core import BALL_RADIUS, COURT_HALF_LENGTH, DT, NET_HALF_WIDTH, NET_HEIGHT, PLAYER_RADIUS, STUB_RADIUS
-from envs.curriculum import MAX_DEPTH
 from envs.drawing import BALL, FLOOR, NET, OUTSIDE_DEPTH, SEAT_COLOURS, WALL, Trajectory
+from runlog.errors import UserInputError
+from runlog.game import MAX_DEPTH
 
 FRAME_ID = "court"
 COURT_TOPIC = "/court"
@@ -115,7 +116,7 @@ def write_scene(trajectory: Trajectory, out: Path | str) -> Path:
     """Write the replay's 3D scene to ``out`` (an ``.mcap`` file); returns the path."""
     out = Path(out)
     if out.suffix.lower() != ".mcap":
-        raise ValueError(f"scene file {out}: the suffix must be .mcap, got {out.suffix!r}")
+        raise UserInputError(f"scene file {out}: the suffix must be .mcap, got {out.suffix!r}")
     if len(trajectory) == 0:
         raise ValueError("the trajectory has no frames to record")
     out.parent.mkdir(parents=True, exist_ok=True)

@@ -1,0 +1,14 @@
+"""The one class of error that means "bad input the user can fix", and not a bug.
+
+A sweep or job file with a wrong key, an option out of range, a model file that is not a
+model, a damaged checkpoint: whatever names what is wrong with what the user gave raises
+:class:`UserInputError`. The ``slimebot`` command prints such an error as one line and exits
+with code 2; any other exception escaping a command is a bug, and keeps its traceback (exit
+code 1). It is a ``ValueError``, so callers of the Python API that catch ``ValueError`` keep
+catching it.
+"""
+
+
+class UserInputError(ValueError):
+    """Bad input from the user (a file, a key, an option, an argument): the message says what
+    is wrong and where, in one line."""
