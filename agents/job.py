@@ -159,7 +159,12 @@ class Job:
         self.champions = ChampionStore(out_dir / CHAMPIONS_DIR)
         self.counters = Counters(next_eval_step=config.curriculum.eval_every)
 
-        check_process(config.portable_floats, config.name)
+        try:
+            check_process(config.portable_floats, config.name)
+        except ValueError as err:
+            # check_process stays a plain ValueError for Python callers (test_fingerprint pins
+            # it); for a job, its two refusals are the job file's input: one line, exit 2
+            raise UserInputError(str(err)) from None
         torch.set_num_threads(config.torch_threads)
         torch.manual_seed(config.seed)
         np.random.seed(config.seed)  # SB3's minibatch shuffling draws from numpy's global generator

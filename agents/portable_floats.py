@@ -40,8 +40,6 @@ import sys
 from pathlib import Path
 from typing import Mapping
 
-from runlog.errors import UserInputError
-
 #: The environment that makes torch's and MKL's floating point the same on every x86-64 CPU with AVX2.
 PORTABLE_ENVIRONMENT: dict[str, str] = {"ATEN_CPU_CAPABILITY": "avx2", "MKL_CBWR": "COMPATIBLE"}
 
@@ -141,12 +139,12 @@ def check_process(portable_floats: bool, job: str) -> None:
         return
     supported, why = cpu_supports_portable_floats()
     if not supported:
-        raise UserInputError(f"job {job} sets portable_floats = true, but {why}: set it to false here "
-                             "(the job then reproduces bit for bit on this machine only)")
+        raise ValueError(f"job {job} sets portable_floats = true, but {why}: set it to false here "
+                         "(the job then reproduces bit for bit on this machine only)")
     if not process_is_portable():
-        raise UserInputError(f"job {job} sets portable_floats = true, but this process was started without "
-                             + " ".join(f"{k}={v}" for k, v in PORTABLE_ENVIRONMENT.items())
-                             + " (slimebot's commands set them; from Python, set them before importing torch)")
+        raise ValueError(f"job {job} sets portable_floats = true, but this process was started without "
+                         + " ".join(f"{k}={v}" for k, v in PORTABLE_ENVIRONMENT.items())
+                         + " (slimebot's commands set them; from Python, set them before importing torch)")
 
 
 def _mkl_branch(torch_module) -> str | None:
