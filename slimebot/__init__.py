@@ -10,11 +10,11 @@
     python -m slimebot sweep status --results runs                # the slimebot command
 
 A facade over the packages the code lives in (``envs``, ``agents``, ``orchestrator``,
-``results``, ``runlog``): importing it registers ``SlimebotVolley-v0`` and nothing heavy;
-each name above is imported when first used. Those packages are top-level names, so a
-project of one's own with its own ``envs/`` (or ``agents/``, ``results/``, ...) package
-would shadow them: this module then stops at once naming the folder, rather than mixing
-the two.
+``results``, ``runlog``): importing it registers ``SlimebotVolley-v0`` (with gymnasium,
+now or once that is imported) and imports nothing heavy; each name above is imported when
+first used. Those packages are top-level names, so a project of one's own with its own
+``envs/`` (or ``agents/``, ``results/``, ...) package would shadow them: this module then
+stops at once naming the folder, rather than mixing the two.
 """
 
 from __future__ import annotations
