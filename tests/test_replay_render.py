@@ -122,8 +122,9 @@ def test_trajectory_shapes_are_checked():
 
 
 def test_drawing_needs_only_the_game():
-    # the env's rgb_array frames are drawn here: envs/ imports nothing of the project but envs
-    assert loaded_packages("envs.drawing", "envs.render") & PROJECT == {"envs"}
+    # the env's rgb_array frames are drawn here: envs/ imports nothing of the project but
+    # itself and the ground floor (runlog/)
+    assert loaded_packages("envs.drawing", "envs.render") & PROJECT == {"envs", "runlog"}
 
 
 def test_the_ball_leaves_a_short_path_that_stops_at_a_serve():
