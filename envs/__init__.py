@@ -51,11 +51,14 @@ class _RegisterAfterGymnasium(importlib.abc.MetaPathFinder):
         return spec
 
 
-if sys.modules.get("gymnasium") is not None:
-    register()
-else:
+def _register_now_or_after_gymnasium() -> None:
+    if sys.modules.get("gymnasium") is not None:
+        register()
+        return
     # just before the path finder, so that a finder placed in front of it (one that blocks
     # an import, say) still sees gymnasium first
-    _path_finder = importlib.machinery.PathFinder
-    _at = sys.meta_path.index(_path_finder) if _path_finder in sys.meta_path else len(sys.meta_path)
-    sys.meta_path.insert(_at, _RegisterAfterGymnasium())
+    finders, path_finder = sys.meta_path, importlib.machinery.PathFinder
+    finders.insert(finders.index(path_finder) if path_finder in finders else len(finders), _RegisterAfterGymnasium())
+
+
+_register_now_or_after_gymnasium()
