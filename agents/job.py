@@ -56,6 +56,7 @@ from agents.portable_floats import check_process, float_state
 from agents.rollout import GameStream, collect_rollout
 from envs.core import GameConfig, SlimeVolleyCore
 from envs.curriculum import DepthCurriculum
+from runlog.errors import UserInputError
 from runlog.format import (CHAMPION, CHAMPIONS_DIR, CHECKPOINTS_DIR, EPISODE, EVAL, FINAL_DIR, INCREMENT, JOB_TOML, LOG_DIR,
                            UPDATE, RunLog)
 from runlog.layout import RESUMABLE_KEYS, dotted_items, upgrade_moved_keys
@@ -159,7 +160,12 @@ class Job:
         self.champions = ChampionStore(out_dir / CHAMPIONS_DIR)
         self.counters = Counters(next_eval_step=config.curriculum.eval_every)
 
-        check_process(config.portable_floats, config.name)
+        try:
+            check_process(config.portable_floats, config.name)
+        except ValueError as err:
+            # check_process stays a plain ValueError for Python callers (test_fingerprint pins
+            # it); for a job, its two refusals are the job file's input: one line, exit 2
+            raise UserInputError(str(err)) from None
         torch.set_num_threads(config.torch_threads)
         torch.manual_seed(config.seed)
         np.random.seed(config.seed)  # SB3's minibatch shuffling draws from numpy's global generator
@@ -364,12 +370,12 @@ class Job:
         saved, now = dotted_items(upgrade_moved_keys(saved)), dotted_items(self.config.to_dict())
         differ = sorted(k for k in set(saved) | set(now) if k not in RESUMABLE_KEYS and saved.get(k) != now.get(k))
         if differ:
-            raise ValueError(f"{self.out_dir} holds a checkpoint ({path.name}) of another job config "
-                             f"(differs in {', '.join(differ)}); use the same config or another --out folder")
+            raise UserInputError(f"{self.out_dir} holds a checkpoint ({path.name}) of another job config "
+                                 f"(differs in {', '.join(differ)}); use the same config or another --out folder")
 
     def _set_state(self, state: dict[str, Any]) -> None:
         if state.get("format") != CHECKPOINT_FORMAT:
-            raise ValueError(f"checkpoint format {state.get('format')!r} is not {CHECKPOINT_FORMAT}")
+            raise UserInputError(f"checkpoint format {state.get('format')!r} is not {CHECKPOINT_FORMAT}")
         self.counters = Counters(**state["counters"])
         for learner, saved in zip(self.learners, state["learners"]):
             learner.set_state(saved)
