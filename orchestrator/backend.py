@@ -3,15 +3,25 @@
 :class:`~orchestrator.local.LocalBackend` (worker processes on this machine) and
 :class:`~orchestrator.dask_backend.DaskBackend` (tasks on a Dask cluster) both take the jobs
 of one queue until none is left; ``slimebot sweep run`` and :func:`orchestrator.run_sweep`
-hold either through this protocol.
+hold either through this protocol. Here too: the defaults they share with the command line,
+and the two helpers both launchers use.
 """
 
 from __future__ import annotations
 
+import contextlib
+import signal
+import threading
 from pathlib import Path
-from typing import Callable, Protocol, runtime_checkable
+from typing import Callable, Iterator, Protocol, runtime_checkable
 
 from orchestrator.queue import JobQueue
+
+# A job's lease (a worker that stops renewing it for this long has lost its job), the
+# attempts before a job is failed, and how often a launcher looks at its workers and queue.
+DEFAULT_LEASE_S = 60.0
+DEFAULT_MAX_ATTEMPTS = 3
+TICK_S = 0.5
 
 
 @runtime_checkable
@@ -33,3 +43,30 @@ class Backend(Protocol):
         queue about once a second (the live view). Returns ``True`` if interrupted (Ctrl-C
         or SIGTERM: running jobs checkpoint and go back to pending)."""
         ...
+
+
+def describe_exit(exitcode: int | None) -> str:
+    if exitcode is None:
+        return "still running"
+    if exitcode < 0:
+        try:
+            return f"killed by {signal.Signals(-exitcode).name}"
+        except ValueError:
+            return f"killed by signal {-exitcode}"
+    return f"exit code {exitcode}"
+
+
+@contextlib.contextmanager
+def sigterm_as_interrupt() -> Iterator[None]:
+    """SIGTERM stops a run as Ctrl-C does (``KeyboardInterrupt``), while in this block.
+
+    Only the main thread may set signal handlers: a run started in another thread (a
+    script's :func:`orchestrator.run_sweep` in a thread) leaves SIGTERM as it is."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGTERM, signal.default_int_handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)

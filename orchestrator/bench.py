@@ -80,13 +80,13 @@ from typing import Any, Callable, Sequence
 
 from orchestrator.local import LocalBackend
 from orchestrator.queue import QUEUE_FILENAME, JobQueue, JobRow, new_owner_id
+from orchestrator.backend import DEFAULT_LEASE_S, DEFAULT_MAX_ATTEMPTS
 from orchestrator.worker import queue_writes_per_s, run_claimed_job
 from runlog.errors import UserInputError
 from runlog.game import MODES
 
 MINUTE_S = 60.0
 HOUR_S = 3600.0
-DEFAULT_LEASE_S = LocalBackend.lease_s  # the backends' default lease, which sets the renewal rate
 
 # The tiny job of --launcher and --dask (see tiny_job), and the write transactions each one is:
 # its claim, its renewals, its progress reports plus the final report (ProgressReporter.flush),
@@ -235,12 +235,12 @@ def measure_queue_overhead(n_jobs: int, folder: Path) -> dict:
     with JobQueue(db, create=True) as queue:
         queue.add_jobs((f"job{i:05d}", {"total_steps": 1}) for i in range(n_jobs))
         started = time.perf_counter()
-        while (job := queue.claim(owner, DEFAULT_LEASE_S, 3)) is not None:
-            run_claimed_job(queue, job, folder, owner, DEFAULT_LEASE_S, 3, _no_work)
+        while (job := queue.claim(owner, DEFAULT_LEASE_S, DEFAULT_MAX_ATTEMPTS)) is not None:
+            run_claimed_job(queue, job, folder, owner, DEFAULT_LEASE_S, DEFAULT_MAX_ATTEMPTS, _no_work)
         per_job = (time.perf_counter() - started) / n_jobs
 
         queue.add_jobs([("progress", {})])
-        queue.claim(owner, DEFAULT_LEASE_S, 3, job_id="progress")
+        queue.claim(owner, DEFAULT_LEASE_S, DEFAULT_MAX_ATTEMPTS, job_id="progress")
         progress = {"steps_done": 1, "steps_total": 2, "depth": 0.0, "last_eval_length": 400.0,
                     "champion_generation": 1, "steps_per_s": 1000.0, "checkpoint_step": 0}
         started = time.perf_counter()

@@ -89,13 +89,12 @@ from pathlib import Path
 from typing import Any, Callable, Iterator
 
 from agents.portable_floats import portable_environment
-from orchestrator.local import describe_exit, sigterm_as_interrupt
+from orchestrator.backend import DEFAULT_LEASE_S, DEFAULT_MAX_ATTEMPTS, TICK_S, describe_exit, sigterm_as_interrupt
 from orchestrator.queue import JobQueue, new_owner_id
 from orchestrator.worker import DEFAULT_JOB_FUNCTION, RENEWALS_PER_LEASE
 from runlog.errors import UserInputError
 from runlog.mainscript import GUARD_HINT, unguarded_main_line
 
-TICK_S = 0.5
 # Every task's key is (TASK_PREFIX, job id, token): one key prefix, so that the scheduler's
 # estimate of a queued task's duration comes from the tasks of the sweep that ran.
 TASK_PREFIX = "slimebot-job"
@@ -137,8 +136,8 @@ class DaskBackend:
     or a cluster object that the caller holds (and closes)."""
 
     address: str | None = None
-    lease_s: float = 60.0
-    max_attempts: int = 3
+    lease_s: float = DEFAULT_LEASE_S
+    max_attempts: int = DEFAULT_MAX_ATTEMPTS
     job_function: str = DEFAULT_JOB_FUNCTION
     local_workers: int | None = None  # --dask local: worker processes (default: the cores)
     client: Any = None

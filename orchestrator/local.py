@@ -20,53 +20,22 @@ killed; their jobs continue from the previous checkpoint on the next run.
 
 from __future__ import annotations
 
-import contextlib
 import json
 import os
 import signal
 import subprocess
 import sys
-import threading
 import time
 import uuid
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable, Iterator
+from typing import Callable
 
 from agents.portable_floats import portable_environment
+from orchestrator.backend import DEFAULT_LEASE_S, DEFAULT_MAX_ATTEMPTS, TICK_S, describe_exit, sigterm_as_interrupt
 from orchestrator.queue import FINISHED_STATES, JobQueue, new_owner_id
 from orchestrator.worker import DEFAULT_JOB_FUNCTION, worker_loop
 from runlog.errors import UserInputError
-
-TICK_S = 0.5
-
-
-def describe_exit(exitcode: int | None) -> str:
-    if exitcode is None:
-        return "still running"
-    if exitcode < 0:
-        try:
-            return f"killed by {signal.Signals(-exitcode).name}"
-        except ValueError:
-            return f"killed by signal {-exitcode}"
-    return f"exit code {exitcode}"
-
-
-@contextlib.contextmanager
-def sigterm_as_interrupt() -> Iterator[None]:
-    """SIGTERM stops a run as Ctrl-C does (``KeyboardInterrupt``), while in this block.
-
-    Only the main thread may set signal handlers: a run started in another thread (a
-    script's :func:`orchestrator.run_sweep` in a thread) leaves SIGTERM as it is."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    previous = signal.signal(signal.SIGTERM, signal.default_int_handler)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGTERM, previous)
-
 
 def workers_need_portable_floats(queue: JobQueue) -> bool:
     """Whether the unfinished jobs ask for portable floats. A worker process runs every job
@@ -87,8 +56,8 @@ class LocalBackend:
     """Runs a sweep's queue on ``workers`` local processes."""
 
     workers: int
-    lease_s: float = 60.0
-    max_attempts: int = 3
+    lease_s: float = DEFAULT_LEASE_S
+    max_attempts: int = DEFAULT_MAX_ATTEMPTS
     job_function: str = DEFAULT_JOB_FUNCTION
     _processes: dict[str, subprocess.Popen] = field(default_factory=dict, init=False)
     _stopping: bool = field(default=False, init=False)  # the workers were told to stop

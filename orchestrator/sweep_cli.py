@@ -36,7 +36,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from orchestrator.backend import Backend
+from orchestrator.backend import DEFAULT_LEASE_S, DEFAULT_MAX_ATTEMPTS, Backend
 from orchestrator.queue import QUEUE_FILENAME, JobQueue, SyncResult
 from orchestrator.status import find_sweeps, format_table, job_status, totals
 from orchestrator.sweep import Sweep, read_sweep_file
@@ -63,8 +63,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     run.add_argument("--dask-scheduler-file", metavar="PATH", type=Path, default=None,
                      help="run on the Dask cluster whose scheduler wrote PATH "
                           "('dask scheduler --scheduler-file PATH'; what HPC job scripts pass around)")
-    run.add_argument("--max-attempts", type=int, default=3, help="attempts per job before it is failed (default 3)")
-    run.add_argument("--lease-seconds", type=float, default=60.0,
+    run.add_argument("--max-attempts", type=int, default=DEFAULT_MAX_ATTEMPTS,
+                     help=f"attempts per job before it is failed (default {DEFAULT_MAX_ATTEMPTS})")
+    run.add_argument("--lease-seconds", type=float, default=DEFAULT_LEASE_S,
                      help="how long a silent worker keeps its job before another may take it (default 60)")
     run.add_argument("--allow-changes", action="store_true",
                      help="the sweep file's jobs changed since the folder was made: add the new jobs")
@@ -109,7 +110,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def run_sweep(sweep_path: Path | str, results: Path | str, client: Any = None, *, workers: int | None = None,
-              max_attempts: int = 3, lease_seconds: float = 60.0, allow_changes: bool = False,
+              max_attempts: int = DEFAULT_MAX_ATTEMPTS, lease_seconds: float = DEFAULT_LEASE_S, allow_changes: bool = False,
               progress: bool = True) -> dict[str, dict[str, Any]]:
     """Run (or resume) every job of a sweep file, as ``slimebot sweep run`` does; returns
     each job's final status (``slimebot sweep status --json``'s fields), by job id.
