@@ -296,13 +296,24 @@ def job_processes() -> list[psutil.Process]:
     return found
 
 
+def job_process_of(job_id: str) -> psutil.Process | None:
+    """The running job process that has a file of ``job_id``'s folder open (its log segment)."""
+    for process in job_processes():
+        try:
+            if process.is_running() and any(f"/{job_id}/" in f.path for f in process.open_files()):
+                return process
+        except psutil.Error:
+            continue
+    return None
+
+
 def test_dask_backend_survives_a_lost_worker(tmp_path, dask_cluster):
     results = tmp_path / "runs"
     sweep = tiny_sweep(tmp_path, [0, 1], total_steps=20_480)
     launcher = start_sweep(sweep, results, "--dask", dask_cluster)
     job_id, _ = wait_for(lambda: running_job(results / "tiny" / "queue.sqlite", 6_000), what="a job past 6k steps")
-    victims = [p for p in job_processes() if p.is_running()]
-    assert victims, "no job process found on the Dask workers"
+    # that job's process (the one whose open log segment is in its folder), not the other job's
+    victims = [wait_for(lambda: job_process_of(job_id), what=f"the job process of {job_id}")]
     dask_worker = victims[0].parent()
     dask_worker.kill()  # the Dask worker process (its nanny restarts it); its job process dies with it
     psutil.wait_procs([victims[0]], timeout=10)
