@@ -35,7 +35,7 @@ from typing import Any
 
 import tomli_w
 
-from agents.portable_floats import portable_environment
+from agents.portable_floats import cpu_flags, portable_environment
 from runlog.format import EPISODE, EVAL, FINAL_DIR, JOB, LOG_DIR, read_log_dir
 
 #: The fingerprint jobs: small, but through increments, champions and both modes.
@@ -64,7 +64,10 @@ EXPECTED: dict[str, str] = {
 
 def withheld_environment() -> dict[str, str]:
     """Settings that hide the instruction sets above AVX2 from numpy, MKL, oneDNN and OpenBLAS."""
-    from numpy._core import _multiarray_umath as numpy_simd
+    try:
+        from numpy._core import _multiarray_umath as numpy_simd
+    except ImportError:  # numpy 1.x
+        from numpy.core import _multiarray_umath as numpy_simd
 
     above_avx2 = [f for f in numpy_simd.__cpu_dispatch__
                   if numpy_simd.__cpu_features__.get(f) and (f.startswith(("AVX512", "AVX10")) or f == "X86_V4")]
@@ -76,8 +79,6 @@ def withheld_environment() -> dict[str, str]:
 
 def above_avx2_offered() -> bool:
     """Whether this CPU has instruction sets above AVX2 that ``--withhold`` would hide."""
-    from agents.portable_floats import cpu_flags
-
     return any(flag.startswith(("avx512", "avx10", "amx")) for flag in cpu_flags() or ())
 
 
