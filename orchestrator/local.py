@@ -37,6 +37,7 @@ from orchestrator.queue import FINISHED_STATES, JobQueue, new_owner_id
 from orchestrator.worker import DEFAULT_JOB_FUNCTION, worker_loop
 from runlog.errors import UserInputError
 
+
 def workers_need_portable_floats(queue: JobQueue) -> bool:
     """Whether the unfinished jobs ask for portable floats. A worker process runs every job
     it claims under one setting (torch reads it when it loads), so they must agree: a
