@@ -77,6 +77,7 @@ from envs.actions import ACTION_SPACES
 from envs.core import REGION_AXES, REGION_LINES, REWARDS, ShapingConfig
 from envs.curriculum import Curriculum, CurriculumError
 from runlog.errors import UserInputError
+from runlog.format import JOB_TOML
 from runlog.game import HORIZON_1V1, MAX_EPISODE_STEPS, MODES
 from runlog.layout import moved_keys_in, set_dotted, upgrade_moved_keys
 
@@ -275,6 +276,12 @@ class JobConfig:
         if config.to_dict() != d:
             raise UserInputError(f"{source}: not a resolved job config (JobConfig.to_dict() writes it differently)")
         return config
+
+    @classmethod
+    def of_job(cls, job_dir: Path | str) -> "JobConfig":
+        """The config a job folder ran under: its resolved ``job.toml``."""
+        path = Path(job_dir) / JOB_TOML
+        return cls.from_resolved(read_toml(path, JOB_TOML), source=str(path))
 
     def to_dict(self) -> dict[str, Any]:
         """The resolved config as plain TOML-able values (the inverse of :meth:`from_dict`)."""

@@ -11,7 +11,9 @@ message (the fields of ``/eval``, and ``trained_depth``: where the job's trainin
 a new segment under ``JOB_DIR/recall/`` (``docs/log-format.md``); the loaders read it and the
 ``no-forgetting`` claim uses it. The games are seeded from the job's seed and the depth's
 place in the list, apart from the training's and the evaluations' games, so a rerun gives
-the same numbers.
+the same numbers. A job that sets ``portable_floats`` is evaluated with them too (set before
+torch loads, as ``slimebot train`` does), so that its recall numbers are the same on any
+x86-64 CPU with AVX2; each payload records the process's floats (``wall.floats``).
 """
 
 from __future__ import annotations
@@ -20,17 +22,8 @@ import argparse
 import time
 from pathlib import Path
 
-import numpy as np
-import torch
-from stable_baselines3 import PPO
-
-from agents.champions import ChampionStore
-from agents.config import read_toml
-from agents.evaluation import evaluate, evaluation_seed
-from agents.job import package_versions
-from agents.learners import Learner, Opponent, _CaptureFormat
-from agents.replay.models import final_depth, job_config
-from envs.core import GameConfig
+from agents.config import JobConfig, read_toml
+from agents.portable_floats import pin_this_process
 from runlog.errors import UserInputError
 from runlog.format import AGENT_NAMES, CHAMPIONS_DIR, FINAL_DIR, JOB_TOML, RECALL, RECALL_DIR, RunLog, closed_segments
 from runlog.game import MAX_DEPTH
@@ -48,6 +41,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
+    if (args.job_dir / JOB_TOML).is_file() and JobConfig.of_job(args.job_dir).portable_floats:
+        pin_this_process()  # read when torch loads: before evaluate_saved imports it
     for payload in evaluate_saved(args.job_dir, args.depths, args.episodes):
         print(f"depth {payload['depth']:g}: mean length {payload['mean_length']:.0f} over {payload['n_episodes']} games "
               f"(mean score {payload['mean_score']:+.2f})")
@@ -55,7 +50,22 @@ def main(args: argparse.Namespace) -> int:
 
 
 def evaluate_saved(job_dir: Path | str, depths, episodes: int | None = None) -> list[dict]:
-    """Evaluate ``job_dir``'s final policy at each depth; log and return the ``/eval/recall`` payloads."""
+    """Evaluate ``job_dir``'s final policy at each depth; log and return the ``/eval/recall`` payloads.
+
+    A job with ``portable_floats`` is refused (``ValueError`` naming the fix) in a process
+    whose torch was loaded without them."""
+    import numpy as np
+    import torch
+    from stable_baselines3 import PPO
+
+    from agents.champions import ChampionStore
+    from agents.evaluation import evaluate, evaluation_seed
+    from agents.job import package_versions
+    from agents.learners import Learner, Opponent, _CaptureFormat
+    from agents.portable_floats import check_process, float_state
+    from agents.replay.models import final_depth, job_config
+    from envs.core import GameConfig
+
     job_dir = Path(job_dir)
     if not (job_dir / FINAL_DIR).is_dir():
         raise FileNotFoundError(f"{job_dir} has no final model ({FINAL_DIR}/): only a finished job can be evaluated")
@@ -68,6 +78,8 @@ def evaluate_saved(job_dir: Path | str, depths, episodes: int | None = None) -> 
     bad = [d for d in depths if not 0.0 <= d <= MAX_DEPTH]
     if bad or (episodes is not None and episodes < 1):
         raise UserInputError(f"depths must lie in [0, {MAX_DEPTH:g}] and --episodes be at least 1 (got {bad or episodes})")
+    check_process(config.portable_floats, config.name)
+    floats = float_state()
     models = [PPO.load(job_dir / FINAL_DIR / f"{n}.zip", device="cpu") for n in names]
     learners = [Learner(name=n, seat=seat, ppo=ppo, capture=_CaptureFormat()) for seat, (n, ppo) in enumerate(zip(names, models))]
     step = int(models[0].num_timesteps)
@@ -92,7 +104,7 @@ def evaluate_saved(job_dir: Path | str, depths, episodes: int | None = None) -> 
         t0 = time.perf_counter()
         result = evaluate(learners, opponent, game_config, float(depth), n, seed, env.action_space)
         payload = {**result.payload(step), "trained_depth": trained, "champion_generation": generation,
-                   "wall": {"seconds": time.perf_counter() - t0}}
+                   "wall": {"seconds": time.perf_counter() - t0, "floats": floats}}
         log.write(RECALL, payload)
         payloads.append(payload)
     log.close_segment()

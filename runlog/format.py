@@ -154,12 +154,14 @@ TOPIC_EXTRA_FIELDS: dict[str, dict[str, dict]] = {
 
 TOPIC_EXTRA_FIELDS[RECALL] = TOPIC_EXTRA_FIELDS[EVAL]     # an evaluation like any other
 
+_FLOATS = _object({}, others=_STR, description="what decided this process's floating point: "
+                  "the CPU, torch's kernels, MKL's mode, threads, portable (yes/no)")
+
 # topic -> the wall-clock values under "wall" (the only fields a resumed job may write differently)
 WALL_FIELDS: dict[str, dict[str, dict]] = {
-    JOB: {"host": _STR, "floats": _object({}, others=_STR, description="what decided this process's floating point: "
-                                           "the CPU, torch's kernels, MKL's mode, threads, portable (yes/no)")},
+    JOB: {"host": _STR, "floats": _FLOATS},
     EVAL: {"seconds": _NUM},
-    RECALL: {"seconds": _NUM},
+    RECALL: {"seconds": _NUM, "floats": _FLOATS},
     UPDATE: {"fps": _NUM, "collect_s": _NUM, "train_s": _NUM, "time/fps": _NUM, "time/time_elapsed": _NUM},
 }
 

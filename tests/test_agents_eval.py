@@ -2,16 +2,19 @@
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 
 import numpy as np
 import pytest
 
+from agents.config import JobConfig
 from agents.eval_cli import evaluate_saved
 from agents.job import run_job
+from agents.portable_floats import cpu_supports_portable_floats
 from results.loaders import load_job
-from runlog.format import RECALL, RECALL_DIR
+from runlog.format import JOB_TOML, RECALL, RECALL_DIR, read_log_dir
 from tests.test_agents_job import small_job
 
 
@@ -34,3 +37,23 @@ def test_eval_refuses_an_unfinished_job_and_bad_depths(tmp_path):
         evaluate_saved(tmp_path, [0.0])
     proc = subprocess.run([sys.executable, "-m", "orchestrator.cli", "eval", "--help"], capture_output=True, text=True)
     assert proc.returncode == 0 and "--depths" in proc.stdout
+
+
+def test_eval_of_a_portable_job_runs_with_portable_floats(tmp_path):
+    """Its recall numbers are then the same on any x86-64 CPU with AVX2; a process whose
+    torch loaded without the settings is refused, naming them."""
+    job = tmp_path / "small"
+    run_job(small_job(total_steps=2_048), job)
+    toml = job / JOB_TOML
+    toml.write_text(toml.read_text().replace("portable_floats = false", "portable_floats = true"))
+    assert JobConfig.of_job(job).portable_floats
+    with pytest.raises(ValueError, match="portable_floats"):   # this test process's torch is not pinned
+        evaluate_saved(job, [0.0], episodes=1)
+    supported, why = cpu_supports_portable_floats()
+    if not supported:
+        pytest.skip(why)
+    proc = subprocess.run([sys.executable, "-m", "orchestrator.cli", "eval", str(job), "--depths", "0", "--episodes", "1"],
+                          capture_output=True, text=True, env={**os.environ, "ATEN_CPU_CAPABILITY": ""})
+    assert proc.returncode == 0, proc.stderr
+    [record] = [r.payload for r in read_log_dir(job / RECALL_DIR, [RECALL])]
+    assert record["wall"]["floats"]["portable"] == "yes" and record["wall"]["floats"]["torch_kernels"] == "AVX2"

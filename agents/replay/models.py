@@ -26,7 +26,7 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.policies import BasePolicy
 
 from agents.champions import ChampionStore
-from agents.config import JobConfig, read_toml
+from agents.config import JobConfig
 from envs.actions import N_BUTTONS, N_DISCRETE, random_buttons, to_buttons
 from runlog.errors import UserInputError
 from runlog.format import AGENT_NAMES, CHAMPIONS_DIR, FINAL_DIR, INCREMENT, JOB_TOML, LOG_DIR, read_log_dir
@@ -152,7 +152,7 @@ def champion_side(job: Path) -> Side:
 
 
 def job_config(job: Path) -> JobConfig:
-    return JobConfig.from_resolved(read_toml(job / JOB_TOML, JOB_TOML), source=str(job / JOB_TOML))
+    return JobConfig.of_job(job)
 
 
 def final_depth(job: Path, config: JobConfig) -> float:
