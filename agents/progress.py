@@ -11,11 +11,13 @@ import sys
 import time
 from typing import Any, TextIO
 
+from runlog.duration import clock
+
 
 def format_progress(info: dict[str, Any]) -> str:
     done, total = int(info["steps_done"]), int(info["steps_total"])
     rate = float(info.get("steps_per_s") or 0.0)
-    eta = _duration((total - done) / rate) if rate > 0 and done < total else "-"
+    eta = clock((total - done) / rate) if rate > 0 and done < total else "-"
     length = info.get("last_eval_length")
     return (
         f"steps {done:,}/{total:,} ({100.0 * done / total:.1f}%) | depth {float(info['depth']):g}"
@@ -23,12 +25,6 @@ def format_progress(info: dict[str, Any]) -> str:
         f" | eval length {'-' if length is None else f'{float(length):.0f}'}"
         f" | {rate:,.0f} steps/s | ETA {eta}"
     )
-
-
-def _duration(seconds: float) -> str:
-    seconds = int(round(seconds))
-    hours, rest = divmod(seconds, 3600)
-    return f"{hours}:{rest // 60:02d}:{rest % 60:02d}"
 
 
 class ProgressLine:

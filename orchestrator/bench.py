@@ -82,11 +82,9 @@ from orchestrator.local import LocalBackend
 from orchestrator.queue import QUEUE_FILENAME, JobQueue, JobRow, new_owner_id
 from orchestrator.backend import DEFAULT_LEASE_S, DEFAULT_MAX_ATTEMPTS
 from orchestrator.worker import queue_writes_per_s, run_claimed_job
+from runlog.duration import HOUR_S, MINUTE_S, readable
 from runlog.errors import UserInputError
 from runlog.game import MODES
-
-MINUTE_S = 60.0
-HOUR_S = 3600.0
 
 # The tiny job of --launcher and --dask (see tiny_job), and the write transactions each one is:
 # its claim, its renewals, its progress reports plus the final report (ProgressReporter.flush),
@@ -459,30 +457,19 @@ def project_program(jobs: Sequence[ProgramJob], steps_per_s: dict[tuple[str, str
     }
 
 
-def readable_duration(seconds: float) -> str:
-    """Seconds as a reader wants them: ``"42 s"``, ``"7.5 min"``, ``"31.2 h"``, ``"9.1 days"``."""
-    if seconds < MINUTE_S:
-        return f"{seconds:.2g} s" if seconds < 1 else f"{seconds:.0f} s"
-    if seconds < HOUR_S:
-        return f"{seconds / MINUTE_S:.1f} min"
-    if seconds < 72 * HOUR_S:
-        return f"{seconds / HOUR_S:.1f} h"
-    return f"{seconds / (24 * HOUR_S):.1f} days"
-
-
 def projection_markdown(name: str, program: dict[str, Any]) -> str:
     """One program's projection as Markdown: a line of totals, then a row per number of cores."""
     longest = program["longest_job"]
     lines = [f"**{name}**: {program['jobs']} jobs, {program['steps'] / 1e9:.2f} billion steps, "
              f"{program['core_hours']:,.0f} core-hours, {program['checkpoints']:,} checkpoint writes; the longest job "
              f"{longest['mode']} `{longest['preset']}`, {longest['steps'] / 1e6:g}M steps, "
-             f"{readable_duration(longest['hours'] * HOUR_S)}.", "",
+             f"{readable(longest['hours'] * HOUR_S)}.", "",
              "| cores (used) | wall time | limited by | longest job | core-time / cores | launcher | filesystem |",
              "|---:|---:|---|---:|---:|---:|---:|"]
     for row in program["cores"]:
         bounds = row["bounds_s"]
-        lines.append(f"| {row['cores']:,} ({row['cores_used']:,}) | {readable_duration(row['wall_s'])} | {row['limit']} | "
-                     + " | ".join(readable_duration(bounds[key]) for key in ("longest job", "cores", "launcher", "filesystem"))
+        lines.append(f"| {row['cores']:,} ({row['cores_used']:,}) | {readable(row['wall_s'])} | {row['limit']} | "
+                     + " | ".join(readable(bounds[key]) for key in ("longest job", "cores", "launcher", "filesystem"))
                      + " |")
     return "\n".join(lines)
 

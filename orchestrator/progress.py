@@ -21,7 +21,8 @@ import time
 from typing import Any, TextIO
 
 from orchestrator.queue import JobQueue
-from orchestrator.status import format_duration, format_totals, job_status, totals
+from orchestrator.status import format_totals, job_status, totals
+from runlog.duration import clock
 
 
 BLOCK_SHARE = 0.5  # of the terminal's lines, for the live block at most
@@ -103,7 +104,7 @@ def running_lines(running: list[dict[str, Any]], max_lines: int) -> list[str]:
         depth = "-" if s["depth"] is None else f"{s['depth']:g}"
         rate = "-" if s["steps_per_s"] is None else f"{s['steps_per_s']:,.0f}"
         lines.append(f"  {s['id']}: depth {depth}, steps {s['steps_done']:,}/{s['steps_total']:,}, "
-                     f"{rate} steps/s, ETA {format_duration(s['eta_s'])}")
+                     f"{rate} steps/s, ETA {clock(s['eta_s'])}")
     if len(shown) < len(running) and max_lines > 0:
         lines.append(f"  ... and {len(running) - len(shown):,} more running (the {len(shown)} slowest shown)")
     return lines

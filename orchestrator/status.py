@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from orchestrator.queue import QUEUE_FILENAME, STATES, JobRow
+from runlog.duration import clock
 
 STALE_RATE_S = 120.0  # a running job's steps/s older than this is not used for ETAs
 
@@ -82,14 +83,6 @@ def totals(statuses: list[dict[str, Any]]) -> dict[str, Any]:
     }
 
 
-def format_duration(seconds: float | None) -> str:
-    if seconds is None:
-        return "-"
-    seconds = int(round(seconds))
-    hours, rest = divmod(seconds, 3600)
-    return f"{hours}:{rest // 60:02d}:{rest % 60:02d}"
-
-
 def _number(value: float | None, spec: str) -> str:
     return "-" if value is None else format(value, spec)
 
@@ -103,7 +96,7 @@ def format_table(statuses: list[dict[str, Any]], title: str | None = None) -> st
         rows.append((
             s["id"], s["state"], f"{s['steps_done']:,}/{s['steps_total']:,}", f"{percent:.0f}",
             _number(s["depth"], "g"), _number(s["last_eval_length"], ".0f"), _number(s["steps_per_s"], ",.0f"),
-            format_duration(s["eta_s"]), str(s["tries"]), _number(s["resumed_from"], ","),
+            clock(s["eta_s"]), str(s["tries"]), _number(s["resumed_from"], ","),
         ))
     widths = [max(len(str(r[i])) for r in [header, *rows]) for i in range(len(header))]
     lines = [title] if title else []
@@ -119,4 +112,4 @@ def format_totals(t: dict[str, Any]) -> str:
     states = ", ".join(f"{t[state]} {state}" for state in STATES if t[state])
     percent = 100.0 * t["steps_done"] / t["steps_total"] if t["steps_total"] else 0.0
     return (f"{t['jobs']} jobs: {states} | steps {t['steps_done']:,}/{t['steps_total']:,} ({percent:.1f}%)"
-            f" | {t['steps_per_s']:,.0f} steps/s | ETA {format_duration(t['eta_s'])}")
+            f" | {t['steps_per_s']:,.0f} steps/s | ETA {clock(t['eta_s'])}")

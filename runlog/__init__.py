@@ -6,6 +6,7 @@
   ``agents/`` writes logs through it and ``results/`` reads them through it.
 - :mod:`runlog.layout`: the job config's dotted keys; :mod:`runlog.mainscript`: whether the
   main script may be re-run by spawned processes.
+- :mod:`runlog.duration`: durations as every command prints them.
 
 It imports none of the project's other packages (nor torch, nor gymnasium).
 """

@@ -1,4 +1,4 @@
-"""The log format (``runlog.format``): its reader against the mcap library's, damage, and its imports."""
+"""The ground floor (``runlog``): the log format's reader against the mcap library's, damage, its imports, and durations."""
 
 import subprocess
 import sys
@@ -102,3 +102,10 @@ def loaded_packages(*modules: str) -> set[str]:
 
 def test_runlog_imports_nothing_of_the_project_but_itself():
     assert loaded_packages("runlog.format") & PROJECT == {"runlog"}
+
+
+def test_durations_print_as_a_clock_or_in_a_legible_unit():
+    from runlog.duration import clock, readable
+
+    assert [clock(s) for s in (None, 0, 59.6, 3599.4, 90_061)] == ["-", "0:00:00", "0:01:00", "0:59:59", "25:01:01"]
+    assert [readable(s) for s in (0.51, 42, 450, 112_320, 786_240)] == ["0.51 s", "42 s", "7.5 min", "31.2 h", "9.1 days"]
