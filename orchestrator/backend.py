@@ -3,17 +3,19 @@
 :class:`~orchestrator.local.LocalBackend` (worker processes on this machine) and
 :class:`~orchestrator.dask_backend.DaskBackend` (tasks on a Dask cluster) both take the jobs
 of one queue until none is left; ``slimebot sweep run`` and :func:`orchestrator.run_sweep`
-hold either through this protocol. Here too: the defaults they share with the command line,
-and the two helpers both launchers use.
+hold either through this protocol, and choose one by name from :data:`BACKENDS`: a new
+backend is a new module and one entry there. Here too: the defaults they share with the
+command line, and the two helpers both launchers use.
 """
 
 from __future__ import annotations
 
 import contextlib
+import importlib
 import signal
 import threading
 from pathlib import Path
-from typing import Callable, Iterator, Protocol, runtime_checkable
+from typing import Any, Callable, Iterator, Protocol, runtime_checkable
 
 from orchestrator.queue import JobQueue
 
@@ -43,6 +45,24 @@ class Backend(Protocol):
         queue about once a second (the live view). Returns ``True`` if interrupted (Ctrl-C
         or SIGTERM: running jobs checkpoint and go back to pending)."""
         ...
+
+
+#: The backends by name, each the module that offers it: a module whose
+#: ``make_backend(target, *, workers, lease_s, max_attempts)`` returns a :class:`Backend`
+#: (``target``: where its jobs go, ``None`` for its default). Modules, not classes, so that
+#: choosing one imports only it (Dask is an optional extra).
+BACKENDS: dict[str, str] = {
+    "local": "orchestrator.local",        # worker processes on this machine; target unused
+    "dask": "orchestrator.dask_backend",  # a Dask cluster: an address, "local", a Client or a cluster object
+}
+
+
+def make_backend(name: str, target: Any = None, *, workers: int, lease_s: float = DEFAULT_LEASE_S,
+                 max_attempts: int = DEFAULT_MAX_ATTEMPTS) -> Backend:
+    """The backend :data:`BACKENDS` names ``name``, sending its jobs to ``target`` with
+    ``workers`` worker processes where it starts them."""
+    return importlib.import_module(BACKENDS[name]).make_backend(target, workers=workers, lease_s=lease_s,
+                                                                max_attempts=max_attempts)
 
 
 def describe_exit(exitcode: int | None) -> str:

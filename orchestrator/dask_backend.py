@@ -129,6 +129,16 @@ def dashboard_link(client) -> str | None:
         return None
 
 
+def make_backend(target: Any, *, workers: int, lease_s: float, max_attempts: int) -> DaskBackend:
+    """The entry of :data:`orchestrator.backend.BACKENDS`: the cluster ``target`` names (a
+    scheduler address, or ``"local"`` for a LocalCluster of ``workers`` here) or holds (a
+    ``Client`` or a cluster object, whose workers are its own)."""
+    if isinstance(target, str):
+        check_address(target)
+        return DaskBackend(target, lease_s=lease_s, max_attempts=max_attempts, local_workers=workers)
+    return DaskBackend(client=target, lease_s=lease_s, max_attempts=max_attempts)
+
+
 @dataclass
 class DaskBackend:
     """Runs a sweep's queue on a Dask cluster: the scheduler at ``address`` (``"local"``: a

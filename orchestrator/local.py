@@ -52,6 +52,11 @@ def workers_need_portable_floats(queue: JobQueue) -> bool:
     return True in kinds
 
 
+def make_backend(target: None, *, workers: int, lease_s: float, max_attempts: int) -> LocalBackend:
+    """The entry of :data:`orchestrator.backend.BACKENDS`: ``workers`` processes here (no target)."""
+    return LocalBackend(workers=workers, lease_s=lease_s, max_attempts=max_attempts)
+
+
 @dataclass
 class LocalBackend:
     """Runs a sweep's queue on ``workers`` local processes."""

@@ -36,7 +36,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from orchestrator.backend import DEFAULT_LEASE_S, DEFAULT_MAX_ATTEMPTS, Backend
+from orchestrator.backend import DEFAULT_LEASE_S, DEFAULT_MAX_ATTEMPTS, Backend, make_backend
 from orchestrator.queue import QUEUE_FILENAME, JobQueue, SyncResult
 from orchestrator.status import find_sweeps, format_table, job_status, totals
 from orchestrator.sweep import Sweep, read_sweep_file
@@ -198,16 +198,8 @@ def _backend(dask: Any, workers: int | None, lease_s: float, max_attempts: int) 
     workers = (os.cpu_count() or 1) if workers is None else workers
     if workers < 1:
         raise UserInputError(f"--workers must be at least 1, got {workers}")
-    if dask is None:
-        from orchestrator.local import LocalBackend
-
-        return LocalBackend(workers=workers, lease_s=lease_s, max_attempts=max_attempts)
-    from orchestrator.dask_backend import DaskBackend, check_address
-
-    if isinstance(dask, str):
-        check_address(dask)
-        return DaskBackend(dask, lease_s=lease_s, max_attempts=max_attempts, local_workers=workers)
-    return DaskBackend(client=dask, lease_s=lease_s, max_attempts=max_attempts)
+    return make_backend("local" if dask is None else "dask", dask, workers=workers, lease_s=lease_s,
+                        max_attempts=max_attempts)
 
 
 def _prepare_queue(sweep: Sweep, sweep_dir: Path, db_path: Path, allow_changes: bool) -> SyncResult:

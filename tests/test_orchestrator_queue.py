@@ -153,11 +153,16 @@ def test_a_sigkilled_worker_s_job_resumes_and_logs_every_step_once(tmp_path):
         assert logged_steps(tmp_path / job_id) == list(range(1, 201))
 
 
-def test_both_backends_offer_the_backend_interface():
-    from orchestrator.backend import Backend
+def test_every_registered_backend_offers_the_backend_interface():
+    from orchestrator.backend import BACKENDS, Backend, make_backend
     from orchestrator.dask_backend import DaskBackend
 
-    assert isinstance(LocalBackend(workers=1), Backend) and isinstance(DaskBackend(address="local"), Backend)
+    made = {name: make_backend(name, "local" if name == "dask" else None, workers=3, lease_s=7, max_attempts=2)
+            for name in BACKENDS}
+    assert set(made) == {"local", "dask"} and all(isinstance(backend, Backend) for backend in made.values())
+    assert isinstance(made["local"], LocalBackend) and made["local"].workers == 3
+    assert isinstance(made["dask"], DaskBackend) and made["dask"].local_workers == 3
+    assert all((b.lease_s, b.max_attempts) == (7, 2) for b in made.values())
     assert not isinstance(object(), Backend)
 
 
