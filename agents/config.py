@@ -68,7 +68,6 @@ from __future__ import annotations
 
 import difflib
 import math
-import sys
 from dataclasses import asdict, dataclass, field, fields, is_dataclass
 from pathlib import Path
 from typing import Any, get_type_hints
@@ -78,12 +77,7 @@ from envs.core import REGION_AXES, REGION_LINES, REWARDS, ShapingConfig
 from envs.curriculum import Curriculum, CurriculumError
 from runlog.errors import UserInputError
 from runlog.game import HORIZON_1V1, MAX_EPISODE_STEPS, MODES
-from runlog.layout import moved_keys_in, set_dotted, upgrade_moved_keys
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
+from runlog.layout import moved_keys_in, read_toml, set_dotted, upgrade_moved_keys
 
 #: env.region_axis: the game's axes, or "auto" (JobConfig.region_axis picks one)
 REGION_AXIS_CHOICES = ("auto", *REGION_AXES)
@@ -160,16 +154,6 @@ ACTIVATIONS: dict[str, str] = {"tanh": "Tanh", "relu": "ReLU", "elu": "ELU", "le
 # Where advantages are normalized (to zero mean, unit std): in each minibatch, as SB3 and
 # PPO2 do, or once over the whole rollout, as PPO1 (an earlier script of the thesis) does.
 ADVANTAGE_SCOPES = ("minibatch", "rollout")
-
-
-def read_toml(path: Path, kind: str) -> dict[str, Any]:
-    """A TOML file's table; a missing file or bad TOML is an error naming the file."""
-    if not path.is_file():
-        raise FileNotFoundError(f"{kind} {path} does not exist")
-    try:
-        return tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as err:
-        raise UserInputError(f"{path}: not valid TOML: {err}") from err
 
 
 @dataclass(frozen=True)

@@ -36,18 +36,17 @@ job in its folder.
 
 from __future__ import annotations
 
-import copy
 import hashlib
-import itertools
 import json
 import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from agents.config import JobConfig, read_toml
+from agents.config import JobConfig
 from runlog.errors import UserInputError
-from runlog.layout import RESUMABLE_KEYS, dotted_items, set_dotted
+from runlog.layout import RESUMABLE_KEYS, read_toml
+from runlog.sweepfile import expand_jobs, sweep_table
 
 SWEEP_TABLES = {"sweep", "base", "grid", "jobs"}
 SWEEP_KEYS = {"name", "description"}
@@ -89,7 +88,7 @@ def parse_sweep(data: dict[str, Any], source: Path | str) -> Sweep:
     unknown = sorted(set(data) - SWEEP_TABLES)
     if unknown:
         raise UserInputError(f"{source}: unknown key(s) {unknown}; a sweep file has {sorted(SWEEP_TABLES)}")
-    header = _table(data, "sweep", source)
+    header = sweep_table(data, "sweep", source)
     unknown = sorted(set(header) - SWEEP_KEYS)
     if unknown:
         raise UserInputError(f"{source}: unknown key(s) {unknown} in [sweep]; allowed: {sorted(SWEEP_KEYS)}")
@@ -102,26 +101,7 @@ def parse_sweep(data: dict[str, Any], source: Path | str) -> Sweep:
     if not isinstance(description, str):
         raise UserInputError(f"{source}: [sweep] description must be a string, not {type(description).__name__}")
 
-    base = _table(data, "base", source)
-    axes = _grid_axes(_table(data, "grid", source), source)
-    explicit = data.get("jobs", [])
-    if not isinstance(explicit, list) or not all(isinstance(j, dict) for j in explicit):
-        raise UserInputError(f"{source}: 'jobs' must be an array of tables ([[jobs]])")
-
-    raw_jobs: list[tuple[str, dict[str, Any]]] = []  # (readable id prefix, job dict)
-    if axes:
-        keys = list(axes)
-        for values in itertools.product(*(axes[k] for k in keys)):
-            job = copy.deepcopy(base)
-            for key, value in zip(keys, values):
-                set_dotted(job, key, value)
-            raw_jobs.append(("-".join(_id_part(k, v) for k, v in zip(keys, values)), job))
-    for index, overrides in enumerate(explicit):
-        job = deep_merge(base, overrides)
-        label = overrides.get("name", f"job{index}")
-        raw_jobs.append((_slug(str(label)), job))
-    if not raw_jobs:
-        raw_jobs.append((_slug(str(base.get("name", name))), copy.deepcopy(base)))
+    raw_jobs = expand_jobs(data, source, default_name=name)  # (readable id prefix, job dict)
 
     jobs = []
     seen: dict[str, int] = {}
@@ -142,55 +122,3 @@ def config_hash(raw: dict[str, Any]) -> str:
     :data:`~runlog.layout.RESUMABLE_KEYS` left out)."""
     content = {k: v for k, v in raw.items() if k != "name" and k not in RESUMABLE_KEYS}
     return hashlib.sha1(json.dumps(content, sort_keys=True, separators=(",", ":")).encode()).hexdigest()[:8]
-
-
-def _table(data: dict[str, Any], key: str, source: Path) -> dict[str, Any]:
-    value = data.get(key, {})
-    if not isinstance(value, dict):
-        raise UserInputError(f"{source}: '{key}' must be a table ([{key}]), not {type(value).__name__}")
-    return value
-
-
-def _grid_axes(grid: dict[str, Any], source: Path) -> dict[str, list]:
-    """The grid's axes as dotted key -> values; ``delta = [..]`` under ``[grid.curriculum]``
-    and ``"curriculum.delta" = [..]`` are the same axis."""
-    axes: dict[str, list] = {}
-    for key, value in dotted_items(grid).items():
-        if not isinstance(value, list):
-            raise UserInputError(f"{source}: [grid] {key} must be a list of values, not {value!r}")
-        if not value:
-            raise UserInputError(f"{source}: [grid] {key} is empty; give it at least one value")
-        if len({json.dumps(v, sort_keys=True) for v in value}) != len(value):
-            raise UserInputError(f"{source}: [grid] {key} repeats a value: {value}")
-        axes[key] = value
-    return axes
-
-
-def deep_merge(base: dict[str, Any], overrides: dict[str, Any]) -> dict[str, Any]:
-    """A copy of ``base`` with ``overrides`` applied, tables merged key by key."""
-    merged = copy.deepcopy(base)
-    for key, value in overrides.items():
-        if isinstance(value, dict) and isinstance(merged.get(key), dict):
-            merged[key] = deep_merge(merged[key], value)
-        else:
-            merged[key] = copy.deepcopy(value)
-    return merged
-
-
-def _id_part(key: str, value: Any) -> str:
-    """``("curriculum.delta", 1500)`` -> ``"delta1500"``; ``("env.reward", "shaped")`` ->
-    ``"reward_shaped"``."""
-    name = key.rsplit(".", 1)[-1]
-    if isinstance(value, str):
-        return _slug(f"{name}_{value}")
-    if isinstance(value, bool):
-        text = "true" if value else "false"
-    elif isinstance(value, float) and value.is_integer():
-        text = str(int(value))
-    else:
-        text = str(value)
-    return _slug(name + text)
-
-
-def _slug(text: str) -> str:
-    return re.sub(r"[^A-Za-z0-9.-]+", "_", text).strip("_.") or "job"

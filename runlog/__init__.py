@@ -4,8 +4,10 @@
   range, the episode limit, the thesis's horizons).
 - :mod:`runlog.format`: the log format of a training run (topics, schemas, writer, reader);
   ``agents/`` writes logs through it and ``results/`` reads them through it.
-- :mod:`runlog.layout`: the job config's dotted keys; :mod:`runlog.mainscript`: whether the
-  main script may be re-run by spawned processes.
+- :mod:`runlog.layout`: job and sweep files' TOML and the job config's dotted keys;
+  :mod:`runlog.sweepfile`: a sweep file's jobs as written (its grid and explicit jobs over
+  its base); :mod:`runlog.mainscript`: whether the main script may be re-run by spawned
+  processes.
 - :mod:`runlog.duration`: durations as every command prints them.
 
 It imports none of the project's other packages (nor torch, nor gymnasium).

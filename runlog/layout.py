@@ -1,4 +1,4 @@
-"""The job config's layout as files hold it: dotted keys, and the keys that moved between versions.
+"""The job config's layout as files hold it: TOML, dotted keys, and the keys that moved between versions.
 
 A job config is a TOML table of tables (``agents.config.JobConfig.to_dict``); a sweep's grid,
 a checkpoint comparison and the results' columns all name its entries with dotted keys
@@ -12,9 +12,16 @@ from __future__ import annotations
 
 import copy
 import json
+import sys
+from pathlib import Path
 from typing import Any
 
 from runlog.errors import UserInputError
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
 
 #: Keys that moved between tables (in 0.2.0, Algorithm 6.3's settings joined delta in
 #: ``[curriculum]``): the old place -> the new one.
@@ -24,6 +31,17 @@ MOVED_KEYS: dict[str, str] = {
     "env.stuck": "curriculum.stuck",
     "env.eta": "curriculum.eta",
 }
+
+
+def read_toml(path: Path, kind: str) -> dict[str, Any]:
+    """A TOML file's table (``kind`` names it: "job file", "sweep file"); a missing file or
+    bad TOML is an error naming the file."""
+    if not path.is_file():
+        raise FileNotFoundError(f"{kind} {path} does not exist")
+    try:
+        return tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as err:
+        raise UserInputError(f"{path}: not valid TOML: {err}") from err
 
 
 def moved_keys_in(config: dict[str, Any]) -> list[tuple[str, str]]:
