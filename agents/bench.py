@@ -12,10 +12,13 @@ forward pass as in a real run), with one torch thread:
   frequency (every 100,000 steps, 100 episodes in 1v1, 30 in 2v2): one evaluation is
   timed, and its time is charged per 100,000 steps.
 
-1v1 runs each preset; 2v2 (two PPO teammates updated after every rollout) runs each too,
-under the key ``"2v2"``. Evaluation cost depends on how long episodes last; here the
-learners are untrained, so this is its cost at the start of training. ``--trained`` adds
-the case late in training, under the key ``"trained"``: the ``fast`` preset in 1v1 at depth
+1v1 runs each preset, and 2v2 (two PPO teammates updated after every rollout) each too:
+``--json`` prints ``{"1v1": {PRESET: FIGURES, ...}, "2v2": {...}}``, the figures by mode,
+then preset (:func:`figures_by_mode` reads too the older shape, 1v1 presets at the top and
+2v2 under ``"2v2"``, of a saved file or a ``--baseline-source`` tree). Evaluation cost
+depends on how long episodes last; here the learners are untrained, so this is its cost at
+the start of training. ``--trained`` adds the case late in training, under the key
+``"trained"``: the ``fast`` preset in 1v1 at depth
 24 from :data:`TRAINED_POLICY` (a policy trained incrementally to depth 24 whose episodes
 last thousands of steps), against itself as the champion, so that the rollouts' episodes
 and the evaluation are as long as a run's late ones.
@@ -23,7 +26,7 @@ and the evaluation are as long as a run's late ones.
 When both modes of a preset are measured, a last line projects the thesis's program
 (``sweeps/thesis-*.toml``, 129 jobs, 2.98 billion steps) onto :data:`PROJECTION_CORES`
 cores as if every job ran at that preset's rates with evaluation (jobs packed longest
-first, :func:`results.budget.pack`; the queue's and Dask's small overheads left out:
+first, :func:`results.projection.project`; the queue's and Dask's small overheads left out:
 ``slimebot bench sweep --project`` has them).
 
 ``--baseline-source DIR`` compares with another source tree (today's code, say: a
@@ -49,6 +52,7 @@ from pathlib import Path
 from typing import Any
 
 from agents.config import PRESETS, JobConfig
+from results.projection import project, shipped_program
 from runlog.errors import UserInputError
 from runlog.game import MODES
 
@@ -56,6 +60,7 @@ MIN_BENCH_STEPS = 16_384  # game steps timed per preset (whole rollouts, at leas
 # A 1v1 `fast` policy trained to depth 24 (tests/fixtures/trained-1v1-depth24/README.md: how it was made).
 TRAINED_POLICY = Path(__file__).resolve().parents[1] / "tests" / "fixtures" / "trained-1v1-depth24" / "learner.zip"
 PROJECTION_CORES = 2  # the development machine's
+TRAINED = "trained"  # the key of --trained's figures, beside the modes'
 SOURCE_ROOT = Path(__file__).resolve().parents[1]  # this tree, as --baseline-source names the other
 
 
@@ -124,21 +129,29 @@ def load_policy(policy, model_zip: Path) -> None:
         policy.load_state_dict(torch.load(io.BytesIO(archive.read("policy.pth")), map_location="cpu", weights_only=True))
 
 
+def figures_by_mode(figures: dict[str, Any]) -> dict[str, dict[str, Any]]:
+    """``slimebot bench train --json``'s figures as mode -> preset -> figures (``"trained"``
+    left out). Figures of the older shape (1v1 presets at the top level, 2v2 ones under
+    ``"2v2"``: a file saved before 0.3.0, or an older ``--baseline-source`` tree's output)
+    are read into this one; the two agree where only 2v2 was measured."""
+    if all(key in MODES or key == TRAINED for key in figures):
+        return {mode: figures[mode] for mode in MODES if mode in figures}
+    one_v_one = {preset: result for preset, result in figures.items() if preset not in ("2v2", TRAINED)}
+    return {"1v1": one_v_one, **({"2v2": figures["2v2"]} if "2v2" in figures else {})}
+
+
 def project_thesis_program(rates: dict[str, float], cores: int = PROJECTION_CORES) -> dict[str, float]:
     """The thesis's program on ``cores`` cores with every job at ``rates`` (steps/s by mode)."""
-    from orchestrator.bench import HOUR_S, PROGRAMS, SWEEPS_DIR, program_jobs
-    from results.budget import pack
-
-    jobs = program_jobs([SWEEPS_DIR / name for name in PROGRAMS["thesis"]])
-    durations = [job.steps / rates[job.mode] for job in jobs]
-    return {"cores": cores, "steps": sum(job.steps for job in jobs), "core_hours": sum(durations) / HOUR_S,
-            "wall_hours": pack(durations, cores) / HOUR_S}
+    projected = project(shipped_program("thesis"), lambda job: rates[job.mode], [cores])
+    return {"cores": cores, "steps": projected["steps"], "core_hours": projected["core_hours"],
+            "wall_hours": projected["wall_hours"][cores]}
 
 
-def _projection_lines(figures: dict[str, Any], key: str = "steps_per_s_with_eval") -> dict[str, dict[str, float]]:
-    """Per preset measured in both modes, :func:`project_thesis_program` at its rates."""
-    return {preset: project_thesis_program({"1v1": figures[preset][key], "2v2": figures["2v2"][preset][key]})
-            for preset in figures if preset != "2v2" and preset in figures.get("2v2", {})}
+def _projection_lines(figures: dict[str, dict[str, Any]], key: str = "steps_per_s_with_eval") -> dict[str, dict[str, float]]:
+    """Per preset measured in both modes (``figures`` by mode, then preset), :func:`project_thesis_program` at its rates."""
+    both = [preset for preset in figures.get("1v1", {}) if preset in figures.get("2v2", {})]
+    return {preset: project_thesis_program({mode: figures[mode][preset][key] for mode in ("1v1", "2v2")})
+            for preset in both}
 
 
 def _projection_text(preset: str, projection: dict[str, float]) -> str:
@@ -154,8 +167,7 @@ def run_in_source(source: Path, mode: str, preset: str) -> dict[str, Any]:
     done = subprocess.run(command, cwd=source, env=env, capture_output=True, text=True)
     if done.returncode:
         raise RuntimeError(f"bench train in {source} failed:\n{done.stderr}")
-    figures = json.loads(done.stdout)
-    return figures[preset] if mode == "1v1" else figures["2v2"][preset]
+    return figures_by_mode(json.loads(done.stdout))[mode][preset]
 
 
 def compare(args: argparse.Namespace) -> int:
@@ -178,7 +190,7 @@ def compare(args: argparse.Namespace) -> int:
             out["cases"][f"{mode} {preset}"] = case
             for side in ("baseline", "new"):
                 med = {key: statistics.median(case[side][key]) for key in keys}
-                (medians[side] if mode == "1v1" else medians[side].setdefault("2v2", {}))[preset] = med
+                medians[side].setdefault(mode, {})[preset] = med
             if not args.json:
                 def runs_text(side: str, key: str) -> str:
                     return " ".join(f"{x:,.0f}" for x in case[side][key])
@@ -206,13 +218,13 @@ def main(args: argparse.Namespace) -> int:
     for mode in args.modes:
         for preset in args.presets:
             result = bench_preset(mode, preset)
-            (figures if mode == "1v1" else figures.setdefault("2v2", {}))[preset] = result
+            figures.setdefault(mode, {})[preset] = result
             if not args.json:
                 print(f"{mode} {preset:<9} {result['n_games']:>3} games: {result['steps_per_s']:>9,.0f} steps/s training, "
                       f"{result['steps_per_s_with_eval']:>9,.0f} with evaluation "
                       f"({result['eval_episodes']} episodes in {result['eval_s']:.2f} s per {100_000:,} steps)", flush=True)
     if args.trained:
-        result = figures["trained"] = bench_preset("1v1", "fast", trained=TRAINED_POLICY)
+        result = figures[TRAINED] = bench_preset("1v1", "fast", trained=TRAINED_POLICY)
         if not args.json:
             print(f"1v1 fast, trained at depth 24: {result['steps_per_s']:>9,.0f} steps/s training, "
                   f"{result['steps_per_s_with_eval']:>9,.0f} with evaluation (mean evaluation length "

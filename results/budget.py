@@ -1,33 +1,25 @@
 """What a sweep's own speed says about bigger budgets: per-job rates from the logs, and the
-wall time of the thesis's full program projected onto N cores.
+wall time of the thesis's full program (its sweep files, ``sweeps/thesis-*.toml``)
+projected onto N cores.
 
 A job's rate is its steps over the wall-clock time between its first and last logged
 training episode (``log_time_ns``), so it includes evaluations and checkpoints, and is the
 rate of one job on one core (jobs run with one torch thread each). Rates are summarised
-per experiment (the median over jobs). The projection assumes one job per core, the jobs
-packed longest first, and nothing else: the wall time is the larger of the total work
-over the cores and the longest single job.
+per experiment (the median over jobs). The projection (:mod:`results.projection`) assumes
+one job per core, the jobs packed longest first, and nothing else: the wall time is the
+larger of the total work over the cores and the longest single job.
 """
 
 from __future__ import annotations
 
-import heapq
-
 import numpy as np
 import pandas as pd
 
-from results.experiments import EXPERIMENTS, INCREMENTAL, STATIONARY, TEAM_2D, TEAM_3D
+from results.experiments import EXPERIMENTS
 from results.loaders import Sweep
+from results.projection import ProgramJob, project, shipped_program
 from runlog.format import EPISODE
-from runlog.game import HORIZON_1V1
 
-# The thesis's program (chapter 8): jobs and steps per job for each experiment.
-THESIS_PROGRAM = {
-    STATIONARY: (5, HORIZON_1V1),       # depths 0, 4, 6, 8, 24
-    INCREMENTAL: (120, HORIZON_1V1),    # 4 deltas x 3 etas x 10 seeds
-    TEAM_2D: (2, 40_000_000),           # common, shaped
-    TEAM_3D: (2, 200_000_000),          # common, shaped
-}
 CORES = (2, 16, 128, 1024)
 
 
@@ -47,38 +39,36 @@ def job_rates(sweep: Sweep) -> pd.DataFrame:
     return pd.DataFrame(rows, columns=["job_id", "experiment", "steps", "seconds", "steps_per_s"])
 
 
-def pack(durations: list[float], cores: int) -> float:
-    """Wall time of independent jobs on ``cores`` workers, longest first onto the least loaded."""
-    loads = [0.0] * min(cores, max(len(durations), 1))
-    for d in sorted(durations, reverse=True):
-        heapq.heappush(loads, heapq.heappop(loads) + d)
-    return max(loads)
-
-
-def projection(sweep: Sweep, program: dict[str, tuple[int, int]] = THESIS_PROGRAM,
+def projection(sweep: Sweep, program: list[ProgramJob] | None = None,
                cores: tuple[int, ...] = CORES) -> tuple[pd.DataFrame, pd.DataFrame]:
-    """The measured rates per experiment, and the program's wall time on each number of cores.
+    """The measured rates per experiment, and the ``program``'s (default: the thesis's) wall
+    time on each number of cores, each job at its experiment's median rate.
 
     Experiments this sweep has no rate for are left out of the projection (and named in
     the rates table as unmeasured)."""
+    program = shipped_program("thesis") if program is None else program
     rates = job_rates(sweep)
     per = []
-    durations = []
+    measured_rates = {}
     for experiment in EXPERIMENTS:
-        n_jobs, steps = program.get(experiment, (0, 0))
+        jobs = [job for job in program if job.experiment == experiment]
+        steps = max((job.steps for job in jobs), default=0)  # the jobs' steps (the longest's, where they differ)
         measured = rates[rates["experiment"] == experiment]["steps_per_s"]
         rate = float(measured.median()) if len(measured) else np.nan
         per.append({"experiment": experiment, "jobs measured": len(measured), "median steps/s per job": rate,
-                    "thesis jobs": n_jobs, "steps per job": steps,
+                    "thesis jobs": len(jobs), "steps per job": steps,
                     "hours per job": steps / rate / 3600 if rate == rate and rate > 0 else np.nan})
         if rate == rate and rate > 0:
-            durations += [steps / rate] * n_jobs
-    wall = pd.DataFrame([{"cores": c, "hours": pack(durations, c) / 3600} for c in cores])
+            measured_rates[experiment] = rate
+    projected = project([job for job in program if job.experiment in measured_rates],
+                        lambda job: measured_rates[job.experiment], cores)
+    wall = pd.DataFrame([{"cores": c, "hours": projected["wall_hours"][c]} for c in cores])
     return pd.DataFrame(per), wall
 
 
 def projection_markdown(sweep: Sweep) -> str:
-    per, wall = projection(sweep)
+    program = shipped_program("thesis")
+    per, wall = projection(sweep, program)
     lines = ["| experiment | jobs measured | median steps/s per job | thesis: jobs x steps | hours per thesis job |",
              "|---|---:|---:|---|---:|"]
     for r in per.to_dict("records"):
@@ -86,7 +76,7 @@ def projection_markdown(sweep: Sweep) -> str:
         hours = f"{r['hours per job']:.1f}" if r["hours per job"] == r["hours per job"] else "-"
         lines.append(f"| {r['experiment']} | {r['jobs measured']} | {rate} | {r['thesis jobs']} x "
                      f"{r['steps per job'] / 1e6:g}M | {hours} |")
-    total = sum(n * s for n, s in THESIS_PROGRAM.values())
+    total = sum(job.steps for job in program)
     lines += ["", f"The thesis's program ({total / 1e9:.2f} billion steps) at these rates, one job per core "
               "(longest first; the longest job bounds it):", "",
               "| cores | wall time |", "|---:|---:|"]

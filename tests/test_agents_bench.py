@@ -17,8 +17,8 @@ def test_bench_json_has_the_documented_shape(capsys, monkeypatch):
     bench.add_arguments(parser)
     assert bench.main(parser.parse_args(["--json", "--presets", "parallel", "--modes", "1v1", "2v2"])) == 0
     out = json.loads(capsys.readouterr().out)
-    assert set(out) == {"parallel", "2v2"} and set(out["2v2"]) == {"parallel"}
-    for figures, episodes in ((out["parallel"], 100), (out["2v2"]["parallel"], 30)):
+    assert set(out) == {"1v1", "2v2"} and set(out["1v1"]) == set(out["2v2"]) == {"parallel"}  # by mode, then preset
+    for figures, episodes in ((out["1v1"]["parallel"], 100), (out["2v2"]["parallel"], 30)):
         assert figures["n_games"] == 16 and figures["steps_per_rollout"] == 4096 and figures["eval_episodes"] == episodes
         assert figures["steps_per_s"] > 0 and 0 < figures["steps_per_s_with_eval"] < figures["steps_per_s"]
         assert figures["eval_mean_length"] > 0
@@ -52,6 +52,16 @@ def test_baseline_comparison_alternates_the_trees_and_reports_median_ratios(caps
     assert old["core_hours"] == pytest.approx((2.5e9 / 10.0 + 0.48e9 / 1.0) / 3600, rel=0.01)
     assert new["core_hours"] == pytest.approx((2.5e9 / 17.5 + 0.48e9 / 2.0) / 3600, rel=0.01)
     assert old["core_hours"] / 2 <= old["wall_hours"] < old["core_hours"]
+
+
+def test_figures_of_the_older_shape_read_by_mode_then_preset():
+    """A saved file or an older --baseline-source tree: 1v1 presets at the top, 2v2 under "2v2"."""
+    fast, slow = {"steps_per_s": 2.0}, {"steps_per_s": 1.0}
+    by_mode = {"1v1": {"fast": fast}, "2v2": {"fast": slow}}
+    assert bench.figures_by_mode({"fast": fast, "2v2": {"fast": slow}, "trained": slow}) == by_mode
+    assert bench.figures_by_mode({**by_mode, "trained": slow}) == by_mode
+    assert bench.figures_by_mode({"fast": fast}) == {"1v1": {"fast": fast}}
+    assert bench.figures_by_mode({"2v2": {"fast": slow}}) == {"2v2": {"fast": slow}}  # the same in either shape
 
 
 def test_projection_packs_the_thesis_program_onto_two_cores():

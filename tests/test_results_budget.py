@@ -2,7 +2,9 @@
 
 import pytest
 
-from results.budget import THESIS_PROGRAM, job_rates, pack, projection
+from orchestrator.sweep import read_sweep_file
+from results.budget import job_rates, projection
+from results.projection import PROGRAMS, ProgramJob, pack, program_files, shipped_program
 from results.loaders import load_sweep
 from results.synthetic import job_config, scripted_run, write_job
 
@@ -25,7 +27,22 @@ def test_rates_come_from_the_log_times(tmp_path):
     per, wall = projection(sweep)
     stationary = per.set_index("experiment").loc["stationary"]
     assert stationary["jobs measured"] == 2
-    jobs, steps = THESIS_PROGRAM["stationary"]
+    steps = 20_000_000  # the thesis's stationary jobs: five depths (sweeps/thesis-stationary.toml)
+    assert stationary["thesis jobs"] == 5 and stationary["steps per job"] == steps
     # only the measured experiment is projected: 5 jobs of 20M steps at 1e9 steps/s
     assert wall.set_index("cores").loc[2, "hours"] == pytest.approx(3 * steps / 1e9 / 3600)
     assert wall.set_index("cores").loc[16, "hours"] == pytest.approx(steps / 1e9 / 3600)
+
+
+@pytest.mark.parametrize("name", sorted(PROGRAMS))
+def test_a_shipped_program_read_as_written_is_the_program_the_sweeps_run(name):
+    validated = [ProgramJob.of(job.config) for path in program_files(name) for job in read_sweep_file(path).jobs]
+    assert shipped_program(name) == validated
+
+
+def test_the_thesis_program_is_chapter_8_s():
+    jobs = shipped_program("thesis")
+    by_experiment = {(job.experiment, job.mode, job.steps) for job in jobs}
+    assert len(jobs) == 129 and sum(job.steps for job in jobs) == 2_980_000_000
+    assert by_experiment == {("stationary", "1v1", 20_000_000), ("incremental", "1v1", 20_000_000),
+                             ("team-2d", "2v2", 40_000_000), ("team-3d", "2v2", 200_000_000)}
