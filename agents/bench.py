@@ -24,9 +24,10 @@ last thousands of steps), against itself as the champion, so that the rollouts' 
 and the evaluation are as long as a run's late ones.
 
 When both modes of a preset are measured, a last line projects the thesis's program
-(``sweeps/thesis-*.toml``, 129 jobs, 2.98 billion steps) onto :data:`PROJECTION_CORES`
-cores as if every job ran at that preset's rates with evaluation (jobs packed longest
-first, :func:`results.projection.project`; the queue's and Dask's small overheads left out:
+(``sweeps/thesis-*.toml``, 129 jobs, 2.98 billion steps) onto the development machine's 2
+cores (:data:`results.projection.DEVELOPMENT_CORES`) as if every job ran at that preset's
+rates with evaluation (jobs packed longest first, :func:`results.projection.project`;
+the queue's and Dask's small overheads left out:
 ``slimebot bench sweep --project`` has them).
 
 ``--baseline-source DIR`` compares with another source tree (today's code, say: a
@@ -52,14 +53,13 @@ from pathlib import Path
 from typing import Any
 
 from agents.config import PRESETS, JobConfig
-from results.projection import project, shipped_program
+from results.projection import DEVELOPMENT_CORES, project, shipped_program
 from runlog.errors import UserInputError
 from runlog.game import MODES
 
 MIN_BENCH_STEPS = 16_384  # game steps timed per preset (whole rollouts, at least this many)
 # A 1v1 `fast` policy trained to depth 24 (tests/fixtures/trained-1v1-depth24/README.md: how it was made).
 TRAINED_POLICY = Path(__file__).resolve().parents[1] / "tests" / "fixtures" / "trained-1v1-depth24" / "learner.zip"
-PROJECTION_CORES = 2  # the development machine's
 TRAINED = "trained"  # the key of --trained's figures, beside the modes'
 SOURCE_ROOT = Path(__file__).resolve().parents[1]  # this tree, as --baseline-source names the other
 
@@ -140,7 +140,7 @@ def figures_by_mode(figures: dict[str, Any]) -> dict[str, dict[str, Any]]:
     return {"1v1": one_v_one, **({"2v2": figures["2v2"]} if "2v2" in figures else {})}
 
 
-def project_thesis_program(rates: dict[str, float], cores: int = PROJECTION_CORES) -> dict[str, float]:
+def project_thesis_program(rates: dict[str, float], cores: int = DEVELOPMENT_CORES) -> dict[str, float]:
     """The thesis's program on ``cores`` cores with every job at ``rates`` (steps/s by mode)."""
     projected = project(shipped_program("thesis"), lambda job: rates[job.mode], [cores])
     return {"cores": cores, "steps": projected["steps"], "core_hours": projected["core_hours"],

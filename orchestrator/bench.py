@@ -69,12 +69,12 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
-from orchestrator.cluster import (DEFAULT_FS_CHECKPOINTS_PER_S, PROJECTION_CORES, cluster_rates, program_jobs,
-                                  project_program, projection_markdown, train_rates)
+from orchestrator.cluster import (DEFAULT_FS_CHECKPOINTS_PER_S, cluster_rates, program_jobs, project_program,
+                                  projection_markdown, train_rates)
 from orchestrator.measurements import (TINY_PROGRESS_REPORTS, TINY_RENEWALS, TRANSACTIONS_PER_TINY_JOB,
                                        measure_dask_overhead, measure_launcher, measure_queue_overhead,
                                        measure_scaling)
-from results.projection import PROGRAMS, program_files
+from results.projection import CLUSTER_CORES, PROGRAMS, program_files
 from runlog.errors import UserInputError
 from runlog.game import MODES
 
@@ -109,8 +109,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                          help="a per-job rate (MODE 1v1 unless given), over --train-figures; repeat for each")
     project.add_argument("--sweep-figures", type=Path, metavar="FILE",
                          help="launcher and Dask figures: the --json of an earlier '--launcher --dask' run")
-    project.add_argument("--cores", type=_positive_int, nargs="+", default=list(PROJECTION_CORES), metavar="N",
-                         help="core counts to project onto (default 16 128 1024)")
+    project.add_argument("--cores", type=_positive_int, nargs="+", default=list(CLUSTER_CORES), metavar="N",
+                         help=f"core counts to project onto (default {' '.join(map(str, CLUSTER_CORES))})")
     project.add_argument("--fs-checkpoints-per-s", type=_positive_float, default=DEFAULT_FS_CHECKPOINTS_PER_S,
                          metavar="RATE", help="checkpoint writes a second the shared filesystem takes "
                          f"(default {DEFAULT_FS_CHECKPOINTS_PER_S:g}: an assumption, not a measurement)")

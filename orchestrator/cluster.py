@@ -24,11 +24,10 @@ from agents.bench import figures_by_mode
 from orchestrator.backend import DEFAULT_LEASE_S
 from orchestrator.sweep import read_sweep_file
 from orchestrator.worker import queue_writes_per_s
-from results.projection import ProgramJob, job_seconds, pack
+from results.projection import CLUSTER_CORES, ProgramJob, job_seconds, pack
 from runlog.duration import HOUR_S, readable
 from runlog.errors import UserInputError
 
-PROJECTION_CORES = (16, 128, 1024)
 RATE_KEY = "steps_per_s_with_eval"  # the figure of `slimebot bench train --json` a job runs at
 DEFAULT_FS_CHECKPOINTS_PER_S = 10.0
 
@@ -93,7 +92,7 @@ def wall_time(durations: Sequence[float], checkpoints: int, cores: int, rates: C
 
 
 def project_program(jobs: Sequence[ProgramJob], steps_per_s: dict[tuple[str, str], float], rates: ClusterRates,
-                    cores: Sequence[int] = PROJECTION_CORES) -> dict[str, Any]:
+                    cores: Sequence[int] = CLUSTER_CORES) -> dict[str, Any]:
     """A program's totals and its :func:`wall_time` on each number of ``cores``."""
     missing = sorted({(job.mode, job.preset) for job in jobs} - set(steps_per_s))
     if missing:

@@ -17,10 +17,11 @@ import pandas as pd
 
 from results.experiments import EXPERIMENTS
 from results.loaders import Sweep
-from results.projection import ProgramJob, project, shipped_program
+from results.projection import CLUSTER_CORES, DEVELOPMENT_CORES, ProgramJob, project, shipped_program
+from runlog.duration import HOUR_S
 from runlog.format import EPISODE
 
-CORES = (2, 16, 128, 1024)
+CORES = (DEVELOPMENT_CORES, *CLUSTER_CORES)
 
 
 def job_rates(sweep: Sweep) -> pd.DataFrame:
@@ -57,7 +58,7 @@ def projection(sweep: Sweep, program: list[ProgramJob] | None = None,
         rate = float(measured.median()) if len(measured) else np.nan
         per.append({"experiment": experiment, "jobs measured": len(measured), "median steps/s per job": rate,
                     "thesis jobs": len(jobs), "steps per job": steps,
-                    "hours per job": steps / rate / 3600 if rate == rate and rate > 0 else np.nan})
+                    "hours per job": steps / rate / HOUR_S if rate == rate and rate > 0 else np.nan})
         if rate == rate and rate > 0:
             measured_rates[experiment] = rate
     projected = project([job for job in program if job.experiment in measured_rates],

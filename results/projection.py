@@ -23,6 +23,9 @@ from runlog.layout import read_toml
 from runlog.sweepfile import expand_jobs
 
 SWEEPS_DIR = Path(__file__).resolve().parents[1] / "sweeps"
+# The cores a program is projected onto: the development machine's, and clusters of three sizes.
+DEVELOPMENT_CORES = 2
+CLUSTER_CORES = (16, 128, 1024)
 PROGRAMS: dict[str, tuple[str, ...]] = {
     "thesis": ("thesis-stationary.toml", "thesis-incremental.toml", "thesis-team-2d.toml", "thesis-team-3d.toml"),
     "repro": ("repro.toml",),
