@@ -66,7 +66,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     run.add_argument("--max-attempts", type=int, default=DEFAULT_MAX_ATTEMPTS,
                      help=f"attempts per job before it is failed (default {DEFAULT_MAX_ATTEMPTS})")
     run.add_argument("--lease-seconds", type=float, default=DEFAULT_LEASE_S,
-                     help="how long a silent worker keeps its job before another may take it (default 60)")
+                     help=f"how long a silent worker keeps its job before another may take it (default {DEFAULT_LEASE_S:g})")
     run.add_argument("--allow-changes", action="store_true",
                      help="the sweep file's jobs changed since the folder was made: add the new jobs")
     run.add_argument("--quiet", action="store_true", help="no live progress, only the final table")
