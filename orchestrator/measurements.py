@@ -47,7 +47,10 @@ def bench_job_sweep(steps: int, jobs: int) -> dict:
 
 
 def measure_scaling(workers: int, steps: int, jobs: int, folder: Path) -> dict:
-    from orchestrator.sweep import parse_sweep
+    """Worker scaling: :func:`bench_job_sweep`'s real training jobs run by ``workers`` local
+    worker processes; the aggregate rate from launch to the last job done, the jobs' own
+    rates, and the CPU time the workers got."""
+    from orchestrator.sweep import parse_sweep  # the job config (and the game): not for the tiny jobs' processes
 
     sweep = parse_sweep(bench_job_sweep(steps, jobs), source="<bench sweep>")
     sweep_dir = folder / f"workers-{workers}"
@@ -85,6 +88,8 @@ def _no_work(config, out_dir, job_id, on_progress) -> str:
 
 
 def measure_queue_overhead(n_jobs: int, folder: Path) -> dict:
+    """What the queue adds to a job: ``n_jobs`` claims to completions of a job that does
+    nothing, then as many progress writes and renewals, priced for a one-minute job."""
     db = folder / "overhead.sqlite"
     owner = new_owner_id("bench")
     with JobQueue(db, create=True) as queue:
