@@ -68,7 +68,10 @@ def projection(sweep: Sweep, program: list[ProgramJob] | None = None,
 
 
 def projection_markdown(sweep: Sweep) -> str:
-    program = shipped_program("thesis")
+    try:
+        program = shipped_program("thesis")
+    except FileNotFoundError as missing:   # an installed wheel carries no sweeps/: the program's files live in a checkout
+        return f"The thesis's program cannot be projected here: its sweep files are not installed ({missing})."
     per, wall = projection(sweep, program)
     lines = ["| experiment | jobs measured | median steps/s per job | thesis: jobs x steps | hours per thesis job |",
              "|---|---:|---:|---|---:|"]

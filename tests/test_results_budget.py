@@ -46,3 +46,15 @@ def test_the_thesis_program_is_chapter_8_s():
     assert len(jobs) == 129 and sum(job.steps for job in jobs) == 2_980_000_000
     assert by_experiment == {("stationary", "1v1", 20_000_000), ("incremental", "1v1", 20_000_000),
                              ("team-2d", "2v2", 40_000_000), ("team-3d", "2v2", 200_000_000)}
+
+
+def test_without_the_program_s_sweep_files_the_report_says_so(tmp_path, monkeypatch):
+    """An installed wheel carries no sweeps/: the report's budget section says why it is empty."""
+    import results.projection
+    from results.budget import projection_markdown
+
+    config = job_config(seed=0, stuck=True, total_steps=10_000, checkpoint_every=10_000)
+    write_job(tmp_path / "depth0-seed0", config, scripted_run([1000] * 10))
+    monkeypatch.setattr(results.projection, "SWEEPS_DIR", tmp_path / "no-sweeps")
+    text = projection_markdown(load_sweep(tmp_path, workers=1))
+    assert text.startswith("The thesis's program cannot be projected here") and "no-sweeps" in text
