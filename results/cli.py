@@ -16,14 +16,14 @@ from typing import Protocol
 import pandas as pd
 
 from results import axes, registry, replay_section
-from results.claims import VERDICTS, claims_json
-from results.experiments import INCREMENTAL, TEAM_3D
+from results.claims import LEFT_RANDOM_PLAY, NEAR_OPTIMAL, VERDICTS, claims_json
+from results.experiments import INCREMENTAL, STATIONARY, TEAM_3D
 from results.figure_data import FigureData, Skipped
 from results.figures import BAND_KINDS, LENGTH_SOURCES, FigureOptions, build_figures, experiment_runs, figure_order
 from results.loaders import Sweep, find_sweeps, load_sweep
 from results.plotting import FORMATS, save_all
 from results.report import REPORT_NAME, MadeFigure, ReportSection, SweepReport, TableResult, write_report
-from results.survival import km_markdown, km_table, survival_figure
+from results.survival import km_markdown, km_table, leaving_figure, survival_figure
 from results.table import DEFAULT_THRESHOLD, heatmap_figure, job_times, summarize, table_markdown
 from runlog.errors import UserInputError
 
@@ -130,6 +130,8 @@ def make_figures(sweep_dir: Path, out_dir: Path, options: FigureOptions = Figure
         report.tables.append(table)
         items.append(heat)
         log(f"table  {table.stem}.md, .csv")
+    items += [leaving_figure(runs, {LEFT_RANDOM_PLAY: "left random play", NEAR_OPTIMAL: "near-optimal"})
+              for runs in experiment_runs(sweep, STATIONARY, options)]
     for table, curves, rows in km_tables(sweep, options):
         csv = out_dir / f"{table.stem}.csv"
         rows.to_csv(csv, index=False)

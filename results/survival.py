@@ -9,7 +9,9 @@ of the runs were censored first), and an upper bound of ``inf`` says the interva
 
 :func:`km_table` gives, for each (delta, eta) of the eq. 6.4 times
 (:func:`results.table.job_times`), the median steps to full depth and its interval;
-:func:`survival_figure` draws the curves, one panel per delta.
+:func:`survival_figure` draws the curves, one panel per delta; :func:`leaving_figure`, the
+stationary depth-0 seeds' times to leave random play and to play near-optimally (does a
+seed stuck at random play leave later, or never?).
 """
 
 from __future__ import annotations
@@ -19,8 +21,10 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from results.figure_data import FigureData, Panel, Series
-from results.figures import fmt, millions
+from results.figure_data import FigureData, Panel, Series, Skipped
+from results.figures import Runs, fmt, millions
+from results.jobfacts import first_eval_reaching
+from runlog.format import EVAL
 
 ETA_COLORS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown")
 
@@ -99,6 +103,15 @@ def step_curve(est: Estimate) -> tuple[np.ndarray, np.ndarray]:
     return x, y
 
 
+def held_curve(est: Estimate, last_step: float) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`step_curve`, holding its last level up to the last step seen (a curve that ends
+    at its last event would hide the censored runs' time)."""
+    x, y = step_curve(est)
+    if x[-1] < last_step:
+        x, y = np.append(x, last_step), np.append(y, y[-1])
+    return x, y
+
+
 def survival_figure(times: pd.DataFrame, stem: str, title: str, measure: str = "full_depth") -> FigureData:
     """One panel per delta: for each eta, the share of seeds not yet at full depth against steps."""
     panels = []
@@ -107,10 +120,8 @@ def survival_figure(times: pd.DataFrame, stem: str, title: str, measure: str = "
         series = []
         for eta, cell in by_delta.groupby("eta", sort=True):
             est = kaplan_meier(*durations(cell, measure))
-            x, y = step_curve(est)
             last = float(cell["steps_done"].max())
-            if x[-1] < last:       # the curve holds its level up to the last step seen
-                x, y = np.append(x, last), np.append(y, y[-1])
+            x, y = held_curve(est, last)
             median = steps_text(est.median, last)
             series.append(Series(f"eta {fmt(eta)}: median {median} ({est.events}/{est.n})", x, y,
                                  color=ETA_COLORS[etas.index(eta) % len(ETA_COLORS)]))
@@ -120,3 +131,31 @@ def survival_figure(times: pd.DataFrame, stem: str, title: str, measure: str = "
                       "Kaplan-Meier survival curves of the time to full depth (eq. 6.4): a run that ended short of "
                       "full depth is censored at its last step. Where a curve crosses 0.5 is the median.",
                       panels, times["job_id"].tolist(), columns=min(len(panels), 2), sharey=True)
+
+
+def leaving_figure(runs: Runs, lengths: dict[float, str], stem: str = "fig-km-depth0") -> FigureData | Skipped:
+    """The stationary depth-0 seeds: for each evaluation length in ``lengths`` (length ->
+    what reaching it means), the Kaplan-Meier share of seeds whose evaluations have not yet
+    reached it, against steps. A seed stopped or still running short of it is censored at
+    its last step, so a curve that stays flat to the end says: these seeds did not get there
+    in the steps they had, not that they never would."""
+    stem += runs.suffix
+    jobs = runs.where(curriculum__init_depth=0.0)
+    if not jobs:
+        return Skipped(stem, "", "needs stationary jobs at depth 0")
+    done = runs.sweep.jobs.set_index("job_id")["steps_done"]
+    last = float(max(done[j] for j in jobs))
+    series = []
+    for i, (length, meaning) in enumerate(sorted(lengths.items())):
+        steps = np.array([first_eval_reaching(runs.sweep.job_topic(EVAL, j), length) for j in jobs], dtype=float)
+        observed = ~np.isnan(steps)
+        est = kaplan_meier(np.where(observed, steps, [float(done[j]) for j in jobs]), observed)
+        x, y = held_curve(est, last)
+        series.append(Series(f"{meaning} (an evaluation of {length:g}): median {steps_text(est.median, last)} "
+                             f"({est.events}/{est.n})", x, y, color=ETA_COLORS[i % len(ETA_COLORS)]))
+    return FigureData(stem, "", f"Stationary depth 0: when each seed leaves random play{runs.facet}",
+                      "Kaplan-Meier share of the depth-0 seeds whose evaluations have not yet reached a length, "
+                      "against steps; a seed that ended short of it is censored at its last step. A curve that "
+                      "stays above 0 to the last step: those seeds did not get there within their budget.",
+                      [Panel("stationary depth 0", "share of seeds not yet there", series=series,
+                             hlines=[(0.5, "median")], ylim=(0.0, 1.05))], jobs)

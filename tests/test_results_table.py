@@ -94,3 +94,24 @@ def test_bootstrap_interval_is_reproducible_and_covers_the_mean():
     assert (low, high) == bootstrap_interval(values)
     assert low < values.mean() < high and low >= 1.0 and high <= 10.0
     assert bootstrap_interval(np.array([5.0])) == (5.0, 5.0)
+
+
+def test_the_depth_0_leaving_curves_count_a_seed_that_never_left_as_censored(tmp_path):
+    """Three stationary depth-0 seeds: one leaves random play at 4k and plays near-optimally at 8k,
+    one leaves at 12k only, one never leaves (censored at its last step, 20k)."""
+    from results.survival import leaving_figure
+
+    plan = {0: (4000, 8000), 1: (12000, None), 2: (None, None)}
+    for seed, (leave, optimal) in plan.items():
+        evals = [(s, 0.0, 3000.0 if optimal and s >= optimal else 1500.0 if leave and s >= leave else 450.0)
+                 for s in range(2000, BUDGET + 1, 2000)]
+        config = job_config(seed=seed, stuck=True, total_steps=BUDGET, checkpoint_every=5000)
+        write_job(tmp_path / "st" / f"depth0-s{seed}", config, scripted_run([500] * (BUDGET // 500), evals=evals))
+    (runs,) = experiment_runs(load_sweep(tmp_path / "st", workers=1), "stationary", FigureOptions())
+    figure = leaving_figure(runs, {1000.0: "left random play", 2500.0: "near-optimal"})
+    left, optimal = figure.panels[0].series
+    assert left.label.startswith("left random play (an evaluation of 1000): median 12,000 (2/3)")
+    assert optimal.label.endswith("median > 20,000 (1/3)")
+    # the share not yet left: 1 until 4k, 2/3 until 12k, then 1/3 held to the last step
+    assert np.interp([3999, 4001, 11999, 12001, 20000], left.x, left.y).round(3).tolist() == [1.0, 0.667, 0.667, 0.333, 0.333]
+    assert left.x[-1] == BUDGET and optimal.y[-1] == pytest.approx(2 / 3)
