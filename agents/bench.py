@@ -1,6 +1,6 @@
 """``slimebot bench train [--json]``: training steps per second of each PPO preset, on one core.
 
-For each preset, a real job (the trainer of :mod:`agents.job`, logging included) plays at
+For each preset, a real job (the trainer of :mod:`slimebot.agents.job`, logging included) plays at
 depth 0 against a champion (a frozen copy of the learner, so the opponent costs its
 forward pass as in a real run), with one torch thread:
 
@@ -23,7 +23,7 @@ and the evaluation are as long as a run's late ones.
 When both modes of a preset are measured, a last line projects the thesis's program
 (``sweeps/thesis-*.toml``, 129 jobs, 2.98 billion steps) onto :data:`PROJECTION_CORES`
 cores as if every job ran at that preset's rates with evaluation (jobs packed longest
-first, :func:`results.budget.pack`; the queue's and Dask's small overheads left out:
+first, :func:`slimebot.results.budget.pack`; the queue's and Dask's small overheads left out:
 ``slimebot bench sweep --project`` has them).
 
 ``--baseline-source DIR`` compares with another source tree (today's code, say: a
@@ -48,9 +48,9 @@ import time
 from pathlib import Path
 from typing import Any
 
-from agents.config import PRESETS, JobConfig
-from runlog.errors import UserInputError
-from runlog.game import MODES
+from slimebot.agents.config import PRESETS, JobConfig
+from slimebot.runlog.errors import UserInputError
+from slimebot.runlog.game import MODES
 
 MIN_BENCH_STEPS = 16_384  # game steps timed per preset (whole rollouts, at least this many)
 # A 1v1 `fast` policy trained to depth 24 (tests/fixtures/trained-1v1-depth24/README.md: how it was made).
@@ -73,9 +73,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def bench_preset(mode: str, preset: str, min_steps: int = MIN_BENCH_STEPS, trained: Path | None = None) -> dict[str, Any]:
     """One (mode, preset) measured; with ``trained`` (a model zip), its policy plays at depth 24."""
-    from agents.job import Job
-    from agents.learners import frozen_copy
-    from runlog.format import RunLog
+    from slimebot.agents.job import Job
+    from slimebot.agents.learners import frozen_copy
+    from slimebot.runlog.format import RunLog
 
     job_dict: dict[str, Any] = {"name": f"bench-{mode}-{preset}", "mode": mode, "total_steps": 10**9,
                                 "ppo": {"preset": preset}}
@@ -126,8 +126,8 @@ def load_policy(policy, model_zip: Path) -> None:
 
 def project_thesis_program(rates: dict[str, float], cores: int = PROJECTION_CORES) -> dict[str, float]:
     """The thesis's program on ``cores`` cores with every job at ``rates`` (steps/s by mode)."""
-    from orchestrator.bench import HOUR_S, PROGRAMS, SWEEPS_DIR, program_jobs
-    from results.budget import pack
+    from slimebot.orchestrator.bench import HOUR_S, PROGRAMS, SWEEPS_DIR, program_jobs
+    from slimebot.results.budget import pack
 
     jobs = program_jobs([SWEEPS_DIR / name for name in PROGRAMS["thesis"]])
     durations = [job.steps / rates[job.mode] for job in jobs]
@@ -148,7 +148,10 @@ def _projection_text(preset: str, projection: dict[str, float]) -> str:
 
 def run_in_source(source: Path, mode: str, preset: str) -> dict[str, Any]:
     """One (mode, preset) of ``slimebot bench train`` run by the source tree ``source``, in a fresh process."""
-    code = "import sys; from orchestrator.cli import main; sys.exit(main())"
+    # a tree from before the packages moved under slimebot.* (0.3.0) has a top-level orchestrator
+    pyproject = source / "pyproject.toml"
+    moved = pyproject.is_file() and '"slimebot.orchestrator"' in pyproject.read_text()
+    code = f"import sys; from {'slimebot.' if moved else ''}orchestrator.cli import main; sys.exit(main())"
     command = [sys.executable, "-c", code, "bench", "train", "--json", "--presets", preset, "--modes", mode]
     env = {**os.environ, "PYTHONPATH": str(source)}
     done = subprocess.run(command, cwd=source, env=env, capture_output=True, text=True)

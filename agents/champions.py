@@ -18,7 +18,7 @@ from typing import Sequence
 
 from stable_baselines3 import PPO
 
-from agents.checkpoint import fsync_dir
+from slimebot.agents.checkpoint import fsync_dir
 
 
 def write_models(folder: Path, models: Sequence[tuple[str, PPO]]) -> Path:

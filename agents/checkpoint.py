@@ -22,8 +22,8 @@ from typing import Any
 
 import torch
 
-from runlog.errors import UserInputError
-from runlog.format import fsync_dir
+from slimebot.runlog.errors import UserInputError
+from slimebot.runlog.format import fsync_dir
 
 MAGIC = b"SLIMEBOT-CHECKPOINT 1"
 SUFFIX = ".pt"

@@ -2,7 +2,7 @@
 
 Everything a job does is a function of its :class:`JobConfig`. :meth:`JobConfig.from_dict`
 is the single place where input is checked: an unknown or misspelt key, a value of the
-wrong type or out of range is a :class:`runlog.errors.UserInputError` naming the source
+wrong type or out of range is a :class:`slimebot.runlog.errors.UserInputError` naming the source
 file, the dotted key and what is allowed, before any work starts. Defaults that depend on
 the mode or on the PPO preset are resolved there too, so :meth:`JobConfig.to_dict` writes
 the full, resolved config (what ran, exactly). That dict is the one form a job travels in
@@ -19,7 +19,7 @@ A job file, with every default of a 1v1 job of the ``thesis`` preset::
     checkpoint_every = 500_000
     torch_threads = 1         # part of the job's identity: 1 and 2 threads give other bits
     portable_floats = false   # true: the same bits on any x86-64 CPU with AVX2, slower
-                              # (agents.portable_floats)
+                              # (slimebot.agents.portable_floats)
     tensorboard = false       # true: stream scalars to <job>/tensorboard/ (pip install slimebot[tensorboard])
     stop_at_eval_length = 0.0 # > 0: the job ends at its first evaluation with a mean length this
                               # long (its question answered); 0: it runs total_steps
@@ -34,7 +34,7 @@ A job file, with every default of a 1v1 job of the ``thesis`` preset::
     region_line = "shared"    # z regions: who owns z = 0 (all of a court with no depth):
                               # "shared", "thesis" (teammate-2), "reference" (docs/environment.md)
 
-    [env.shaping]             # 2v2 shaped reward (envs.core.ShapingConfig), thesis 2D defaults
+    [env.shaping]             # 2v2 shaped reward (slimebot.envs.core.ShapingConfig), thesis 2D defaults
     own_region_bonus = 0.001
     teammate_region_penalty = 0.01
     collision_penalty = 0.05
@@ -42,7 +42,7 @@ A job file, with every default of a 1v1 job of the ``thesis`` preset::
     other_landing_penalty = 0.0
     point_reward = 1.0
 
-    [curriculum]              # Algorithm 6.3 (envs.curriculum.Curriculum) and the evaluation that drives it
+    [curriculum]              # Algorithm 6.3 (slimebot.envs.curriculum.Curriculum) and the evaluation that drives it
     init_depth = 0.0          # the initial task
     incremental = true        # false: the full depth 24 from the start
     stuck = false             # true: the depth never grows (stationary training)
@@ -73,12 +73,12 @@ from dataclasses import asdict, dataclass, field, fields, is_dataclass
 from pathlib import Path
 from typing import Any, get_type_hints
 
-from envs.actions import ACTION_SPACES
-from envs.core import REGION_AXES, REGION_LINES, REWARDS, ShapingConfig
-from envs.curriculum import Curriculum, CurriculumError
-from runlog.errors import UserInputError
-from runlog.game import HORIZON_1V1, MAX_EPISODE_STEPS, MODES
-from runlog.layout import moved_keys_in, set_dotted, upgrade_moved_keys
+from slimebot.envs.actions import ACTION_SPACES
+from slimebot.envs.core import REGION_AXES, REGION_LINES, REWARDS, ShapingConfig
+from slimebot.envs.curriculum import Curriculum, CurriculumError
+from slimebot.runlog.errors import UserInputError
+from slimebot.runlog.game import HORIZON_1V1, MAX_EPISODE_STEPS, MODES
+from slimebot.runlog.layout import moved_keys_in, set_dotted, upgrade_moved_keys
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -179,13 +179,13 @@ class EnvSettings:
     n_games: int = 1  # resolved from the preset
     reward: str = "common"  # 2v2 only: "common" | "shaped"
     region_axis: str = "auto"  # 2v2 shaping: "x" (front/back), "z" (left/right), or auto
-    region_line: str = "shared"  # z regions: who owns z = 0 (envs.core.REGION_LINES)
+    region_line: str = "shared"  # z regions: who owns z = 0 (slimebot.envs.core.REGION_LINES)
     shaping: ShapingConfig = field(default_factory=ShapingConfig)  # 2v2 shaped reward's constants
 
 
 @dataclass(frozen=True)
 class CurriculumSettings(Curriculum):
-    """Algorithm 6.3 (:class:`envs.curriculum.Curriculum`: init_depth, incremental, stuck,
+    """Algorithm 6.3 (:class:`slimebot.envs.curriculum.Curriculum`: init_depth, incremental, stuck,
     eta, delta) and the evaluation whose mean episode length it decides on."""
 
     eval_every: int = 100_000
@@ -204,7 +204,7 @@ class PPOSettings:
     preset: str = "thesis"
     kwargs: dict[str, Any] = field(default_factory=dict)
     # "rollout": the learner turns SB3's per-minibatch normalization off and normalizes
-    # each rollout's advantages itself (agents.learners.Learner.train); see ADVANTAGE_SCOPES.
+    # each rollout's advantages itself (slimebot.agents.learners.Learner.train); see ADVANTAGE_SCOPES.
     normalize_advantage_over: str = "minibatch"
 
     @property
@@ -228,8 +228,8 @@ class JobConfig:
     checkpoint_every: int = 500_000
     torch_threads: int = 1
     portable_floats: bool = False
-    tensorboard: bool = False  # live scalars for TensorBoard (agents.live); changes no step's outcome
-    stop_at_eval_length: float = 0.0  # > 0: end at the first evaluation of that mean length (agents.job)
+    tensorboard: bool = False  # live scalars for TensorBoard (slimebot.agents.live); changes no step's outcome
+    stop_at_eval_length: float = 0.0  # > 0: end at the first evaluation of that mean length (slimebot.agents.job)
     env: EnvSettings = field(default_factory=EnvSettings)
     curriculum: CurriculumSettings = field(default_factory=CurriculumSettings)
     selfplay: SelfPlaySettings = field(default_factory=SelfPlaySettings)
@@ -438,7 +438,7 @@ class _Validator:
     def curriculum(self, d: dict[str, Any], mode: str) -> CurriculumSettings:
         p, default = "curriculum.", CurriculumSettings()
         self.check_keys(d, [f.name for f in fields(CurriculumSettings)], p)
-        try:  # the curriculum checks its own ranges (envs.curriculum.Curriculum)
+        try:  # the curriculum checks its own ranges (slimebot.envs.curriculum.Curriculum)
             return CurriculumSettings(
                 init_depth=self.value(d, "init_depth", p, default.init_depth, float),
                 incremental=self.value(d, "incremental", p, default.incremental, bool),

@@ -5,7 +5,7 @@ The thesis assumes no forgetting (section 6.3: a policy that moved on to a wider
 plays the earlier ones); chapter 8 never measures it. This command measures it: the job's
 final models (``final/``) play ``N`` games at each depth (default: the job's
 ``curriculum.eval_episodes``) against the job's last champion (random buttons if it never
-had one, as its first evaluations did), with :func:`agents.evaluation.evaluate`, the same
+had one, as its first evaluations did), with :func:`slimebot.agents.evaluation.evaluate`, the same
 unshaped scoring and stochastic actions. Each depth's result is one ``/eval/recall``
 message (the fields of ``/eval``, and ``trained_depth``: where the job's training ended), in
 a new segment under ``JOB_DIR/recall/`` (``docs/log-format.md``); the loaders read it and the
@@ -24,16 +24,16 @@ import numpy as np
 import torch
 from stable_baselines3 import PPO
 
-from agents.champions import ChampionStore
-from agents.config import read_toml
-from agents.evaluation import evaluate, evaluation_seed
-from agents.job import package_versions
-from agents.learners import Learner, Opponent, _CaptureFormat
-from agents.replay.models import final_depth, job_config
-from envs.core import GameConfig
-from runlog.errors import UserInputError
-from runlog.format import AGENT_NAMES, CHAMPIONS_DIR, FINAL_DIR, JOB_TOML, RECALL, RECALL_DIR, RunLog, closed_segments
-from runlog.game import MAX_DEPTH
+from slimebot.agents.champions import ChampionStore
+from slimebot.agents.config import read_toml
+from slimebot.agents.evaluation import evaluate, evaluation_seed
+from slimebot.agents.job import package_versions
+from slimebot.agents.learners import Learner, Opponent, _CaptureFormat
+from slimebot.agents.replay.models import final_depth, job_config
+from slimebot.envs.core import GameConfig
+from slimebot.runlog.errors import UserInputError
+from slimebot.runlog.format import AGENT_NAMES, CHAMPIONS_DIR, FINAL_DIR, JOB_TOML, RECALL, RECALL_DIR, RunLog, closed_segments
+from slimebot.runlog.game import MAX_DEPTH
 
 RECALL_EVAL_INDEX = 1_000_000   # evaluation numbers far past any job's own (their games' seeds differ)
 DEFAULT_DEPTHS = (0.0, 4.0, 8.0, 12.0, 16.0, 20.0, 24.0)

@@ -16,9 +16,9 @@ from typing import Sequence
 
 import numpy as np
 
-from agents.learners import Learner, Opponent, learner_buttons
-from envs.core import GameConfig, SlimeVolleyCore
-from envs.curriculum import DepthCurriculum
+from slimebot.agents.learners import Learner, Opponent, learner_buttons
+from slimebot.envs.core import GameConfig, SlimeVolleyCore
+from slimebot.envs.curriculum import DepthCurriculum
 
 # Evaluation games get seeds far from the training games' (seed + i, i < n_games).
 EVAL_SEED_OFFSET = 1_000_000_007

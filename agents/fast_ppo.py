@@ -43,7 +43,7 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.utils import explained_variance
 from torch import nn
 
-from agents.fast_policy import supports as sampler_supports
+from slimebot.agents.fast_policy import supports as sampler_supports
 
 # The activations whose derivative is written here, as a function of their output.
 _ACTIVATION_BACKWARD = {

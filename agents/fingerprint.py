@@ -35,8 +35,8 @@ from typing import Any
 
 import tomli_w
 
-from agents.portable_floats import cpu_flags, portable_environment
-from runlog.format import EPISODE, EVAL, FINAL_DIR, JOB, LOG_DIR, read_log_dir
+from slimebot.agents.portable_floats import cpu_flags, portable_environment
+from slimebot.runlog.format import EPISODE, EVAL, FINAL_DIR, JOB, LOG_DIR, read_log_dir
 
 #: The fingerprint jobs: small, but through increments, champions and both modes.
 JOBS: dict[str, dict[str, Any]] = {
@@ -89,7 +89,7 @@ def run_fingerprint_job(name: str, folder: Path, withhold: bool = False) -> dict
     job_file.write_text(tomli_w.dumps({"name": name, **JOBS[name]}))
     environment = portable_environment({**os.environ, **(withheld_environment() if withhold else {})})
     out = folder / name
-    proc = subprocess.run([sys.executable, "-m", "orchestrator.cli", "train", str(job_file), "--out", str(out), "--quiet"],
+    proc = subprocess.run([sys.executable, "-m", "slimebot.orchestrator.cli", "train", str(job_file), "--out", str(out), "--quiet"],
                           env=environment, capture_output=True, text=True)
     if proc.returncode != 0:
         raise RuntimeError(f"fingerprint job {name} failed (exit {proc.returncode}):\n{proc.stderr[-3000:]}")

@@ -4,9 +4,9 @@
 (``docs/log-format.md``)::
 
     job.toml            the resolved config
-    log/                MCAP segments (runlog.format.RunLog), one closed per checkpoint
-    checkpoints/        ckpt-<step>.pt (agents.checkpoint)
-    champions/gen-NNNN/ the frozen opponents (agents.champions)
+    log/                MCAP segments (slimebot.runlog.format.RunLog), one closed per checkpoint
+    checkpoints/        ckpt-<step>.pt (slimebot.agents.checkpoint)
+    champions/gen-NNNN/ the frozen opponents (slimebot.agents.champions)
     final/              learner.zip (1v1); teammate-1.zip, teammate-2.zip (2v2)
 
 The loop, one rollout at a time (Algorithm 6.3 with self-play)::
@@ -16,7 +16,7 @@ The loop, one rollout at a time (Algorithm 6.3 with self-play)::
             evaluate against the champion; if the mean score beats it by more than
             the threshold, the learners become the next champion generation;
             the curriculum takes the mean length: if it reached delta, the depth
-            grows by eta (Algorithm 6.3, envs.curriculum); with stop_at_eval_length,
+            grows by eta (Algorithm 6.3, slimebot.envs.curriculum); with stop_at_eval_length,
             a mean length that long ends the job (its question is answered)
         collect one rollout of every game for every learner (lockstep); PPO-update
         each learner (turn-based: only the one whose turn it is)
@@ -46,20 +46,20 @@ import numpy as np
 import tomli_w
 import torch
 
-from agents.champions import ChampionStore, write_models
-from agents.checkpoint import load_latest, save_checkpoint, write_atomic
-from agents.config import JobConfig
-from agents.evaluation import EvalResult, evaluate, evaluation_seed
-from agents.learners import WALL_KEYS, Learner, Opponent, frozen_copy, make_learners
-from agents.live import TENSORBOARD_DIR, TensorBoardStream
-from agents.portable_floats import check_process, float_state
-from agents.rollout import GameStream, collect_rollout
-from envs.core import GameConfig, SlimeVolleyCore
-from envs.curriculum import DepthCurriculum
-from runlog.errors import UserInputError
-from runlog.format import (CHAMPION, CHAMPIONS_DIR, CHECKPOINTS_DIR, EPISODE, EVAL, FINAL_DIR, INCREMENT, JOB_TOML, LOG_DIR,
+from slimebot.agents.champions import ChampionStore, write_models
+from slimebot.agents.checkpoint import load_latest, save_checkpoint, write_atomic
+from slimebot.agents.config import JobConfig
+from slimebot.agents.evaluation import EvalResult, evaluate, evaluation_seed
+from slimebot.agents.learners import WALL_KEYS, Learner, Opponent, frozen_copy, make_learners
+from slimebot.agents.live import TENSORBOARD_DIR, TensorBoardStream
+from slimebot.agents.portable_floats import check_process, float_state
+from slimebot.agents.rollout import GameStream, collect_rollout
+from slimebot.envs.core import GameConfig, SlimeVolleyCore
+from slimebot.envs.curriculum import DepthCurriculum
+from slimebot.runlog.errors import UserInputError
+from slimebot.runlog.format import (CHAMPION, CHAMPIONS_DIR, CHECKPOINTS_DIR, EPISODE, EVAL, FINAL_DIR, INCREMENT, JOB_TOML, LOG_DIR,
                            UPDATE, RunLog)
-from runlog.layout import RESUMABLE_KEYS, dotted_items, upgrade_moved_keys
+from slimebot.runlog.layout import RESUMABLE_KEYS, dotted_items, upgrade_moved_keys
 
 CHECKPOINT_FORMAT = 1
 # Game i of a job seeded s has seed s * stride + i: jobs with nearby seeds share no games.
@@ -179,7 +179,7 @@ class Job:
         self.learners: list[Learner] = make_learners(config, core.obs_dim)
         self.opponent = Opponent(env.action_space, self.rng)
         self.log: RunLog | None = None
-        self.live: TensorBoardStream | None = None  # config.tensorboard: live scalars (agents.live)
+        self.live: TensorBoardStream | None = None  # config.tensorboard: live scalars (slimebot.agents.live)
         self._started = time.monotonic()
         self._start_step = 0
 

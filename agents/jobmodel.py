@@ -6,7 +6,7 @@ default, where every adapter defaults to ``MultiBinary(5)``), its mode (18 or 30
 per observation) and its rules (reward, regions, shaping). The depth it ended at is in its
 log. :func:`load_job_model` reads all of them from the job folder::
 
-    from agents.jobmodel import load_job_model
+    from slimebot.agents.jobmodel import load_job_model
 
     model, env = load_job_model("runs/smoke/<job-id>")          # SB3 VecEnv, 16 games
     model.learn(10_000, reset_num_timesteps=False)              # goes on training
@@ -24,10 +24,10 @@ from typing import Any
 import numpy as np
 from stable_baselines3 import PPO
 
-from agents.replay.models import champion_side, final_depth, job_config, job_folder, load_model, model_files
-from envs.actions import N_BUTTONS
-from runlog.errors import UserInputError
-from runlog.format import AGENT_NAMES, CHAMPIONS_DIR
+from slimebot.agents.replay.models import champion_side, final_depth, job_config, job_folder, load_model, model_files
+from slimebot.envs.actions import N_BUTTONS
+from slimebot.runlog.errors import UserInputError
+from slimebot.runlog.format import AGENT_NAMES, CHAMPIONS_DIR
 
 OPPONENTS = ("champion", "random")
 
@@ -39,7 +39,7 @@ def load_job_model(job: Path | str, agent: str | None = None, *, n_games: int = 
     ``teammate-1`` / ``teammate-2``; default the first) loaded with ``PPO.load`` onto an env
     built from the job's config.
 
-    ``env``: ``"vec"``, an SB3 :class:`~envs.vec_env.SlimeVolleyVecEnv` of ``n_games``
+    ``env``: ``"vec"``, an SB3 :class:`~slimebot.envs.vec_env.SlimeVolleyVecEnv` of ``n_games``
     games (in 2v2 the model plays both seats of its team), or ``"gym"``, the gymnasium
     ``SlimebotVolley-v0`` (1v1). ``depth``: the env's depth, default the depth the job
     ended at (its last ``/curriculum/increment``); an incremental job's env keeps the
@@ -66,7 +66,7 @@ def load_job_model(job: Path | str, agent: str | None = None, *, n_games: int = 
                 "eta": curriculum.eta, "delta": curriculum.delta}
     other = _opponent(job, config.mode, seed) if opponent == "champion" else None
     if env == "vec":
-        from envs.vec_env import SlimeVolleyVecEnv
+        from slimebot.envs.vec_env import SlimeVolleyVecEnv
 
         made = SlimeVolleyVecEnv(n_games, config.mode, action_space=config.env.action_space, opponent=other, seed=seed,
                                  training=config.env.training, reward=config.env.reward, regions=config.region_axis,
@@ -76,7 +76,7 @@ def load_job_model(job: Path | str, agent: str | None = None, *, n_games: int = 
             raise UserInputError(f"{job}: the gymnasium env is 1v1; a {config.mode} job's model loads with env='vec'")
         import gymnasium as gym
 
-        from envs import ENV_ID
+        from slimebot.envs import ENV_ID
 
         made = gym.make(ENV_ID, action_space=config.env.action_space, opponent=other, training=config.env.training,
                         **settings)

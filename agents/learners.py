@@ -3,10 +3,10 @@
 A job has one learning agent (1v1: ``learner``) or two (2v2: ``teammate-1``,
 ``teammate-2``). Each is a full stable-baselines3 PPO (policy, optimizer, rollout
 buffer, logger) whose buffer the job fills itself from the batched games
-(:mod:`agents.rollout`), then updates with ``PPO.train()``. The PPO never owns an env:
+(:mod:`slimebot.agents.rollout`), then updates with ``PPO.train()``. The PPO never owns an env:
 several learners share the same games in lockstep, which SB3's ``collect_rollouts``
 cannot do, and resuming bit for bit needs the games' state in the job's hands. The
-update is SB3's ``PPO.train`` computed by :class:`agents.fast_ppo.FastUpdate` (the same
+update is SB3's ``PPO.train`` computed by :class:`slimebot.agents.fast_ppo.FastUpdate` (the same
 loss, samples and optimizer, in a few large tensor operations) where the policy allows.
 
 The opposing seats are played by an :class:`Opponent`: random buttons before the first
@@ -24,12 +24,12 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.logger import KVWriter, Logger
 from stable_baselines3.common.policies import ActorCriticPolicy
 
-from agents import fast_ppo
-from agents.config import ACTIVATIONS, JobConfig
-from agents.fast_policy import sampler
-from envs.actions import N_BUTTONS, random_buttons, to_buttons
-from envs.spaces import action_space, observation_space
-from runlog.format import AGENT_NAMES
+from slimebot.agents import fast_ppo
+from slimebot.agents.config import ACTIVATIONS, JobConfig
+from slimebot.agents.fast_policy import sampler
+from slimebot.envs.actions import N_BUTTONS, random_buttons, to_buttons
+from slimebot.envs.spaces import action_space, observation_space
+from slimebot.runlog.format import AGENT_NAMES
 
 # Argument validation of torch.distributions costs more than the sampling itself at these
 # batch sizes; the values are SB3's own, so checking them on every step buys nothing.

@@ -22,7 +22,7 @@ from typing import Any
 
 from stable_baselines3.common.logger import KVWriter
 
-from runlog.errors import UserInputError
+from slimebot.runlog.errors import UserInputError
 
 TENSORBOARD_DIR = "tensorboard"
 JOB_RUN = "job"

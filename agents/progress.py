@@ -1,6 +1,6 @@
 """The one-line progress display of a running job (``slimebot train``).
 
-:class:`ProgressLine` takes the dicts that :func:`agents.job.run_job` passes to its
+:class:`ProgressLine` takes the dicts that :func:`slimebot.agents.job.run_job` passes to its
 ``on_progress`` callback. On a terminal it rewrites one line in place; into a file or a
 pipe it writes a line at most every ``every_s`` seconds, so logs stay short.
 """

@@ -12,10 +12,10 @@ from pathlib import Path
 
 import torch
 
-from agents.replay import OPPONENTS, replay
-from envs.drawing import count_frames
-from runlog.errors import UserInputError
-from runlog.game import MAX_DEPTH
+from slimebot.agents.replay import OPPONENTS, replay
+from slimebot.envs.drawing import count_frames
+from slimebot.runlog.errors import UserInputError
+from slimebot.runlog.game import MAX_DEPTH
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

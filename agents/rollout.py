@@ -18,8 +18,8 @@ from typing import Sequence
 
 import numpy as np
 
-from agents.learners import Learner, Opponent, learner_buttons
-from envs.core import EpisodeStats, SlimeVolleyCore
+from slimebot.agents.learners import Learner, Opponent, learner_buttons
+from slimebot.envs.core import EpisodeStats, SlimeVolleyCore
 
 
 @dataclass

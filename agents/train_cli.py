@@ -11,9 +11,9 @@ import argparse
 import sys
 from pathlib import Path
 
-from agents.config import JobConfig
-from agents.portable_floats import pin_this_process
-from agents.progress import ProgressLine
+from slimebot.agents.config import JobConfig
+from slimebot.agents.portable_floats import pin_this_process
+from slimebot.agents.progress import ProgressLine
 
 EXIT_CODES = {"SIGINT": 130, "SIGTERM": 143}
 
@@ -29,7 +29,7 @@ def main(args: argparse.Namespace) -> int:
     config = JobConfig.load(args.job)  # bad input fails here, before any work
     if config.portable_floats:
         pin_this_process()  # read when torch loads, so before the import below
-    from agents.job import JobInterrupted, run_job  # torch is imported only once the config is good
+    from slimebot.agents.job import JobInterrupted, run_job  # torch is imported only once the config is good
 
     progress = None if args.quiet else ProgressLine(sys.stderr)
     try:

@@ -13,7 +13,7 @@ N_BUTTONS = 5
 FORWARD, BACKWARD, JUMP, RIGHT, LEFT = range(N_BUTTONS)
 ACTION_SPACES = ("multibinary", "discrete")
 #: The adapters' default: the encoding of the thesis's trainer and its env, MultiBinary(5).
-#: A training job's default is the 18 actions of the thesis's text (agents.config).
+#: A training job's default is the 18 actions of the thesis's text (slimebot.agents.config).
 DEFAULT_ACTION_SPACE = "multibinary"
 
 

@@ -9,7 +9,7 @@ repeats, each repeat stepping for at least ``--seconds``.
 
 Beside the core, the gymnasium vector env of ``SlimebotVolley-v0`` at N = 64 and 256, the
 way a gymnasium user gets it: ``make_vec`` with ``vectorization_mode="vector_entry_point"``
-(one batched core, :mod:`envs.gym_vector_env`) and with ``"sync"`` (gymnasium's
+(one batched core, :mod:`slimebot.envs.gym_vector_env`) and with ``"sync"`` (gymnasium's
 ``SyncVectorEnv`` looping over N one-game envs), the agent's random buttons drawn each
 step, the opponent's inside the env.
 
@@ -29,8 +29,8 @@ import subprocess
 import sys
 import time
 
-from runlog.errors import UserInputError
-from runlog.game import MODES
+from slimebot.runlog.errors import UserInputError
+from slimebot.runlog.game import MODES
 
 SIZES = (1, 64, 256, 1024)
 GYMNASIUM_SIZES = (64, 256)
@@ -62,7 +62,7 @@ def main(args: argparse.Namespace) -> int:
 def _run_child(repeats: int, seconds: float) -> dict:
     """Measure in a fresh process with one thread per numpy backend, pinned to one CPU."""
     env = dict(os.environ, **{name: "1" for name in THREAD_VARS})
-    command = [sys.executable, "-m", "envs.bench", "--child", str(repeats), str(seconds)]
+    command = [sys.executable, "-m", "slimebot.envs.bench", "--child", str(repeats), str(seconds)]
     done = subprocess.run(command, env=env, capture_output=True, text=True, check=False)
     if done.returncode != 0:
         raise RuntimeError(f"the benchmark process failed (exit {done.returncode}):\n{done.stderr}")
@@ -91,8 +91,8 @@ def _measure(mode: str, n_games: int, repeats: int, seconds: float) -> float:
     """Median game steps per second of ``n_games`` games, random buttons drawn each step."""
     import numpy as np
 
-    from envs.actions import random_buttons
-    from envs.core import GameConfig, SlimeVolleyCore
+    from slimebot.envs.actions import random_buttons
+    from slimebot.envs.core import GameConfig, SlimeVolleyCore
 
     core = SlimeVolleyCore(n_games, GameConfig(mode=mode), seed=0)
     rng = np.random.default_rng(0)
@@ -105,10 +105,10 @@ def _measure_gymnasium(vectorization: str, n_games: int, repeats: int, seconds: 
     import gymnasium
     import numpy as np
 
-    import envs
-    from envs.actions import random_buttons
+    from slimebot.envs import ENV_ID
+    from slimebot.envs.actions import random_buttons
 
-    env = gymnasium.make_vec(envs.ENV_ID, num_envs=n_games, vectorization_mode=vectorization)
+    env = gymnasium.make_vec(ENV_ID, num_envs=n_games, vectorization_mode=vectorization)
     env.reset(seed=0)
     rng = np.random.default_rng(0)
     rate = _median_rate(lambda: env.step(random_buttons(rng, (n_games,))), n_games, repeats, seconds)

@@ -33,10 +33,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from envs.actions import BACKWARD, FORWARD, JUMP, LEFT, N_BUTTONS, RIGHT
-from envs.curriculum import DepthCurriculum
-from envs.rng import stream_keys, uniforms
-from runlog.game import MAX_DEPTH, MAX_EPISODE_STEPS, MODES, OBS_DIM, PLAYERS
+from slimebot.envs.actions import BACKWARD, FORWARD, JUMP, LEFT, N_BUTTONS, RIGHT
+from slimebot.envs.curriculum import DepthCurriculum
+from slimebot.envs.rng import stream_keys, uniforms
+from slimebot.runlog.game import MAX_DEPTH, MAX_EPISODE_STEPS, MODES, OBS_DIM, PLAYERS
 
 # --- Constants of the game (docs/environment.md) ---------------------------------------
 COURT_HALF_LENGTH = 24.0  # x in [-24, 24]

@@ -14,8 +14,8 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-from runlog.errors import UserInputError
-from runlog.game import MAX_DEPTH, MAX_EPISODE_STEPS
+from slimebot.runlog.errors import UserInputError
+from slimebot.runlog.game import MAX_DEPTH, MAX_EPISODE_STEPS
 
 
 class CurriculumError(UserInputError):

@@ -11,7 +11,7 @@ the top view (x along the court, the depth z downwards: the near side is at the 
 where the side view's camera stands), and the side view (x along the court, height y up).
 The right team is the learners' (seat 0, and 1 in 2v2), drawn in warm colours; the left
 team in blue; dots behind the ball show its path since the last serve (0.4 s at most).
-The game's sizes come from :mod:`envs.core`; this module needs neither torch nor the
+The game's sizes come from :mod:`slimebot.envs.core`; this module needs neither torch nor the
 trainer, and it is imported only where something is drawn (``slimebot replay``, an env
 made with a ``render_mode``), so PIL loads only then.
 """
@@ -26,9 +26,9 @@ from pathlib import Path
 import numpy as np
 from PIL import Image, ImageDraw, ImageFont
 
-from envs.core import BALL_RADIUS, COURT_HALF_LENGTH, DT, NET_HALF_WIDTH, NET_HEIGHT, PLAYER_RADIUS, STUB_RADIUS
-from runlog.errors import UserInputError
-from runlog.game import MAX_DEPTH
+from slimebot.envs.core import BALL_RADIUS, COURT_HALF_LENGTH, DT, NET_HALF_WIDTH, NET_HEIGHT, PLAYER_RADIUS, STUB_RADIUS
+from slimebot.runlog.errors import UserInputError
+from slimebot.runlog.game import MAX_DEPTH
 
 FPS = round(1.0 / DT)  # one frame per game step: the video plays in real time
 SIDE_VIEW_HEIGHT = 24.0  # the side view shows y in [0, 24]; a higher ball is marked at the top

@@ -7,14 +7,14 @@ its observation batch ``[1, 18]`` to actions ``[1, 5]`` (buttons) or ``[1]``
 
 ``terminated``: a side lost all its lives; ``truncated``: the time limit (3000 steps)
 came first. The last step's ``info`` carries the episode's numbers
-(:func:`envs.spaces.episode_info`). ``reset(seed=s)`` seeds the game as game 0 of a core
+(:func:`slimebot.envs.spaces.episode_info`). ``reset(seed=s)`` seeds the game as game 0 of a core
 seeded ``s``; ``reset()`` after an episode's end takes the episode the core started by
 itself, so the env plays exactly as that game of a batched core does.
 
 ``render_mode="rgb_array"``: ``render()`` returns the picture ``slimebot replay`` draws
-(:mod:`envs.render`) as uint8 [height, width, 3], so ``gymnasium.wrappers.RecordVideo`` records
+(:mod:`slimebot.envs.render`) as uint8 [height, width, 3], so ``gymnasium.wrappers.RecordVideo`` records
 episodes; ``"human"`` shows it in a window (where a display exists; else a clear error).
-Many games at once: :mod:`envs.gym_vector_env`, the ``vector_entry_point`` of the same id.
+Many games at once: :mod:`slimebot.envs.gym_vector_env`, the ``vector_entry_point`` of the same id.
 """
 
 from __future__ import annotations
@@ -26,15 +26,15 @@ from typing import TYPE_CHECKING, Any
 import gymnasium as gym
 import numpy as np
 
-from envs.actions import DEFAULT_ACTION_SPACE, N_BUTTONS, check_action_space, random_buttons
-from envs.core import DT
-from envs.spaces import DepthControl
-from envs.spaces import action_space as make_action_space
-from envs.spaces import Opponent, actions_to_buttons, episode_info, make_core, observation_space, opponent_buttons, truncated
-from runlog.game import MAX_EPISODE_STEPS
+from slimebot.envs.actions import DEFAULT_ACTION_SPACE, N_BUTTONS, check_action_space, random_buttons
+from slimebot.envs.core import DT
+from slimebot.envs.spaces import DepthControl
+from slimebot.envs.spaces import action_space as make_action_space
+from slimebot.envs.spaces import Opponent, actions_to_buttons, episode_info, make_core, observation_space, opponent_buttons, truncated
+from slimebot.runlog.game import MAX_EPISODE_STEPS
 
 if TYPE_CHECKING:
-    from envs.render import GameFrames, Window
+    from slimebot.envs.render import GameFrames, Window
 
 RENDER_MODES = ["human", "rgb_array"]
 NO_WINDOW_HINT = ("use render_mode='rgb_array' instead (gymnasium.wrappers.RecordVideo writes its frames to a "
@@ -53,7 +53,7 @@ class SlimebotVolleyEnv(DepthControl, gym.Env):
 
     Args:
         **curriculum: ``init_depth``, ``incremental``, ``stuck``, ``eta``, ``delta``: the depth
-            curriculum (:class:`~envs.curriculum.Curriculum`); ``env.unwrapped.increment()``
+            curriculum (:class:`~slimebot.envs.curriculum.Curriculum`); ``env.unwrapped.increment()``
             grows the depth, ``env.unwrapped.depth`` reads it.
         training: serve towards the agent only (the thesis's runs), else either side.
         action_space: "multibinary" (``MultiBinary(5)``) or "discrete" (``Discrete(18)``).
@@ -95,7 +95,7 @@ class SlimebotVolleyEnv(DepthControl, gym.Env):
         self._frames: GameFrames | None = None  # the states the pictures need, kept only when rendering
         self._window: Window | None = None
         if render_mode is not None:
-            from envs import render  # PIL (and matplotlib for a window) only for an env that renders
+            from slimebot.envs import render  # PIL (and matplotlib for a window) only for an env that renders
 
             self._frames = render.GameFrames("1v1", self.core.config.lives,
                                              ("agent", "random buttons" if opponent is None else "opponent"))
@@ -147,7 +147,7 @@ class SlimebotVolleyEnv(DepthControl, gym.Env):
         if self.render_mode == "rgb_array":
             return picture
         if self._window is None:
-            from envs.render import Window
+            from slimebot.envs.render import Window
 
             self._window = Window(NO_WINDOW_HINT)
         self._window.show(picture)

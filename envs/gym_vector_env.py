@@ -3,7 +3,7 @@
 ``gymnasium.make_vec("SlimebotVolley-v0", num_envs=64)`` builds a
 :class:`SlimebotVolleyVectorEnv`: one batched core of ``num_envs`` games stepped together,
 sub-env ``i`` being the agent's seat (the right player, seat 0) of game ``i``, as in
-:class:`~envs.gym_env.SlimebotVolleyEnv`, which takes the same keyword arguments. The left
+:class:`~slimebot.envs.gym_env.SlimebotVolleyEnv`, which takes the same keyword arguments. The left
 seats are played by ``opponent``, called once per step with their observations of every
 game ``[num_envs, 18]``: a callable written for the one-game env (``[1, 18]``) works here
 too. The default presses random buttons.
@@ -13,7 +13,7 @@ does: a game whose episode ends is reset within the same ``step``, which returns
 episode's first observation, and ``infos`` carries (gymnasium's vector form: arrays over
 the sub-envs, each with a ``_key`` mask) ``final_obs`` (an object array of the ended
 episodes' last observations) and ``final_info``: the episode's numbers
-(:func:`envs.spaces.episode_info`), one array per field. Steps where nothing ended give
+(:func:`slimebot.envs.spaces.episode_info`), one array per field. Steps where nothing ended give
 ``infos == {}``. Rewards are float64, as gymnasium's own vector envs give them.
 
 ``reset(seed=s)``: game ``i`` gets seed ``s + i`` (gymnasium's ``SyncVectorEnv`` seeds its
@@ -30,11 +30,11 @@ import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from envs.actions import DEFAULT_ACTION_SPACE
-from envs.spaces import action_space as make_action_space
-from envs.spaces import (LearnerSeats, Opponent, RandomButtons, episode_arrays, make_core, observation_space,
+from slimebot.envs.actions import DEFAULT_ACTION_SPACE
+from slimebot.envs.spaces import action_space as make_action_space
+from slimebot.envs.spaces import (LearnerSeats, Opponent, RandomButtons, episode_arrays, make_core, observation_space,
                          truncated, vector_info)
-from runlog.game import MAX_EPISODE_STEPS
+from slimebot.runlog.game import MAX_EPISODE_STEPS
 
 
 class SlimebotVolleyVectorEnv(LearnerSeats, VectorEnv):
@@ -43,7 +43,7 @@ class SlimebotVolleyVectorEnv(LearnerSeats, VectorEnv):
     Args:
         num_envs: games stepped together.
         **curriculum: ``init_depth``, ``incremental``, ``stuck``, ``eta``, ``delta``: the depth
-            curriculum (:class:`~envs.curriculum.Curriculum`).
+            curriculum (:class:`~slimebot.envs.curriculum.Curriculum`).
         training: serve towards the agent only (the thesis's runs), else either side.
         action_space: "multibinary" (``MultiBinary(5)``) or "discrete" (``Discrete(18)``) per sub-env.
         opponent: the left seats' batched policy; default random buttons.

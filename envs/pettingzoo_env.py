@@ -4,7 +4,7 @@ Agents, in the core's seat order: ``right_1``, ``right_2`` (the right team: team
 front, teammate-2 behind), ``left_1``, ``left_2``. Every step needs an action from each
 of them. The episode ends for all four at once: ``terminations`` when a side lost all its
 lives, ``truncations`` when the time limit came first; the last step's ``infos`` carry
-the episode's numbers (:func:`envs.spaces.episode_info`) and ``agents`` becomes empty.
+the episode's numbers (:func:`slimebot.envs.spaces.episode_info`) and ``agents`` becomes empty.
 """
 
 from __future__ import annotations
@@ -15,12 +15,12 @@ import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
-from envs.actions import DEFAULT_ACTION_SPACE, N_BUTTONS, check_action_space
-from envs.core import ShapingConfig
-from envs.spaces import DepthControl
-from envs.spaces import action_space as make_action_space
-from envs.spaces import actions_to_buttons, episode_info, make_core, observation_space, truncated
-from runlog.game import MAX_EPISODE_STEPS
+from slimebot.envs.actions import DEFAULT_ACTION_SPACE, N_BUTTONS, check_action_space
+from slimebot.envs.core import ShapingConfig
+from slimebot.envs.spaces import DepthControl
+from slimebot.envs.spaces import action_space as make_action_space
+from slimebot.envs.spaces import actions_to_buttons, episode_info, make_core, observation_space, truncated
+from slimebot.runlog.game import MAX_EPISODE_STEPS
 
 AGENTS = ("right_1", "right_2", "left_1", "left_2")
 
@@ -30,10 +30,10 @@ class SlimebotVolley2v2(DepthControl, ParallelEnv):
 
     Args:
         **curriculum: ``init_depth``, ``incremental``, ``stuck``, ``eta``, ``delta``: the depth
-            curriculum (:class:`~envs.curriculum.Curriculum`); :meth:`increment` grows it.
+            curriculum (:class:`~slimebot.envs.curriculum.Curriculum`); :meth:`increment` grows it.
         training: serve towards the right team only (the thesis's runs), else either side.
         reward: "common" (each agent its team's +-1) or "shaped" (section 8.2).
-        regions, shaping, max_steps: see :class:`~envs.core.GameConfig`.
+        regions, shaping, max_steps: see :class:`~slimebot.envs.core.GameConfig`.
         action_space: "multibinary" (``MultiBinary(5)``) or "discrete" (``Discrete(18)``).
     """
 

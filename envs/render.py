@@ -2,7 +2,7 @@
 
 :class:`GameFrames` keeps the few latest states of game 0 of a core (the current one and
 the ball's trail behind it) and draws the current one with
-:class:`envs.drawing.FrameDrawer`, the same picture as ``slimebot replay``: a header
+:class:`slimebot.envs.drawing.FrameDrawer`, the same picture as ``slimebot replay``: a header
 (episode, step, depth, score and lives), a top view and a side view. :class:`Window`
 shows pictures on screen for ``render_mode="human"``, where a display exists.
 
@@ -15,8 +15,8 @@ from collections import deque
 
 import numpy as np
 
-from envs.core import EpisodeStats, SlimeVolleyCore, bodies_from_observation
-from envs.drawing import FPS, TRAIL_FRAMES, FrameDrawer, Trajectory
+from slimebot.envs.core import EpisodeStats, SlimeVolleyCore, bodies_from_observation
+from slimebot.envs.drawing import FPS, TRAIL_FRAMES, FrameDrawer, Trajectory
 
 # matplotlib backends that draw into files, not windows (Jupyter's inline one only shows still pictures)
 _NON_INTERACTIVE = {"agg", "cairo", "pdf", "pgf", "ps", "svg", "template"}

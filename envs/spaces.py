@@ -15,10 +15,10 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
-from envs.actions import N_BUTTONS, N_DISCRETE, check_action_space, discrete_to_buttons, random_buttons
-from envs.core import EpisodeStats, GameConfig, ShapingConfig, SlimeVolleyCore
-from envs.curriculum import DepthCurriculum
-from runlog.game import MAX_EPISODE_STEPS
+from slimebot.envs.actions import N_BUTTONS, N_DISCRETE, check_action_space, discrete_to_buttons, random_buttons
+from slimebot.envs.core import EpisodeStats, GameConfig, ShapingConfig, SlimeVolleyCore
+from slimebot.envs.curriculum import DepthCurriculum
+from slimebot.runlog.game import MAX_EPISODE_STEPS
 
 #: A batched policy for the seats the adapter does not expose: observations [M, obs_dim]
 #: to actions [M, 5] (buttons) or [M] (Discrete(18)).
@@ -38,7 +38,7 @@ def make_core(
     seed: int = 0,
 ) -> SlimeVolleyCore:
     """A core from the adapters' keyword arguments; ``curriculum`` holds
-    :class:`~envs.curriculum.Curriculum`'s fields. GameConfig and Curriculum check them."""
+    :class:`~slimebot.envs.curriculum.Curriculum`'s fields. GameConfig and Curriculum check them."""
     config = GameConfig(mode=mode, training=bool(training), reward=reward, regions=regions,
                         shaping=shaping or ShapingConfig(), max_steps=int(max_steps))
     return SlimeVolleyCore(n_games, config, DepthCurriculum(**(curriculum or {})), seed=seed)
@@ -183,8 +183,8 @@ class RandomButtons:
 class LearnerSeats(DepthControl):
     """The learner's seats of one batched core as sub-environments; ``opponent`` plays the others.
 
-    What the SB3 ``VecEnv`` (:mod:`envs.vec_env`) and the gymnasium ``VectorEnv``
-    (:mod:`envs.gym_vector_env`) share. The learner's team is the right side, the first
+    What the SB3 ``VecEnv`` (:mod:`slimebot.envs.vec_env`) and the gymnasium ``VectorEnv``
+    (:mod:`slimebot.envs.gym_vector_env`) share. The learner's team is the right side, the first
     half of the seats: 1v1: sub-env ``i`` is seat 0 of game ``i``; 2v2: sub-env ``2 * g + k``
     is seat ``k`` (teammate ``k + 1``) of game ``g``. The opponent gets the other seats'
     observations of every game at once ([M, obs_dim], game-major): one call per step.
@@ -222,7 +222,7 @@ class LearnerSeats(DepthControl):
         """Step every game with the learner's actions (one per sub-env) and the opponent's answer.
 
         Returns the learner's observations [n_seats, obs_dim], rewards [n_seats], done
-        [n_seats] and the core's :class:`~envs.core.EpisodeStats` (those games are reset).
+        [n_seats] and the core's :class:`~slimebot.envs.core.EpisodeStats` (those games are reset).
         """
         n, team, dim = self.core.n_games, self.team_size, self.core.obs_dim
         buttons = np.empty((n, 2 * team, N_BUTTONS), dtype=np.int8)

@@ -1,6 +1,6 @@
 """A stable-baselines3 ``VecEnv`` over the learner's seats of one batched core.
 
-One :class:`SlimeVolleyVecEnv` holds one :class:`~envs.core.SlimeVolleyCore` of
+One :class:`SlimeVolleyVecEnv` holds one :class:`~slimebot.envs.core.SlimeVolleyCore` of
 ``n_games`` games. Its sub-environments are the learner's seats:
 
 - 1v1: one per game, the right player (seat 0); ``num_envs = n_games``, env ``i`` is game ``i``.
@@ -15,7 +15,7 @@ step for every game together, so a self-play opponent costs one batched forward 
 e.g. ``opponent=lambda obs: model.predict(obs)[0]``. The default is :class:`RandomButtons`.
 
 At an episode's end its ``info`` carries the episode's numbers (see
-:func:`envs.spaces.episode_info`), ``terminal_observation``, ``TimeLimit.truncated`` and
+:func:`slimebot.envs.spaces.episode_info`), ``terminal_observation``, ``TimeLimit.truncated`` and
 SB3's ``episode`` dict (``r``, ``l``, ``t``) as ``Monitor`` would write it; the game is
 already reset and ``obs`` holds its first observation (SB3's convention).
 
@@ -34,11 +34,11 @@ import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvStepReturn
 
-from envs.actions import DEFAULT_ACTION_SPACE
-from envs.core import ShapingConfig
-from envs.spaces import action_space as make_action_space
-from envs.spaces import LearnerSeats, Opponent, RandomButtons, episode_info, make_core, observation_space, truncated
-from runlog.game import MAX_EPISODE_STEPS
+from slimebot.envs.actions import DEFAULT_ACTION_SPACE
+from slimebot.envs.core import ShapingConfig
+from slimebot.envs.spaces import action_space as make_action_space
+from slimebot.envs.spaces import LearnerSeats, Opponent, RandomButtons, episode_info, make_core, observation_space, truncated
+from slimebot.runlog.game import MAX_EPISODE_STEPS
 
 __all__ = ["RandomButtons", "SlimeVolleyVecEnv"]
 
@@ -51,11 +51,11 @@ class SlimeVolleyVecEnv(LearnerSeats, VecEnv):
         mode: "1v1" or "2v2".
         action_space: the learner's: "multibinary" (``MultiBinary(5)``) or "discrete" (``Discrete(18)``).
         opponent: the batched policy of the other seats, answering in either encoding
-            (told apart by shape); default :class:`~envs.spaces.RandomButtons`.
+            (told apart by shape); default :class:`~slimebot.envs.spaces.RandomButtons`.
         seed: game ``i`` gets seed ``seed + i``; the default opponent is seeded with it too.
         **curriculum: ``init_depth``, ``incremental``, ``stuck``, ``eta``, ``delta``: the depth
-            curriculum (:class:`~envs.curriculum.Curriculum`).
-        training, reward, regions, shaping, max_steps: the rules (:class:`~envs.core.GameConfig`).
+            curriculum (:class:`~slimebot.envs.curriculum.Curriculum`).
+        training, reward, regions, shaping, max_steps: the rules (:class:`~slimebot.envs.core.GameConfig`).
     """
 
     render_mode = None

@@ -1,8 +1,8 @@
 """What a sweep needs of the thing that runs its jobs: the interface both backends offer.
 
-:class:`~orchestrator.local.LocalBackend` (worker processes on this machine) and
-:class:`~orchestrator.dask_backend.DaskBackend` (tasks on a Dask cluster) both take the jobs
-of one queue until none is left; ``slimebot sweep run`` and :func:`orchestrator.run_sweep`
+:class:`~slimebot.orchestrator.local.LocalBackend` (worker processes on this machine) and
+:class:`~slimebot.orchestrator.dask_backend.DaskBackend` (tasks on a Dask cluster) both take the jobs
+of one queue until none is left; ``slimebot sweep run`` and :func:`slimebot.orchestrator.run_sweep`
 hold either through this protocol. Here too: the defaults they share with the command line,
 and the two helpers both launchers use.
 """
@@ -15,7 +15,7 @@ import threading
 from pathlib import Path
 from typing import Callable, Iterator, Protocol, runtime_checkable
 
-from orchestrator.queue import JobQueue
+from slimebot.orchestrator.queue import JobQueue
 
 # A job's lease (a worker that stops renewing it for this long has lost its job), the
 # attempts before a job is failed, and how often a launcher looks at its workers and queue.
@@ -61,7 +61,7 @@ def sigterm_as_interrupt() -> Iterator[None]:
     """SIGTERM stops a run as Ctrl-C does (``KeyboardInterrupt``), while in this block.
 
     Only the main thread may set signal handlers: a run started in another thread (a
-    script's :func:`orchestrator.run_sweep` in a thread) leaves SIGTERM as it is."""
+    script's :func:`slimebot.orchestrator.run_sweep` in a thread) leaves SIGTERM as it is."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return

@@ -19,7 +19,7 @@ order, and only they run):
 
 3. ``--launcher``: the queue's sustained rate under contention. ``--launcher-jobs``
    (2,000) tiny jobs (:func:`tiny_job`: one lease renewal and one progress report, no
-   work) run by the real :class:`~orchestrator.local.LocalBackend` on one queue file,
+   work) run by the real :class:`~slimebot.orchestrator.local.LocalBackend` on one queue file,
    once for each count in ``--launcher-workers`` (1 and 4 worker processes). A tiny job
    is :data:`TRANSACTIONS_PER_TINY_JOB` write transactions: its claim, the renewal, its
    progress report and the final one, its completion. *Sustained*: the jobs finished
@@ -27,7 +27,7 @@ order, and only they run):
    the workers' start-up and the last ones running dry are left out (the wall-clock
    rate, with them, is printed too).
 4. ``--dask``: the Dask backend's overhead per task. ``--dask-jobs`` (200) tiny jobs
-   through :class:`~orchestrator.dask_backend.DaskBackend` on a ``distributed.LocalCluster``
+   through :class:`~slimebot.orchestrator.dask_backend.DaskBackend` on a ``distributed.LocalCluster``
    of ``--dask-workers`` (2) single-thread worker processes on 127.0.0.1, started before
    the clock starts. A tiny job does nothing, so all its time is overhead (the launcher's
    grant, the job's own process, the result): ``wall_per_task_s`` = wall / jobs, and
@@ -39,7 +39,7 @@ order, and only they run):
    A job takes its steps at its (mode, preset)'s rate plus the Dask overhead per task;
    the wall time is the largest of (:func:`wall_time`):
 
-   - the jobs packed longest first onto the cores (:func:`results.budget.pack`), which is
+   - the jobs packed longest first onto the cores (:func:`slimebot.results.budget.pack`), which is
      at least the longest job and at least the total core-time over the cores;
    - the launcher: every job's claim to completion at its sustained jobs/s, plus the
      running jobs' progress writes and renewals (about one a second each) at its
@@ -78,12 +78,12 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
-from orchestrator.local import LocalBackend
-from orchestrator.queue import QUEUE_FILENAME, JobQueue, JobRow, new_owner_id
-from orchestrator.backend import DEFAULT_LEASE_S, DEFAULT_MAX_ATTEMPTS
-from orchestrator.worker import queue_writes_per_s, run_claimed_job
-from runlog.errors import UserInputError
-from runlog.game import MODES
+from slimebot.orchestrator.local import LocalBackend
+from slimebot.orchestrator.queue import QUEUE_FILENAME, JobQueue, JobRow, new_owner_id
+from slimebot.orchestrator.backend import DEFAULT_LEASE_S, DEFAULT_MAX_ATTEMPTS
+from slimebot.orchestrator.worker import queue_writes_per_s, run_claimed_job
+from slimebot.runlog.errors import UserInputError
+from slimebot.runlog.game import MODES
 
 MINUTE_S = 60.0
 HOUR_S = 3600.0
@@ -91,7 +91,7 @@ HOUR_S = 3600.0
 # The tiny job of --launcher and --dask (see tiny_job), and the write transactions each one is:
 # its claim, its renewals, its progress reports plus the final report (ProgressReporter.flush),
 # its completion. tests/test_orchestrator_bench.py counts them.
-TINY_JOB_FUNCTION = "orchestrator.bench:tiny_job"
+TINY_JOB_FUNCTION = "slimebot.orchestrator.bench:tiny_job"
 TINY_RENEWALS = 1
 TINY_PROGRESS_REPORTS = 1
 TRANSACTIONS_PER_TINY_JOB = 1 + TINY_RENEWALS + TINY_PROGRESS_REPORTS + 1 + 1
@@ -192,7 +192,7 @@ def bench_job_sweep(steps: int, jobs: int) -> dict:
 
 
 def measure_scaling(workers: int, steps: int, jobs: int, folder: Path) -> dict:
-    from orchestrator.sweep import parse_sweep
+    from slimebot.orchestrator.sweep import parse_sweep
 
     sweep = parse_sweep(bench_job_sweep(steps, jobs), source="<bench sweep>")
     sweep_dir = folder / f"workers-{workers}"
@@ -332,7 +332,7 @@ def measure_dask_overhead(jobs: int, workers: int, folder: Path, lease_s: float 
     single-thread worker processes on 127.0.0.1 (its start-up is not timed)."""
     from distributed import Client, LocalCluster
 
-    from orchestrator.dask_backend import DaskBackend
+    from slimebot.orchestrator.dask_backend import DaskBackend
 
     run_dir = folder / "dask"
     run_dir.mkdir(parents=True)
@@ -380,7 +380,7 @@ def program_jobs(sweep_files: Sequence[Path]) -> list[ProgramJob]:
     """Every job of these sweep files (read and validated as ``slimebot sweep run`` reads them)."""
     # Imported here: the sweep files need the job config (and the game), which the tiny
     # jobs' processes, importing this module for tiny_job, should not pay for.
-    from orchestrator.sweep import read_sweep_file
+    from slimebot.orchestrator.sweep import read_sweep_file
 
     jobs = []
     for path in sweep_files:
@@ -420,7 +420,7 @@ def wall_time(durations: Sequence[float], checkpoints: int, cores: int, rates: C
     longest job and by the core-time over the cores), the launcher's time for their
     claims, completions, progress writes and renewals, and the filesystem's for their
     ``checkpoints``. Returns the wall time, the limit's name and each bound, in seconds."""
-    from results.budget import pack
+    from slimebot.results.budget import pack
 
     core_s = sum(durations)
     bounds = {

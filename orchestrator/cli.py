@@ -10,7 +10,7 @@ A command module exposes two functions:
     add_arguments(parser: argparse.ArgumentParser) -> None
     main(args: argparse.Namespace) -> int        # the process exit code
 
-Bad input the user can fix (a :class:`runlog.errors.UserInputError`, or a file that is not
+Bad input the user can fix (a :class:`slimebot.runlog.errors.UserInputError`, or a file that is not
 there) is printed as one line and exits with code 2, as argparse's own errors do. Any other
 exception is a bug: it escapes with its traceback (exit code 1), which a bug report needs.
 """
@@ -23,27 +23,27 @@ import importlib
 import importlib.metadata
 import sys
 
-from runlog.errors import UserInputError
+from slimebot.runlog.errors import UserInputError
 
 HELP_FLAGS = ("-h", "--help")
 
 # command -> (module, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
-    "train": ("agents.train_cli", "run one training job from a job TOML file"),
-    "sweep": ("orchestrator.sweep_cli", "run, inspect, retry or cancel a sweep of jobs"),
-    "figures": ("results.cli", "regenerate the thesis's figures and tables from a sweep's logs"),
-    "replay": ("agents.replay_cli", "watch trained agents play: video and 3D MCAP scene"),
-    "eval": ("agents.eval_cli", "evaluate a finished job's final policy at chosen depths (no forgetting)"),
-    "fingerprint": ("agents.fingerprint", "the bits this machine gives for two small jobs (portable floats)"),
+    "train": ("slimebot.agents.train_cli", "run one training job from a job TOML file"),
+    "sweep": ("slimebot.orchestrator.sweep_cli", "run, inspect, retry or cancel a sweep of jobs"),
+    "figures": ("slimebot.results.cli", "regenerate the thesis's figures and tables from a sweep's logs"),
+    "replay": ("slimebot.agents.replay_cli", "watch trained agents play: video and 3D MCAP scene"),
+    "eval": ("slimebot.agents.eval_cli", "evaluate a finished job's final policy at chosen depths (no forgetting)"),
+    "fingerprint": ("slimebot.agents.fingerprint", "the bits this machine gives for two small jobs (portable floats)"),
 }
 
 # bench target -> (module, one-line help)
 BENCHES: dict[str, tuple[str, str]] = {
-    "env": ("envs.bench", "game steps per second of the batched environment"),
-    "train": ("agents.bench", "training steps per second of each PPO preset"),
-    "sweep": ("orchestrator.bench", "worker scaling, queue overhead, the launcher's and Dask's rates, cluster projections"),
-    "figures": ("results.bench", "time and memory to regenerate every figure"),
-    "replay": ("agents.replay.bench", "frames per second to play, draw and write a replay"),
+    "env": ("slimebot.envs.bench", "game steps per second of the batched environment"),
+    "train": ("slimebot.agents.bench", "training steps per second of each PPO preset"),
+    "sweep": ("slimebot.orchestrator.bench", "worker scaling, queue overhead, the launcher's and Dask's rates, cluster projections"),
+    "figures": ("slimebot.results.bench", "time and memory to regenerate every figure"),
+    "replay": ("slimebot.agents.replay.bench", "frames per second to play, draw and write a replay"),
 }
 
 

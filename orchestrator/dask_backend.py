@@ -3,13 +3,13 @@
 ``--dask tcp://HOST:PORT`` connects to a running scheduler whose workers see the results
 folder at the same path (a shared filesystem); ``--dask-scheduler-file PATH`` reads that
 address from the file ``dask scheduler --scheduler-file PATH`` writes; ``--dask local``
-starts a ``LocalCluster`` on this machine; :func:`orchestrator.run_sweep` takes a
+starts a ``LocalCluster`` on this machine; :func:`slimebot.orchestrator.run_sweep` takes a
 ``Client`` or a cluster object. Any cluster Dask can reach works, e.g. SLURM or PBS
 through dask-jobqueue (see docs/sweeps.md).
 
 The SQLite queue stays the one source of truth, and only the launcher opens it (SQLite
 must not be shared over a network filesystem). The task of a job, on a Dask worker,
-starts the job as a child process (:mod:`orchestrator.job_process`) and forwards its
+starts the job as a child process (:mod:`slimebot.orchestrator.job_process`) and forwards its
 progress to the launcher as Dask events, which the launcher writes to the queue.
 
 The backlog
@@ -27,7 +27,7 @@ reads the claimable ids once a tick. All tasks share the Dask key prefix
 take as long (twice the longest it has seen run), which is what makes ``adapt()`` ask
 for more workers.
 
-A job's way through the backend (the queue's states, see :mod:`orchestrator.queue`)
+A job's way through the backend (the queue's states, see :mod:`slimebot.orchestrator.queue`)
 -------------------------------------------------------------------------------------
 =========  ========================================  ========================================
 queue      launcher                                  the job's Dask task
@@ -88,12 +88,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Iterator
 
-from agents.portable_floats import portable_environment
-from orchestrator.backend import DEFAULT_LEASE_S, DEFAULT_MAX_ATTEMPTS, TICK_S, describe_exit, sigterm_as_interrupt
-from orchestrator.queue import JobQueue, new_owner_id
-from orchestrator.worker import DEFAULT_JOB_FUNCTION, RENEWALS_PER_LEASE
-from runlog.errors import UserInputError
-from runlog.mainscript import GUARD_HINT, unguarded_main_line
+from slimebot.agents.portable_floats import portable_environment
+from slimebot.orchestrator.backend import DEFAULT_LEASE_S, DEFAULT_MAX_ATTEMPTS, TICK_S, describe_exit, sigterm_as_interrupt
+from slimebot.orchestrator.queue import JobQueue, new_owner_id
+from slimebot.orchestrator.worker import DEFAULT_JOB_FUNCTION, RENEWALS_PER_LEASE
+from slimebot.runlog.errors import UserInputError
+from slimebot.runlog.mainscript import GUARD_HINT, unguarded_main_line
 
 # Every task's key is (TASK_PREFIX, job id, token): one key prefix, so that the scheduler's
 # estimate of a queued task's duration comes from the tasks of the sweep that ran.
@@ -423,7 +423,7 @@ def run_task(config: dict, out_dir: str, job_id: str, token: str, control_name: 
     read_fd, write_fd = os.pipe()
     with tempfile.TemporaryFile() as stderr:
         process = subprocess.Popen(
-            [sys.executable, "-m", "orchestrator.job_process", str(write_fd)],
+            [sys.executable, "-m", "slimebot.orchestrator.job_process", str(write_fd)],
             stdin=subprocess.PIPE, stderr=stderr, pass_fds=(write_fd,),
             env=portable_environment() if config.get("portable_floats") else None,
             start_new_session=True,  # a terminal's Ctrl-C is for the launcher; the job gets SIGTERM from us

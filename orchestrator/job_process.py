@@ -4,7 +4,7 @@ A Dask task runs in a thread of the Dask worker, where a job cannot get signals,
 share torch's threads with other tasks and could take the worker down with it. So the
 task starts this module as a child process::
 
-    python -m orchestrator.job_process PROGRESS_FD  < spec.json
+    python -m slimebot.orchestrator.job_process PROGRESS_FD  < spec.json
 
 ``spec.json``: ``{"config", "out_dir", "job_id", "job_function"}``. The child writes one
 JSON line per progress report to the file descriptor ``PROGRESS_FD`` and, at the end,
@@ -22,7 +22,7 @@ import signal
 import sys
 from pathlib import Path
 
-from orchestrator.worker import ProgressReporter, StopFlag, limit_threads, resolve_job_function, terminate_with_parent
+from slimebot.orchestrator.worker import ProgressReporter, StopFlag, limit_threads, resolve_job_function, terminate_with_parent
 
 
 def main() -> int:

@@ -1,15 +1,15 @@
 """The local backend: worker processes on this machine.
 
-Each worker is a fresh interpreter, ``python -m orchestrator.local SPEC``, not a
+Each worker is a fresh interpreter, ``python -m slimebot.orchestrator.local SPEC``, not a
 multiprocessing child: multiprocessing's "spawn" re-runs the caller's main script in every
-child, so a plain script that calls :func:`orchestrator.run_sweep` without an
+child, so a plain script that calls :func:`slimebot.orchestrator.run_sweep` without an
 ``if __name__ == "__main__":`` guard would start the sweep again in each worker (and the
 workers theirs, in a loop). A worker needs nothing of the caller's script, only the job
 function, which it imports by name on the caller's ``sys.path``.
 
 The launcher keeps up to ``workers`` worker processes alive while there are jobs to
 claim; each worker claims jobs from the queue until none is left (see
-:mod:`orchestrator.worker`). The launcher only supervises: a worker that dies (SIGKILL,
+:mod:`slimebot.orchestrator.worker`). The launcher only supervises: a worker that dies (SIGKILL,
 out of memory) is seen at once, its lease is ended and its job, if attempts remain, goes
 back to ``pending`` and continues from its checkpoint in a new worker.
 
@@ -31,11 +31,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
-from agents.portable_floats import portable_environment
-from orchestrator.backend import DEFAULT_LEASE_S, DEFAULT_MAX_ATTEMPTS, TICK_S, describe_exit, sigterm_as_interrupt
-from orchestrator.queue import FINISHED_STATES, JobQueue, new_owner_id
-from orchestrator.worker import DEFAULT_JOB_FUNCTION, worker_loop
-from runlog.errors import UserInputError
+from slimebot.agents.portable_floats import portable_environment
+from slimebot.orchestrator.backend import DEFAULT_LEASE_S, DEFAULT_MAX_ATTEMPTS, TICK_S, describe_exit, sigterm_as_interrupt
+from slimebot.orchestrator.queue import FINISHED_STATES, JobQueue, new_owner_id
+from slimebot.orchestrator.worker import DEFAULT_JOB_FUNCTION, worker_loop
+from slimebot.runlog.errors import UserInputError
 
 
 def workers_need_portable_floats(queue: JobQueue) -> bool:
@@ -62,7 +62,7 @@ class LocalBackend:
     job_function: str = DEFAULT_JOB_FUNCTION
     _processes: dict[str, subprocess.Popen] = field(default_factory=dict, init=False)
     _stopping: bool = field(default=False, init=False)  # the workers were told to stop
-    _portable_floats: bool = field(default=False, init=False)  # workers start with agents.portable_floats' settings
+    _portable_floats: bool = field(default=False, init=False)  # workers start with slimebot.agents.portable_floats' settings
 
     def describe(self) -> str:
         return f"{self.workers} local worker process{'es' if self.workers > 1 else ''}"
@@ -113,7 +113,7 @@ class LocalBackend:
                     "sys_path": sys.path}
             # Its own process group from the start (as worker_loop makes it): Ctrl-C in the
             # terminal reaches the launcher only, which stops the workers in order.
-            process = subprocess.Popen([sys.executable, "-m", "orchestrator.local", json.dumps(spec)],
+            process = subprocess.Popen([sys.executable, "-m", "slimebot.orchestrator.local", json.dumps(spec)],
                                        preexec_fn=os.setpgrp,
                                        env=portable_environment() if self._portable_floats else None)
             # The same id the worker makes for itself: it names the worker's pid.
@@ -140,9 +140,9 @@ class LocalBackend:
 
 
 def main(spec_json: str) -> None:
-    """A worker process (``python -m orchestrator.local SPEC``): the launcher's ``sys.path``
+    """A worker process (``python -m slimebot.orchestrator.local SPEC``): the launcher's ``sys.path``
     (a job function named as ``module:function`` is found where the launcher finds it),
-    then :func:`orchestrator.worker.worker_loop`."""
+    then :func:`slimebot.orchestrator.worker.worker_loop`."""
     spec = json.loads(spec_json)
     sys.path[:] = spec["sys_path"]
     worker_loop(*spec["args"])

@@ -20,8 +20,8 @@ import sys
 import time
 from typing import Any, TextIO
 
-from orchestrator.queue import JobQueue
-from orchestrator.status import format_duration, format_totals, job_status, totals
+from slimebot.orchestrator.queue import JobQueue
+from slimebot.orchestrator.status import format_duration, format_totals, job_status, totals
 
 
 BLOCK_SHARE = 0.5  # of the terminal's lines, for the live block at most

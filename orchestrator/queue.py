@@ -37,8 +37,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable
 
-from runlog.errors import UserInputError
-from runlog.layout import RESUMABLE_KEYS, job_identity
+from slimebot.runlog.errors import UserInputError
+from slimebot.runlog.layout import RESUMABLE_KEYS, job_identity
 
 QUEUE_FILENAME = "queue.sqlite"
 STATES = ("pending", "running", "done", "failed", "cancelled")
@@ -50,7 +50,7 @@ _CLAIMABLE = "state = 'pending' OR (state = 'running' AND lease_expires < ?)"
 # What each start of a job records: a try, and (after the first) the checkpoint it resumes from.
 _A_START = "tries = tries + 1, resumed_from = CASE WHEN tries > 0 THEN COALESCE(checkpoint_step, 0) END"
 
-# The progress fields a job reports (agents.job.run_job's on_progress dict) that the
+# The progress fields a job reports (slimebot.agents.job.run_job's on_progress dict) that the
 # queue keeps, with their column types.
 PROGRESS_COLUMNS = {
     "steps_done": "INTEGER",
@@ -210,9 +210,9 @@ class JobQueue:
         transaction (two launchers starting together see one consistent queue).
 
         A sweep job is the queued job of the same id or, failing that, of the same
-        :func:`~runlog.layout.job_identity` (a folder whose ids were made when they still
+        :func:`~slimebot.runlog.layout.job_identity` (a folder whose ids were made when they still
         hashed ``total_steps``): it keeps the queued id. Where its
-        :data:`~runlog.layout.RESUMABLE_KEYS` changed, the queued config takes the new
+        :data:`~slimebot.runlog.layout.RESUMABLE_KEYS` changed, the queued config takes the new
         values, and a ``done`` job whose ``total_steps`` rose is ``pending`` again: it
         continues from its last checkpoint. A lower ``total_steps`` than a job has run, or
         a change under a launcher running the job now, is refused (``ValueError``).

@@ -11,7 +11,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from orchestrator.queue import QUEUE_FILENAME, STATES, JobRow
+from slimebot.orchestrator.queue import QUEUE_FILENAME, STATES, JobRow
 
 STALE_RATE_S = 120.0  # a running job's steps/s older than this is not used for ETAs
 

@@ -6,7 +6,7 @@ A sweep file (TOML)::
     name = "thesis-incremental"          # the folder under --results (default: the file's stem)
     description = "Section 8.1.2"
 
-    [base]                               # a job config (agents.config.JobConfig keys)
+    [base]                               # a job config (slimebot.agents.config.JobConfig keys)
     mode = "1v1"
     total_steps = 20_000_000
 
@@ -29,7 +29,7 @@ Job ids (``docs/log-format.md``) are readable and stable: the grid values, then 
 of the job's config, e.g. ``delta1500-eta4-seed3-1f0c9a2e``. The same grid point always
 maps to the same id (and folder); any change of its config gives a new id, except a
 change of the keys that only say how far a job runs and how it is checkpointed
-(``runlog.layout.RESUMABLE_KEYS``: ``total_steps``, ``checkpoint_every``,
+(``slimebot.runlog.layout.RESUMABLE_KEYS``: ``total_steps``, ``checkpoint_every``,
 ``tensorboard``), which the hash leaves out: a raised ``total_steps`` continues the
 job in its folder.
 """
@@ -45,9 +45,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from agents.config import JobConfig, read_toml
-from runlog.errors import UserInputError
-from runlog.layout import RESUMABLE_KEYS, dotted_items, set_dotted
+from slimebot.agents.config import JobConfig, read_toml
+from slimebot.runlog.errors import UserInputError
+from slimebot.runlog.layout import RESUMABLE_KEYS, dotted_items, set_dotted
 
 SWEEP_TABLES = {"sweep", "base", "grid", "jobs"}
 SWEEP_KEYS = {"name", "description"}
@@ -139,7 +139,7 @@ def parse_sweep(data: dict[str, Any], source: Path | str) -> Sweep:
 
 def config_hash(raw: dict[str, Any]) -> str:
     """8 hex digits of the job's config as written in the sweep (its name and the
-    :data:`~runlog.layout.RESUMABLE_KEYS` left out)."""
+    :data:`~slimebot.runlog.layout.RESUMABLE_KEYS` left out)."""
     content = {k: v for k, v in raw.items() if k != "name" and k not in RESUMABLE_KEYS}
     return hashlib.sha1(json.dumps(content, sort_keys=True, separators=(",", ":")).encode()).hexdigest()[:8]
 

@@ -9,7 +9,7 @@
 
 ``run`` writes ``DIR/<sweep name>/``: the queue (``queue.sqlite``), a copy of the sweep
 file (``sweep.toml``), the thesis's claims as registered at the first launch
-(``claims-registered.json``, :mod:`results.registry`: the program is judged under them)
+(``claims-registered.json``, :mod:`slimebot.results.registry`: the program is judged under them)
 and one folder per job. Running it again resumes: done jobs are
 skipped, interrupted ones continue from their checkpoints. A sweep that grows:
 
@@ -21,7 +21,7 @@ skipped, interrupted ones continue from their checkpoints. A sweep that grows:
 - ``remove`` takes jobs out of the folder: their folders move to ``DIR/<sweep>/removed/``
   (kept, not deleted; the figures no longer see them) and the sweep file's runs skip them.
 
-:func:`run_sweep` (``orchestrator.run_sweep``) does what ``run`` does, from Python: for
+:func:`run_sweep` (``slimebot.orchestrator.run_sweep``) does what ``run`` does, from Python: for
 notebooks and scripts that hold a Dask ``Client`` or cluster object.
 """
 
@@ -36,12 +36,12 @@ import time
 from pathlib import Path
 from typing import Any
 
-from orchestrator.backend import DEFAULT_LEASE_S, DEFAULT_MAX_ATTEMPTS, Backend
-from orchestrator.queue import QUEUE_FILENAME, JobQueue, SyncResult
-from orchestrator.status import find_sweeps, format_table, job_status, totals
-from orchestrator.sweep import Sweep, read_sweep_file
-from runlog.errors import UserInputError
-from runlog.layout import MOVED_KEYS, moved_keys_in
+from slimebot.orchestrator.backend import DEFAULT_LEASE_S, DEFAULT_MAX_ATTEMPTS, Backend
+from slimebot.orchestrator.queue import QUEUE_FILENAME, JobQueue, SyncResult
+from slimebot.orchestrator.status import find_sweeps, format_table, job_status, totals
+from slimebot.orchestrator.sweep import Sweep, read_sweep_file
+from slimebot.runlog.errors import UserInputError
+from slimebot.runlog.layout import MOVED_KEYS, moved_keys_in
 
 REMOVED_DIR = "removed"  # a sweep folder's removed jobs, kept aside
 EXIT_INTERRUPTED = 130
@@ -151,10 +151,10 @@ def _open_sweep(sweep_file: Path, results: Path, allow_changes: bool, backend: B
 def _check_extras(sweep: Sweep, backend: Backend) -> None:
     """Local workers use this machine's packages: a job asking for TensorBoard where it is
     not installed is refused now, not once per attempt of every job."""
-    from orchestrator.local import LocalBackend
+    from slimebot.orchestrator.local import LocalBackend
 
     if isinstance(backend, LocalBackend) and any(job.config.get("tensorboard") for job in sweep.jobs):
-        from agents.live import MISSING, available
+        from slimebot.agents.live import MISSING, available
 
         if not available():
             raise UserInputError(f"{sweep.source}: {MISSING}")
@@ -163,7 +163,7 @@ def _check_extras(sweep: Sweep, backend: Backend) -> None:
 def _run_backend(backend: Backend, db_path: Path, sweep_dir: Path, progress: bool) -> tuple[list[dict[str, Any]], bool]:
     """Run the queue's jobs (with the live progress, if asked); every job's status after,
     and whether it was interrupted."""
-    from orchestrator.progress import LiveProgress
+    from slimebot.orchestrator.progress import LiveProgress
 
     live = LiveProgress(sys.stdout) if progress else None
     interrupted = backend.run(db_path, sweep_dir, on_tick=live)
@@ -177,7 +177,7 @@ def _make_backend(args: argparse.Namespace) -> Backend:
     """The backend the command line asks for."""
     dask = args.dask
     if args.dask_scheduler_file is not None:
-        from orchestrator.dask_backend import scheduler_address_from_file
+        from slimebot.orchestrator.dask_backend import scheduler_address_from_file
 
         if dask is not None:
             raise UserInputError("give --dask or --dask-scheduler-file, not both")
@@ -199,10 +199,10 @@ def _backend(dask: Any, workers: int | None, lease_s: float, max_attempts: int) 
     if workers < 1:
         raise UserInputError(f"--workers must be at least 1, got {workers}")
     if dask is None:
-        from orchestrator.local import LocalBackend
+        from slimebot.orchestrator.local import LocalBackend
 
         return LocalBackend(workers=workers, lease_s=lease_s, max_attempts=max_attempts)
-    from orchestrator.dask_backend import DaskBackend, check_address
+    from slimebot.orchestrator.dask_backend import DaskBackend, check_address
 
     if isinstance(dask, str):
         check_address(dask)
@@ -230,7 +230,7 @@ def _prepare_queue(sweep: Sweep, sweep_dir: Path, db_path: Path, allow_changes: 
         if fresh:
             queue.set_meta("sweep", {"name": sweep.name, "description": sweep.description})
     shutil.copyfile(sweep.source, sweep_dir / "sweep.toml")
-    from results.registry import register   # the claims this program will be judged under, fixed at its launch
+    from slimebot.results.registry import register   # the claims this program will be judged under, fixed at its launch
     register(sweep_dir)
     return sync
 

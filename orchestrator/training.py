@@ -1,4 +1,4 @@
-"""The job function the orchestrator runs in practice: one ``agents.job.run_job`` call.
+"""The job function the orchestrator runs in practice: one ``slimebot.agents.job.run_job`` call.
 
 A module of its own so that importing it loads the trainer (torch included): a worker
 imports it before it claims its first job, so a stop signal never falls into the seconds
@@ -10,8 +10,8 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any, Callable
 
-from agents.config import JobConfig
-from agents.job import JobInterrupted, run_job
+from slimebot.agents.config import JobConfig
+from slimebot.agents.job import JobInterrupted, run_job
 
 
 def run_training_job(config: dict[str, Any], out_dir: Path, job_id: str, on_progress: Callable[[dict], None]) -> str:

@@ -7,7 +7,7 @@ child process of the Dask worker).
 A *job function* is called as ``fn(config, out_dir, job_id, on_progress)`` with the job's
 config dict (``JobConfig.to_dict()``) and returns ``"done"`` or ``"interrupted"`` (it got
 SIGTERM or SIGINT, checkpointed and stopped). Any exception is a failed attempt. The one
-used in practice is :func:`orchestrator.training.run_training_job`; tests may name another
+used in practice is :func:`slimebot.orchestrator.training.run_training_job`; tests may name another
 as ``"module:name"``.
 """
 
@@ -24,9 +24,9 @@ import traceback
 from pathlib import Path
 from typing import Any, Callable
 
-from orchestrator.queue import JobQueue, JobRow, new_owner_id
+from slimebot.orchestrator.queue import JobQueue, JobRow, new_owner_id
 
-DEFAULT_JOB_FUNCTION = "orchestrator.training:run_training_job"
+DEFAULT_JOB_FUNCTION = "slimebot.orchestrator.training:run_training_job"
 PROGRESS_INTERVAL_S = 1.0  # how often a job's progress is written to the queue, at most
 # Leases are renewed this many times within their length, so a late or failed renewal or
 # two never lets a live job's lease run out.

@@ -2,8 +2,8 @@
 
 Logs in, pictures out; nothing here imports torch, the game (``envs/``), ``agents/`` or
 ``orchestrator/`` (``tests/test_ground_floor.py`` imports every module with them blocked).
-The log format itself (topics, schemas, writer and reader) is :mod:`runlog.format`, and the
-game's words (modes, the depth range, the thesis's horizons) are :mod:`runlog.game`, both
+The log format itself (topics, schemas, writer and reader) is :mod:`slimebot.runlog.format`, and the
+game's words (modes, the depth range, the thesis's horizons) are :mod:`slimebot.runlog.game`, both
 beneath this and ``agents/``.
 
 

@@ -13,7 +13,7 @@ depth, the 2v2 reward); a sweep over anything else (``"ppo.learning_rate" = [3e-
   length, the depth and the steps done: mean and standard deviation over the seeds.
 
 ``slimebot figures`` adds both to the report, in a section of their own (a report section
-provider of :mod:`results.cli`); :func:`axis_keys`, :func:`axis_figure` and
+provider of :mod:`slimebot.results.cli`); :func:`axis_keys`, :func:`axis_figure` and
 :func:`axis_table` give the same from Python.
 """
 
@@ -26,12 +26,12 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from results.experiments import IDENTITY_KEYS, SEED, WELL_KNOWN_KEYS, experiment_of, facet_keys, flatten_config
-from results.figure_data import FigureData, Panel
-from results.figures import FigureOptions, Runs, fmt, length_label, length_series
-from results.loaders import Sweep
-from results.report import ReportSection
-from runlog.format import EPISODE, EVAL
+from slimebot.results.experiments import IDENTITY_KEYS, SEED, WELL_KNOWN_KEYS, experiment_of, facet_keys, flatten_config
+from slimebot.results.figure_data import FigureData, Panel
+from slimebot.results.figures import FigureOptions, Runs, fmt, length_label, length_series
+from slimebot.results.loaders import Sweep
+from slimebot.results.report import ReportSection
+from slimebot.runlog.format import EPISODE, EVAL
 
 # What the thesis's figures already compare (or what decides which experiment a job is)
 COVERED_KEYS = (*WELL_KNOWN_KEYS, "curriculum.incremental", *IDENTITY_KEYS)
@@ -160,7 +160,7 @@ def table_markdown(table: pd.DataFrame, key: str) -> str:
     return "\n".join(lines)
 
 
-# ---- the report section (results.cli's SECTION_PROVIDERS) ------------------------------------
+# ---- the report section (slimebot.results.cli's SECTION_PROVIDERS) ------------------------------------
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-axes", action="store_true",
@@ -171,7 +171,7 @@ def sections(args: argparse.Namespace, sweep: Sweep, out_dir: Path) -> list[Repo
     keys = [] if getattr(args, "no_axes", False) else axis_keys(sweep)
     if not keys:
         return []
-    from results.plotting import save_all
+    from slimebot.results.plotting import save_all
 
     options = FigureOptions(length=getattr(args, "length", "train"), window=getattr(args, "window", 100))
     formats = tuple(f.strip().lower() for f in getattr(args, "formats", "png").split(",") if f.strip())

@@ -2,7 +2,7 @@
 table of a full synthetic ``thesis-incremental`` sweep (4 deltas x 3 etas x 10 seeds = 120
 jobs of 20M steps: every training episode, evaluation, increment and champion).
 
-The synthetic logs are written once through :class:`runlog.format.RunLog` (about
+The synthetic logs are written once through :class:`slimebot.runlog.format.RunLog` (about
 2.5 million episode messages; a few minutes on two cores) and cached in the temporary
 folder; later runs reuse them. The measured command is ``slimebot figures`` in a child
 process; its peak memory is the largest sum of the resident memory of it and its worker
@@ -31,10 +31,10 @@ from pathlib import Path
 import numpy as np
 import psutil
 
-from results.figures import THESIS_DELTAS, THESIS_ETAS
-from results.synthetic import job_config, job_id_of, simulate_incremental_run, write_job
-from runlog.errors import UserInputError
-from runlog.game import HORIZON_1V1
+from slimebot.results.figures import THESIS_DELTAS, THESIS_ETAS
+from slimebot.results.synthetic import job_config, job_id_of, simulate_incremental_run, write_job
+from slimebot.runlog.errors import UserInputError
+from slimebot.runlog.game import HORIZON_1V1
 
 TARGET_SECONDS = 60.0
 TARGET_PEAK_MB = 2048.0
@@ -115,7 +115,7 @@ def main(args: argparse.Namespace) -> int:
     out = Path(tempfile.mkdtemp(prefix="slimebot-bench-figures-out-"))
     runs = {}
     try:
-        command = [sys.executable, "-m", "orchestrator.cli", "figures", "--results", str(sweep.parent),
+        command = [sys.executable, "-m", "slimebot.orchestrator.cli", "figures", "--results", str(sweep.parent),
                    "--sweep", sweep.name, "--out", str(out)]
         if args.workers:
             command += ["--workers", str(args.workers)]

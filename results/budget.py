@@ -16,10 +16,10 @@ import heapq
 import numpy as np
 import pandas as pd
 
-from results.experiments import EXPERIMENTS, INCREMENTAL, STATIONARY, TEAM_2D, TEAM_3D
-from results.loaders import Sweep
-from runlog.format import EPISODE
-from runlog.game import HORIZON_1V1
+from slimebot.results.experiments import EXPERIMENTS, INCREMENTAL, STATIONARY, TEAM_2D, TEAM_3D
+from slimebot.results.loaders import Sweep
+from slimebot.runlog.format import EPISODE
+from slimebot.runlog.game import HORIZON_1V1
 
 # The thesis's program (chapter 8): jobs and steps per job for each experiment.
 THESIS_PROGRAM = {

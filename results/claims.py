@@ -4,7 +4,7 @@ Each finding is one :class:`Claim`: the thesis's statement and the sentence it c
 (quoted, with its section), a test phrased so that the logs can decide it, the test's
 parameters (thresholds, windows, the share of seeds it needs) and the function that
 measures it. A claim's definition (all of that, and the check's source) is what a sweep
-registers when it is launched (:mod:`results.registry`): a later change shows in the report.
+registers when it is launched (:mod:`slimebot.results.registry`): a later change shows in the report.
 
 Verdicts:
 
@@ -46,16 +46,16 @@ from typing import Callable
 import numpy as np
 import pandas as pd
 
-from results.curves import episode_curve, on_grid, step_grid
-from results.experiments import INCREMENTAL, STATIONARY, TEAM_2D, TEAM_3D, flatten_config
-from results.figures import FigureOptions, Runs, experiment_runs, fmt, millions
-from results.jobfacts import final_depth, first_eval_reaching, late_episodes, step_reaching_depth
-from results.loaders import Sweep
-from results.stats import bootstrap_interval, deciding_counts, logrank_p, permutation_p, share_interval
-from results.survival import kaplan_meier
-from results.table import DEFAULT_THRESHOLD, job_times
-from runlog.format import EPISODE, EVAL, INCREMENT, RECALL
-from runlog.game import HORIZON_1V1, HORIZON_2D_TEAM, HORIZON_3D_COMMON, HORIZON_3D_SHAPED, MAX_DEPTH
+from slimebot.results.curves import episode_curve, on_grid, step_grid
+from slimebot.results.experiments import INCREMENTAL, STATIONARY, TEAM_2D, TEAM_3D, flatten_config
+from slimebot.results.figures import FigureOptions, Runs, experiment_runs, fmt, millions
+from slimebot.results.jobfacts import final_depth, first_eval_reaching, late_episodes, step_reaching_depth
+from slimebot.results.loaders import Sweep
+from slimebot.results.stats import bootstrap_interval, deciding_counts, logrank_p, permutation_p, share_interval
+from slimebot.results.survival import kaplan_meier
+from slimebot.results.table import DEFAULT_THRESHOLD, job_times
+from slimebot.runlog.format import EPISODE, EVAL, INCREMENT, RECALL
+from slimebot.runlog.game import HORIZON_1V1, HORIZON_2D_TEAM, HORIZON_3D_COMMON, HORIZON_3D_SHAPED, MAX_DEPTH
 
 HOLDS, DOES_NOT_HOLD, NOT_ENOUGH = "holds", "does not hold", "not enough data"
 VERDICTS = (HOLDS, DOES_NOT_HOLD, NOT_ENOUGH)

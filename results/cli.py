@@ -15,17 +15,17 @@ from typing import Protocol
 
 import pandas as pd
 
-from results import axes, registry, replay_section
-from results.claims import VERDICTS, claims_json
-from results.experiments import INCREMENTAL, TEAM_3D
-from results.figure_data import FigureData, Skipped
-from results.figures import BAND_KINDS, LENGTH_SOURCES, FigureOptions, build_figures, experiment_runs, figure_order
-from results.loaders import Sweep, find_sweeps, load_sweep
-from results.plotting import FORMATS, save_all
-from results.report import REPORT_NAME, MadeFigure, ReportSection, SweepReport, TableResult, write_report
-from results.survival import km_markdown, km_table, survival_figure
-from results.table import DEFAULT_THRESHOLD, heatmap_figure, job_times, summarize, table_markdown
-from runlog.errors import UserInputError
+from slimebot.results import axes, registry, replay_section
+from slimebot.results.claims import VERDICTS, claims_json
+from slimebot.results.experiments import INCREMENTAL, TEAM_3D
+from slimebot.results.figure_data import FigureData, Skipped
+from slimebot.results.figures import BAND_KINDS, LENGTH_SOURCES, FigureOptions, build_figures, experiment_runs, figure_order
+from slimebot.results.loaders import Sweep, find_sweeps, load_sweep
+from slimebot.results.plotting import FORMATS, save_all
+from slimebot.results.report import REPORT_NAME, MadeFigure, ReportSection, SweepReport, TableResult, write_report
+from slimebot.results.survival import km_markdown, km_table, survival_figure
+from slimebot.results.table import DEFAULT_THRESHOLD, heatmap_figure, job_times, summarize, table_markdown
+from slimebot.runlog.errors import UserInputError
 
 
 CACHE_DIR = ".decoded-segments"

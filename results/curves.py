@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from results.stats import bootstrap_interval
+from slimebot.results.stats import bootstrap_interval
 
 DEFAULT_WINDOW = 100      # stable-baselines3 reports ep_len_mean over the last 100 episodes
 GRID_POINTS = 400
@@ -74,7 +74,7 @@ BAND_RESAMPLES = 2_000    # a band is drawn, not decided on: fewer resamples tha
 
 def seed_band(curves: list[Curve], grid: np.ndarray, bootstrap: bool = True) -> Band:
     """Mean, sample standard deviation (ddof 1; 0 with one seed) and, with ``bootstrap``, the
-    bootstrap interval of the mean (:func:`results.stats.bootstrap_interval`; else NaN) across
+    bootstrap interval of the mean (:func:`slimebot.results.stats.bootstrap_interval`; else NaN) across
     curves, point by point."""
     stacked = np.vstack([on_grid(c, grid) for c in curves]) if curves else np.full((0, len(grid)), np.nan)
     n = np.sum(~np.isnan(stacked), axis=0)

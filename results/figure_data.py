@@ -1,7 +1,7 @@
 """What a figure shows, as data: panels of series, bands, red diamonds and heatmaps.
 
-The figure catalogue (:mod:`results.figures`, :mod:`results.table`) computes these; the
-drawing (:mod:`results.plotting`) turns any of them into PNG and PDF. Tests check these
+The figure catalogue (:mod:`slimebot.results.figures`, :mod:`slimebot.results.table`) computes these; the
+drawing (:mod:`slimebot.results.plotting`) turns any of them into PNG and PDF. Tests check these
 arrays, never pixels.
 """
 

@@ -1,9 +1,9 @@
 """The thesis's figures (chapter 8, appendix B), each computed as data from a sweep's logs.
 
 :func:`build_figures` returns, for every figure of ``docs/experiments.md``, either
-its :class:`~results.figure_data.FigureData` or a :class:`~results.figure_data.Skipped`
+its :class:`~slimebot.results.figure_data.FigureData` or a :class:`~slimebot.results.figure_data.Skipped`
 with the reason the logs cannot support it. Jobs are grouped by thesis experiment (from
-their configs, :mod:`results.experiments`); grid values outside the thesis's (a demo
+their configs, :mod:`slimebot.results.experiments`); grid values outside the thesis's (a demo
 sweep's delta of 300, say) get figures of the same form named ``fig-extra-...``.
 
 Curves are drawn as the thesis does: x = environment steps; y = the mean episode length,
@@ -22,15 +22,15 @@ from typing import Any, Callable
 
 import numpy as np
 
-from results.curves import DEFAULT_WINDOW, GRID_POINTS, Curve, episode_curve, eval_curve, seed_band, step_grid, thin, values_at
-from results.experiments import (DELTA, ETA, EXPERIMENTS, INCREMENTAL, INIT_DEPTH, REWARD, SEED, STATIONARY, TEAM_2D,
+from slimebot.results.curves import DEFAULT_WINDOW, GRID_POINTS, Curve, episode_curve, eval_curve, seed_band, step_grid, thin, values_at
+from slimebot.results.experiments import (DELTA, ETA, EXPERIMENTS, INCREMENTAL, INIT_DEPTH, REWARD, SEED, STATIONARY, TEAM_2D,
                                  TEAM_3D, facet_keys, flatten_config)
-from results.figure_data import FigureData, Markers, Panel, Series, Skipped
-from results.jobfacts import dominant_teammate, final_depth, step_reaching_depth
-from results.loaders import Sweep
-from runlog.errors import UserInputError
-from runlog.format import AGENT_NAMES, EPISODE, EVAL, INCREMENT
-from runlog.game import MAX_DEPTH
+from slimebot.results.figure_data import FigureData, Markers, Panel, Series, Skipped
+from slimebot.results.jobfacts import dominant_teammate, final_depth, step_reaching_depth
+from slimebot.results.loaders import Sweep
+from slimebot.runlog.errors import UserInputError
+from slimebot.runlog.format import AGENT_NAMES, EPISODE, EVAL, INCREMENT
+from slimebot.runlog.game import MAX_DEPTH
 
 LENGTH_SOURCES = ("train", "eval", "both")
 BAND_KINDS = {"bootstrap": "95% bootstrap interval of the mean over seeds", "std": "\u00b11 std over seeds"}
@@ -233,7 +233,7 @@ class Runs:
         return f"final depth {self.final_depth(job_id):g} ({len(rows)} increments)"
 
     def reached_full_at(self, job_id: str) -> float:
-        """The step it reached depth 24 (:func:`results.jobfacts.step_reaching_depth`); inf if never (it sorts last)."""
+        """The step it reached depth 24 (:func:`slimebot.results.jobfacts.step_reaching_depth`); inf if never (it sorts last)."""
         at = step_reaching_depth(self.sweep.job_topic(INCREMENT, job_id), float(self.value(job_id, INIT_DEPTH) or 0.0))
         return np.inf if np.isnan(at) else at
 

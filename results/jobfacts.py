@@ -9,8 +9,8 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from runlog.format import AGENT_NAMES
-from runlog.game import MAX_DEPTH
+from slimebot.runlog.format import AGENT_NAMES
+from slimebot.runlog.game import MAX_DEPTH
 
 LATE_FRACTION = 0.25   # a 2v2 team's behaviour: the last quarter of its episodes
 

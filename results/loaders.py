@@ -9,7 +9,7 @@ its last closed segment: the open ``.part`` file is never touched) and returns a
 :class:`Sweep`:
 
 - ``sweep.jobs``: one row per job: ``job_id``, ``experiment`` (see
-  :mod:`results.experiments`), the grid columns, ``total_steps``, ``steps_done``,
+  :mod:`slimebot.results.experiments`), the grid columns, ``total_steps``, ``steps_done``,
   ``finished``, ``segments`` and ``problems``.
 - ``sweep.topic("/train/episode")`` (also ``sweep.episodes``, ``sweep.evals``,
   ``sweep.increments``, ``sweep.champions``, ``sweep.updates``): one row per message, with
@@ -23,7 +23,7 @@ its last closed segment: the open ``.part`` file is never touched) and returns a
 A damaged job never stops the others: an unreadable or missing segment, or an unreadable
 ``job.toml``, is reported in ``sweep.problems`` (a :class:`Problem`: its kind, the file, and
 as ``str()`` one line naming the file) and in the job's ``problems`` column, and everything
-readable is still loaded. Segments are decoded by :func:`runlog.format.read_segment`.
+readable is still loaded. Segments are decoded by :func:`slimebot.runlog.format.read_segment`.
 """
 
 from __future__ import annotations
@@ -44,12 +44,12 @@ try:
 except ModuleNotFoundError:  # Python 3.10
     import tomli as tomllib
 
-from results.experiments import experiment_of, flatten_config, grid_keys, irrelevant_keys
-from results.parallel import pool_map
-from runlog.format import (AFTER_TRAINING, AGENT_NAMES, CHAMPION, EPISODE, EVAL, FINAL_DIR, INCREMENT, INT_FIELDS, JOB,
+from slimebot.results.experiments import experiment_of, flatten_config, grid_keys, irrelevant_keys
+from slimebot.results.parallel import pool_map
+from slimebot.runlog.format import (AFTER_TRAINING, AGENT_NAMES, CHAMPION, EPISODE, EVAL, FINAL_DIR, INCREMENT, INT_FIELDS, JOB,
                            JOB_TOML, LOG_DIR, PART_SUFFIX, RECALL, RECALL_DIR, TOPIC_FIELDS, UPDATE, CorruptSegmentError,
                            closed_segments, read_open_segment, read_segment, segment_number, segment_path)
-from runlog.layout import upgrade_moved_keys
+from slimebot.runlog.layout import upgrade_moved_keys
 
 
 # what the figures and the table read; /ppo/update is the bulk of a log and plots nothing
@@ -243,7 +243,7 @@ def _all_of_length(values: list, n: int) -> bool:
 
 
 def read_config(job_dir: Path) -> tuple[dict[str, Any] | None, Problem | None]:
-    """The job's config from its job.toml (in the current layout: runlog.layout), or (None, why not)."""
+    """The job's config from its job.toml (in the current layout: slimebot.runlog.layout), or (None, why not)."""
     path = job_dir / JOB_TOML
     if not path.is_file():
         return None, Problem(ProblemKind.CONFIG_MISSING, path)
@@ -309,7 +309,7 @@ def load_job(job_dir: Path | str, topics: Iterable[str] = FIGURE_TOPICS, cache_d
 
     With ``cache_dir``, segments decoded by an earlier run are taken from there. With
     ``include_open``, a running job's open segment is read too, up to its last complete
-    chunk (:func:`runlog.format.read_open_segment`; at most ``LIVE_FLUSH_S`` behind).
+    chunk (:func:`slimebot.runlog.format.read_open_segment`; at most ``LIVE_FLUSH_S`` behind).
     """
     job_dir = Path(job_dir)
     topics = sorted(topics)

@@ -8,7 +8,7 @@ from concurrent.futures import ProcessPoolExecutor
 from multiprocessing import get_context
 from typing import Callable, Iterable
 
-from runlog.mainscript import unguarded_main_line
+from slimebot.runlog.mainscript import unguarded_main_line
 
 
 def can_spawn() -> bool:

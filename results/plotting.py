@@ -1,6 +1,6 @@
-"""Drawing: any :class:`~results.figure_data.FigureData` to PNG and PDF with matplotlib.
+"""Drawing: any :class:`~slimebot.results.figure_data.FigureData` to PNG and PDF with matplotlib.
 
-No numbers are computed here (that is :mod:`results.figures` and :mod:`results.table`);
+No numbers are computed here (that is :mod:`slimebot.results.figures` and :mod:`slimebot.results.table`);
 this module only decides how things look: steps in millions on x, bands as light fills,
 increments as red diamonds, thresholds as dotted grey lines.
 """
@@ -15,8 +15,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from results.figure_data import FigureData, Panel
-from results.parallel import pool_map
+from slimebot.results.figure_data import FigureData, Panel
+from slimebot.results.parallel import pool_map
 
 if TYPE_CHECKING:
     import matplotlib.pyplot as plt

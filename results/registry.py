@@ -1,7 +1,7 @@
 """Claims registered before the data: what a sweep was launched under, and what changed since.
 
 ``slimebot sweep run`` writes ``claims-registered.json`` into the sweep folder when it makes
-the folder (:func:`register`): every claim's definition (:meth:`results.claims.Claim.definition`:
+the folder (:func:`register`): every claim's definition (:meth:`slimebot.results.claims.Claim.definition`:
 statement, quoted sentence, test, parameters, and a digest of its check's code) and the
 registry's digest over them. A resumed or extended sweep keeps the file it was launched with.
 
@@ -20,8 +20,8 @@ import json
 from importlib import metadata
 from pathlib import Path
 
-from results.claims import CLAIMS, Claim, ClaimResult, Facts, decide
-from results.loaders import Sweep
+from slimebot.results.claims import CLAIMS, Claim, ClaimResult, Facts, decide
+from slimebot.results.loaders import Sweep
 
 REGISTRATION = "claims-registered.json"
 

@@ -17,10 +17,10 @@ import subprocess
 import sys
 from pathlib import Path
 
-from results.loaders import Sweep, job_dirs
-from results.report import ReportSection
-from runlog.errors import UserInputError
-from runlog.format import FINAL_DIR
+from slimebot.results.loaders import Sweep, job_dirs
+from slimebot.results.report import ReportSection
+from slimebot.runlog.errors import UserInputError
+from slimebot.runlog.format import FINAL_DIR
 
 FINAL_MODELS = (("learner.zip",), ("teammate-1.zip", "teammate-2.zip"))  # 1v1, 2v2
 REPLAY_DIR = "replays"
@@ -63,7 +63,7 @@ def sections(args: argparse.Namespace, sweep: Sweep, out_dir: Path) -> list[Repo
 def replay_job(job_dir: Path, replay_dir: Path, steps: int) -> str:
     """Run ``slimebot replay`` for one job; returns the report's line for it."""
     video = replay_dir / f"{job_dir.name}.mp4"
-    command = [sys.executable, "-m", "orchestrator.cli", "replay", str(job_dir), "--out", str(video),
+    command = [sys.executable, "-m", "slimebot.orchestrator.cli", "replay", str(job_dir), "--out", str(video),
                "--max-steps", str(steps)]
     try:
         done = subprocess.run(command, capture_output=True, text=True, timeout=TIMEOUT_S)

@@ -2,7 +2,7 @@
 figure skipped, with the reason), and which sweep and jobs each came from.
 
 Other features add their own sections through :class:`ReportSection` (see
-``results.cli.SECTION_PROVIDERS``); they are appended after the figures.
+``slimebot.results.cli.SECTION_PROVIDERS``); they are appended after the figures.
 """
 
 from __future__ import annotations
@@ -13,12 +13,12 @@ from pathlib import Path
 
 import pandas as pd
 
-from results.budget import projection_markdown
-from results.claims import NOT_ENOUGH, ClaimResult, claims_markdown
-from results.figure_data import FigureData, Skipped
-from results.experiments import flatten_config
-from results.figures import FIGURE_BY_NUMBER
-from results.loaders import Sweep
+from slimebot.results.budget import projection_markdown
+from slimebot.results.claims import NOT_ENOUGH, ClaimResult, claims_markdown
+from slimebot.results.figure_data import FigureData, Skipped
+from slimebot.results.experiments import flatten_config
+from slimebot.results.figures import FIGURE_BY_NUMBER
+from slimebot.results.loaders import Sweep
 
 REPORT_NAME = "report.md"
 JOBS_SHOWN_INLINE = 6
@@ -56,7 +56,7 @@ class SweepReport:
     extra_sections: list[ReportSection] = field(default_factory=list)
     settings: dict[str, str] = field(default_factory=dict)
     claims: list[ClaimResult] = field(default_factory=list)
-    history: list[str] = field(default_factory=list)       # results.registry.decide_registered's lines
+    history: list[str] = field(default_factory=list)       # slimebot.results.registry.decide_registered's lines
     digests: tuple[str, str] = ("", "")                    # the registered digest ("": none), the current one
 
 

@@ -8,7 +8,7 @@ median with a 95% interval. A median that the data cannot reach is ``inf`` (more
 of the runs were censored first), and an upper bound of ``inf`` says the interval is open.
 
 :func:`km_table` gives, for each (delta, eta) of the eq. 6.4 times
-(:func:`results.table.job_times`), the median steps to full depth and its interval;
+(:func:`slimebot.results.table.job_times`), the median steps to full depth and its interval;
 :func:`survival_figure` draws the curves, one panel per delta.
 """
 
@@ -19,8 +19,8 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from results.figure_data import FigureData, Panel, Series
-from results.figures import fmt, millions
+from slimebot.results.figure_data import FigureData, Panel, Series
+from slimebot.results.figures import fmt, millions
 
 ETA_COLORS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown")
 

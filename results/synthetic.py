@@ -18,8 +18,8 @@ from typing import Any
 import numpy as np
 import tomli_w
 
-from runlog.format import AGENT_NAMES, CHAMPION, EPISODE, EVAL, INCREMENT, JOB_TOML, LOG_DIR, RunLog
-from runlog.game import HORIZON_1V1, MAX_DEPTH, MAX_EPISODE_STEPS
+from slimebot.runlog.format import AGENT_NAMES, CHAMPION, EPISODE, EVAL, INCREMENT, JOB_TOML, LOG_DIR, RunLog
+from slimebot.runlog.game import HORIZON_1V1, MAX_DEPTH, MAX_EPISODE_STEPS
 
 RANDOM_PLAY_LENGTH = 450.0   # the thesis: random play lasts about 450 steps
 

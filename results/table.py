@@ -11,7 +11,7 @@ counted, never dropped. A job still running that has not got there yet is counte
 *running* (its time is unknown, not censored at its budget).
 
 For each (delta, eta): over the seeds that got there, the mean, the sample standard
-deviation and a bootstrap 95% interval of the mean (:func:`results.stats.bootstrap_interval`:
+deviation and a bootstrap 95% interval of the mean (:func:`slimebot.results.stats.bootstrap_interval`:
 percentile method, 10,000 resamples of the seeds, a fixed random seed); plus the mean with
 censored runs counted at their budget, a lower bound of the true mean, which the heatmap
 colours.
@@ -23,13 +23,13 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from results.experiments import DELTA, ETA, SEED
-from results.figure_data import FigureData, Heatmap, Panel
-from results.figures import Runs, fmt, millions
-from results.jobfacts import first_eval_reaching, step_reaching_depth
-from results.stats import bootstrap_interval
-from runlog.format import EVAL, INCREMENT
-from runlog.game import MAX_DEPTH
+from slimebot.results.experiments import DELTA, ETA, SEED
+from slimebot.results.figure_data import FigureData, Heatmap, Panel
+from slimebot.results.figures import Runs, fmt, millions
+from slimebot.results.jobfacts import first_eval_reaching, step_reaching_depth
+from slimebot.results.stats import bootstrap_interval
+from slimebot.runlog.format import EVAL, INCREMENT
+from slimebot.runlog.game import MAX_DEPTH
 
 DEFAULT_THRESHOLD = 2500.0     # "close to the optimal episode length of 3000" (section 8.1.2)
 MEASURES = {

@@ -1,10 +1,10 @@
 """The ground floor of the project: what every other package stands on and none of them owns.
 
-- :mod:`runlog.game`: the game's shared words (modes, seats, observation sizes, the depth
+- :mod:`slimebot.runlog.game`: the game's shared words (modes, seats, observation sizes, the depth
   range, the episode limit, the thesis's horizons).
-- :mod:`runlog.format`: the log format of a training run (topics, schemas, writer, reader);
+- :mod:`slimebot.runlog.format`: the log format of a training run (topics, schemas, writer, reader);
   ``agents/`` writes logs through it and ``results/`` reads them through it.
-- :mod:`runlog.layout`: the job config's dotted keys; :mod:`runlog.mainscript`: whether the
+- :mod:`slimebot.runlog.layout`: the job config's dotted keys; :mod:`slimebot.runlog.mainscript`: whether the
   main script may be re-run by spawned processes.
 
 It imports none of the project's other packages (nor torch, nor gymnasium).

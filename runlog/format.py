@@ -42,7 +42,7 @@ import zstandard
 from mcap.opcode import Opcode
 from mcap.writer import MCAP0_MAGIC, CompressionType, Writer
 
-from runlog.game import MODES
+from slimebot.runlog.game import MODES
 
 # --- the topics -----------------------------------------------------------------------
 # Writers and readers name topics by these constants; when each is written and what it
@@ -101,7 +101,7 @@ _PER_AGENT = "one entry per learning agent: 1v1 [learner]; 2v2 [teammate-1, team
 _SECTION = {"type": "object", "additionalProperties": True}  # a job.toml table; JobConfig owns its keys
 
 #: ``/job``'s ``config``: the resolved job config (``job.toml``); its tables are open because
-#: ``agents.config.JobConfig`` owns their keys (and ``ppo`` takes any stable-baselines3 keyword).
+#: ``slimebot.agents.config.JobConfig`` owns their keys (and ``ppo`` takes any stable-baselines3 keyword).
 _CONFIG = _object({
     "name": _STR, "mode": {"type": "string", "enum": list(MODES)}, "seed": _INT, "total_steps": _INT,
     "checkpoint_every": _INT, "torch_threads": _INT, "portable_floats": {"type": "boolean"},

@@ -8,14 +8,14 @@ without importing the game: this module is plain Python, with no import at all.
 
 #: The game's modes: one learner against a frozen opponent, or two teammates against two.
 MODES = ("1v1", "2v2")
-#: Players in one game (seats 0 .. n-1; ``envs.core`` says which seat stands where).
+#: Players in one game (seats 0 .. n-1; ``slimebot.envs.core`` says which seat stands where).
 PLAYERS = {"1v1": 2, "2v2": 4}
 #: The numbers one seat observes per step.
 OBS_DIM = {"1v1": 18, "2v2": 30}
 
 #: The court's full depth (z); the curriculum grows the depth from its start up to this.
 MAX_DEPTH = 24.0
-#: The game's time limit in steps (``envs.core.GameConfig.max_steps``): an evaluation's mean
+#: The game's time limit in steps (``slimebot.envs.core.GameConfig.max_steps``): an evaluation's mean
 #: episode length never exceeds it, so a larger delta would never be reached.
 MAX_EPISODE_STEPS = 3000
 

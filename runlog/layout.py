@@ -1,11 +1,11 @@
 """The job config's layout as files hold it: dotted keys, and the keys that moved between versions.
 
-A job config is a TOML table of tables (``agents.config.JobConfig.to_dict``); a sweep's grid,
+A job config is a TOML table of tables (``slimebot.agents.config.JobConfig.to_dict``); a sweep's grid,
 a checkpoint comparison and the results' columns all name its entries with dotted keys
 (``"curriculum.delta"``). Configs are stored in ``job.toml``, in each log's ``/job`` record,
 in checkpoints and in a sweep's queue, so a results folder written by an older version still
 holds the old layout: :func:`upgrade_moved_keys` reads it in the new one. Files people write
-(job and sweep files) are refused instead when they use an old place (``agents.config``).
+(job and sweep files) are refused instead when they use an old place (``slimebot.agents.config``).
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ import copy
 import json
 from typing import Any
 
-from runlog.errors import UserInputError
+from slimebot.runlog.errors import UserInputError
 
 #: Keys that moved between tables (in 0.2.0, Algorithm 6.3's settings joined delta in
 #: ``[curriculum]``): the old place -> the new one.
@@ -78,10 +78,10 @@ def set_dotted(table: dict[str, Any], dotted: str, value: Any) -> None:
 
 #: Top-level keys a job may change and still be the same job: they change no step's
 #: outcome, only how far it runs, how it is checkpointed and what it streams live. A job resumes under changed
-#: values (``agents.job``), its sweep id leaves them out (a raised budget continues the
-#: job in its folder, ``orchestrator.sweep``), and figures never split on them
-#: (``results.experiments``). Not ``torch_threads``: torch's and MKL's sums split by
-#: thread, so 1 and 2 threads give other bits (``agents.portable_floats``).
+#: values (``slimebot.agents.job``), its sweep id leaves them out (a raised budget continues the
+#: job in its folder, ``slimebot.orchestrator.sweep``), and figures never split on them
+#: (``slimebot.results.experiments``). Not ``torch_threads``: torch's and MKL's sums split by
+#: thread, so 1 and 2 threads give other bits (``slimebot.agents.portable_floats``).
 RESUMABLE_KEYS = ("total_steps", "checkpoint_every", "tensorboard")
 
 

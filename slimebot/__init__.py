@@ -2,57 +2,54 @@
 
     import slimebot
 
-    slimebot.run_sweep("sweeps/smoke.toml", "runs", workers=2)    # orchestrator.run_sweep
-    sweep = slimebot.load_sweep("runs/smoke")                     # results.loaders.load_sweep
+    slimebot.run_sweep("sweeps/smoke.toml", "runs", workers=2)    # slimebot.orchestrator.run_sweep
+    sweep = slimebot.load_sweep("runs/smoke")                     # slimebot.results.loaders.load_sweep
     config = slimebot.JobConfig.load("sweeps/jobs/smoke-1v1.toml")
-    model, env = slimebot.load_job_model("runs/smoke/<job-id>")    # agents.jobmodel.load_job_model
+    model, env = slimebot.load_job_model("runs/smoke/<job-id>")    # slimebot.agents.jobmodel.load_job_model
     env = gymnasium.make("slimebot:SlimebotVolley-v0")             # imports this module, which registers it
     python -m slimebot sweep status --results runs                # the slimebot command
 
-A facade over the packages the code lives in (``envs``, ``agents``, ``orchestrator``,
-``results``, ``runlog``): importing it registers ``SlimebotVolley-v0`` (with gymnasium,
-now or once that is imported) and imports nothing heavy; each name above is imported when
-first used. Those packages are top-level names, so a project of one's own with its own
-``envs/`` (or ``agents/``, ``results/``, ...) package would shadow them: this module then
-stops at once naming the folder, rather than mixing the two.
+All of the code lives under this name: ``slimebot.envs`` (the game and its adapters),
+``slimebot.agents`` (a training job), ``slimebot.orchestrator`` (sweeps, workers, the command
+line), ``slimebot.results`` (figures and claims) and ``slimebot.runlog`` (the log format, the
+floor they stand on). The repository keeps them as its top-level folders (``envs/``,
+``agents/``, ...); ``pyproject.toml`` installs each as a subpackage of this one, so a project
+with its own ``envs/``, ``agents/`` or ``results/`` package imports its own and slimebot's side
+by side. Run from a source checkout (its folder first on ``sys.path``: ``python -m pytest`` or
+``python -m slimebot`` there), this package finds them beside its own folder.
+
+Importing this module registers ``SlimebotVolley-v0`` with gymnasium (now or once that is
+imported: :mod:`slimebot._gym`) and imports nothing heavy; each name above is imported when
+first used.
 """
 
 from __future__ import annotations
 
 import importlib
-import importlib.util
 from pathlib import Path
 
+from slimebot._gym import register_now_or_after_gymnasium
+
 PACKAGES = ("runlog", "envs", "agents", "orchestrator", "results")
-_ROOT = Path(__file__).resolve().parent.parent  # where slimebot's packages are installed beside this one
+
+# A source checkout: the packages are the repository's folders beside slimebot/ (installed,
+# they are inside it, pyproject.toml's package-dir)
+_CHECKOUT = Path(__file__).resolve().parent.parent
+if not (Path(__file__).resolve().parent / "envs").is_dir() and (_CHECKOUT / "envs" / "__init__.py").is_file():
+    __path__.append(str(_CHECKOUT))
 
 # name -> (module, attribute): the API, imported when first used
 API = {
-    "run_sweep": ("orchestrator.sweep_cli", "run_sweep"),
-    "load_sweep": ("results.loaders", "load_sweep"),
-    "JobConfig": ("agents.config", "JobConfig"),
-    "run_job": ("agents.job", "run_job"),
-    "load_job_model": ("agents.jobmodel", "load_job_model"),
-    "ENV_ID": ("envs", "ENV_ID"),
+    "run_sweep": ("slimebot.orchestrator.sweep_cli", "run_sweep"),
+    "load_sweep": ("slimebot.results.loaders", "load_sweep"),
+    "JobConfig": ("slimebot.agents.config", "JobConfig"),
+    "run_job": ("slimebot.agents.job", "run_job"),
+    "load_job_model": ("slimebot.agents.jobmodel", "load_job_model"),
+    "ENV_ID": ("slimebot._gym", "ENV_ID"),
 }
 __all__ = sorted(API)
 
-
-def _check_not_shadowed() -> None:
-    """Each of slimebot's packages must be slimebot's, not a same-named one of the project
-    that imports it (found first on ``sys.path``)."""
-    for name in PACKAGES:
-        spec = importlib.util.find_spec(name)
-        origin = Path(spec.origin).resolve().parent.parent if spec is not None and spec.origin else None
-        if origin != _ROOT:
-            found = "nothing" if spec is None else f"{Path(spec.origin).parent}"
-            raise ImportError(f"slimebot: the package {name!r} resolves to {found}, not slimebot's ({_ROOT / name}): "
-                              f"a project's own '{name}' package shadows it; run from another folder (or rename "
-                              f"that package) until slimebot's packages move under slimebot.*")
-
-
-_check_not_shadowed()
-importlib.import_module("envs")  # registers SlimebotVolley-v0 with gymnasium, now or once it is imported
+register_now_or_after_gymnasium()
 
 
 def __getattr__(name: str):

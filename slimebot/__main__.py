@@ -1,5 +1,5 @@
 """``python -m slimebot ...`` is the ``slimebot`` command."""
 
-from orchestrator.cli import main
+from slimebot.orchestrator.cli import main
 
 raise SystemExit(main())

@@ -9,10 +9,10 @@ import numpy as np
 import torch
 from stable_baselines3 import PPO
 
-from agents.config import JobConfig
-from agents.job import Job
-from agents.rollout import collect_rollout
-from runlog.format import AFTER_TRAINING, TOPIC_FIELDS, read_log_dir
+from slimebot.agents.config import JobConfig
+from slimebot.agents.job import Job
+from slimebot.agents.rollout import collect_rollout
+from slimebot.runlog.format import AFTER_TRAINING, TOPIC_FIELDS, read_log_dir
 from test_agents_job import PEAK_MEMORY_LIMIT_KB, train_measuring_memory
 
 REPO = Path(__file__).resolve().parents[1]

@@ -7,7 +7,7 @@ import json
 
 import pytest
 
-from agents import bench
+from slimebot.agents import bench
 
 
 def test_bench_json_has_the_documented_shape(capsys, monkeypatch):
@@ -62,7 +62,7 @@ def test_projection_packs_the_thesis_program_onto_two_cores():
 
 
 def test_the_trained_case_plays_the_committed_policy_at_depth_24_with_long_episodes():
-    from agents.bench import TRAINED_POLICY, bench_preset
+    from slimebot.agents.bench import TRAINED_POLICY, bench_preset
 
     result = bench_preset("1v1", "fast", min_steps=8_192, trained=TRAINED_POLICY)
     # the policy plays about 2,900-step rallies against itself; untrained play lasts about 400

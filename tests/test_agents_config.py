@@ -10,8 +10,8 @@ from pathlib import Path
 
 import pytest
 
-from agents.config import PRESETS, JobConfig
-from runlog.layout import MOVED_KEYS
+from slimebot.agents.config import PRESETS, JobConfig
+from slimebot.runlog.layout import MOVED_KEYS
 
 
 def test_presets_set_the_documented_update():
@@ -94,7 +94,7 @@ def test_cli_rejects_bad_job_before_any_work(tmp_path):
     job = tmp_path / "typo.toml"
     job.write_text("[curriculum]\ndelat = 500\n")
     out = tmp_path / "out"
-    proc = subprocess.run([sys.executable, "-m", "orchestrator.cli", "train", str(job), "--out", str(out)],
+    proc = subprocess.run([sys.executable, "-m", "slimebot.orchestrator.cli", "train", str(job), "--out", str(out)],
                           capture_output=True, text=True)
     assert proc.returncode == 2
     assert "typo.toml: key 'curriculum.delat' is unknown; did you mean 'delta'?" in proc.stderr
@@ -107,7 +107,7 @@ def test_rollout_advantage_normalization_is_ppo1_s():
     update sees the whole rollout's advantages at zero mean and unit std (returns untouched)."""
     import numpy as np
 
-    from agents.learners import make_learners
+    from slimebot.agents.learners import make_learners
 
     ppo = {"preset": "parallel", "n_steps": 8, "batch_size": 32, "n_epochs": 1, "normalize_advantage_over": "rollout"}
     config = JobConfig.from_dict({"name": "t", "ppo": ppo})
@@ -121,7 +121,7 @@ def test_rollout_advantage_normalization_is_ppo1_s():
     returns = buffer.returns.copy()
     buffer.full = True
     seen = {}
-    # the update the learner runs (agents.fast_ppo's, as for every MLP policy), made to show what it sees
+    # the update the learner runs (slimebot.agents.fast_ppo's, as for every MLP policy), made to show what it sees
     learner.update.train = lambda: seen.update(advantages=buffer.advantages.copy(), returns=buffer.returns.copy())
     learner.train(steps_done=128, total_steps=1024)
     assert abs(seen["advantages"].mean()) < 1e-6 and abs(seen["advantages"].std() - 1.0) < 1e-4
@@ -170,9 +170,9 @@ def test_a_resolved_config_crosses_without_being_resolved_again():
 
 def test_the_docstring_example_is_the_defaults():
     """The module docstring's job file shows every default of a 1v1 thesis job."""
-    import agents.config
+    import slimebot.agents.config
 
-    text = agents.config.__doc__.split("A job file, with every default of a 1v1 job of the ``thesis`` preset::")[1]
+    text = slimebot.agents.config.__doc__.split("A job file, with every default of a 1v1 job of the ``thesis`` preset::")[1]
     example = "\n".join(line[4:] for line in text.splitlines() if line.startswith("    "))
     example = example.replace("# n_games = 16", "n_games = 1")
     written = JobConfig.from_dict(tomllib.loads(example)).to_dict()

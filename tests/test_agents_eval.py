@@ -8,10 +8,10 @@ import sys
 import numpy as np
 import pytest
 
-from agents.eval_cli import evaluate_saved
-from agents.job import run_job
-from results.loaders import load_job
-from runlog.format import RECALL, RECALL_DIR
+from slimebot.agents.eval_cli import evaluate_saved
+from slimebot.agents.job import run_job
+from slimebot.results.loaders import load_job
+from slimebot.runlog.format import RECALL, RECALL_DIR
 from tests.test_agents_job import small_job
 
 
@@ -32,5 +32,5 @@ def test_eval_logs_the_final_policy_at_each_depth_and_the_loaders_read_it(tmp_pa
 def test_eval_refuses_an_unfinished_job_and_bad_depths(tmp_path):
     with pytest.raises(FileNotFoundError, match="final model"):
         evaluate_saved(tmp_path, [0.0])
-    proc = subprocess.run([sys.executable, "-m", "orchestrator.cli", "eval", "--help"], capture_output=True, text=True)
+    proc = subprocess.run([sys.executable, "-m", "slimebot.orchestrator.cli", "eval", "--help"], capture_output=True, text=True)
     assert proc.returncode == 0 and "--depths" in proc.stdout

@@ -10,8 +10,8 @@ from stable_baselines3.common.policies import ActorCriticPolicy
 
 import numpy as np
 
-from agents.fast_policy import FastSampler, categorical_sample, sampler, supports
-from envs.spaces import observation_space
+from slimebot.agents.fast_policy import FastSampler, categorical_sample, sampler, supports
+from slimebot.envs.spaces import observation_space
 
 OBS = observation_space(30)  # the learners' (2v2) space
 

@@ -3,7 +3,7 @@
 Two learners are built alike from the same seed and their buffers filled with the same
 rollout (the policy's own actions, values and log-probs on random observations, random
 rewards and episode starts); one is updated by ``PPO.train``, the other by
-:class:`agents.fast_ppo.FastUpdate`, each from the same numpy state (the minibatch order),
+:class:`slimebot.agents.fast_ppo.FastUpdate`, each from the same numpy state (the minibatch order),
 for two updates (the second starts from a stepped Adam state).
 """
 
@@ -13,9 +13,9 @@ import numpy as np
 import pytest
 import torch
 
-from agents.config import JobConfig
-from agents.fast_ppo import FastUpdate, supports
-from agents.learners import make_learners
+from slimebot.agents.config import JobConfig
+from slimebot.agents.fast_ppo import FastUpdate, supports
+from slimebot.agents.learners import make_learners
 
 N_GAMES, N_STEPS, OBS_DIM = 8, 64, 12
 # Float32 rounding: the hand-written gradient sums in another order than autograd's (3e-7 of

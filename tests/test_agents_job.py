@@ -12,10 +12,10 @@ import tomllib
 import torch
 from stable_baselines3 import PPO
 
-from agents.checkpoint import CorruptCheckpointError, list_checkpoints, load_checkpoint, save_checkpoint
-from agents.config import JobConfig
-from agents.job import run_job
-from runlog.format import AFTER_TRAINING, TOPIC_FIELDS, read_log_dir
+from slimebot.agents.checkpoint import CorruptCheckpointError, list_checkpoints, load_checkpoint, save_checkpoint
+from slimebot.agents.config import JobConfig
+from slimebot.agents.job import run_job
+from slimebot.runlog.format import AFTER_TRAINING, TOPIC_FIELDS, read_log_dir
 
 REPO = Path(__file__).resolve().parents[1]
 PEAK_MEMORY_LIMIT_KB = 1024 * 1024  # a job's peak resident memory stays under 1 GB
@@ -68,7 +68,7 @@ def test_smoke_1v1_end_to_end(tmp_path):
     resolved = tomllib.loads((out / "job.toml").read_text())
     assert JobConfig.from_dict(resolved) == JobConfig.load(SMOKE_1V1)
 
-    again = subprocess.run([sys.executable, "-m", "orchestrator.cli", "train", str(SMOKE_1V1), "--out", str(out), "--quiet"],
+    again = subprocess.run([sys.executable, "-m", "slimebot.orchestrator.cli", "train", str(SMOKE_1V1), "--out", str(out), "--quiet"],
                            capture_output=True, text=True, timeout=60)
     assert again.returncode == 0 and "resumed from step 24,576" in again.stdout  # finished: nothing re-run
     assert list(read_log_dir(out / "log")) == records
@@ -132,7 +132,7 @@ def test_resume_with_another_config_is_refused(tmp_path):
 
 def train_measuring_memory(job_file: Path, out: Path, *extra: str) -> tuple[subprocess.CompletedProcess, int]:
     """``slimebot train`` in a child process; returns it and its peak resident memory (kB)."""
-    code = ("import resource, sys; from orchestrator.cli import main; rc = main(sys.argv[1:]); "
+    code = ("import resource, sys; from slimebot.orchestrator.cli import main; rc = main(sys.argv[1:]); "
             "print('peak-rss-kb', resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, file=sys.stderr); sys.exit(rc)")
     proc = subprocess.run([sys.executable, "-c", code, "train", str(job_file), "--out", str(out), *extra],
                           capture_output=True, text=True, timeout=120)

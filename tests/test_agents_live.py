@@ -11,8 +11,8 @@ import zipfile
 import pytest
 import torch
 
-from agents.job import run_job
-from agents.live import TensorBoardStream
+from slimebot.agents.job import run_job
+from slimebot.agents.live import TensorBoardStream
 from test_agents_job import small_job
 
 event_accumulator = pytest.importorskip("tensorboard.backend.event_processing.event_accumulator")
@@ -55,13 +55,13 @@ def test_the_ppo_keyword_points_at_the_job_key():
 
 
 def test_a_local_sweep_asking_for_tensorboard_without_it_is_refused_before_it_starts(tmp_path, monkeypatch):
-    import agents.live
-    from orchestrator.sweep_cli import run_sweep
+    import slimebot.agents.live
+    from slimebot.orchestrator.sweep_cli import run_sweep
     from test_orchestrator_run import tiny_sweep
 
     sweep = tiny_sweep(tmp_path, [0], total_steps=2_048)
     sweep.write_text(sweep.read_text().replace('mode = "1v1"', 'mode = "1v1"\ntensorboard = true'))
-    monkeypatch.setattr(agents.live, "available", lambda: False)
+    monkeypatch.setattr(slimebot.agents.live, "available", lambda: False)
     with pytest.raises(ValueError, match=r"tensorboard = true needs the tensorboard package"):
         run_sweep(sweep, tmp_path / "runs", workers=1, progress=False)
     assert not (tmp_path / "runs").exists()  # nothing written

@@ -1,7 +1,7 @@
 """A job's saved models load with the project's envs and go on training, as SB3 users expect.
 
 ``PPO.load(path, env=...)`` refuses an env whose spaces differ from the model's, so the
-learners must be built with the envs' own spaces (:mod:`envs.spaces`).
+learners must be built with the envs' own spaces (:mod:`slimebot.envs.spaces`).
 """
 
 from __future__ import annotations
@@ -10,10 +10,10 @@ import gymnasium as gym
 import pytest
 from stable_baselines3 import PPO
 
-from agents.job import run_job
-from envs import ENV_ID
-from envs.vec_env import SlimeVolleyVecEnv
-from runlog.format import AGENT_NAMES
+from slimebot.agents.job import run_job
+from slimebot.envs import ENV_ID
+from slimebot.envs.vec_env import SlimeVolleyVecEnv
+from slimebot.runlog.format import AGENT_NAMES
 from test_agents_job import small_job
 
 MORE_STEPS = 256  # a few hundred steps of training after the load
@@ -67,7 +67,7 @@ def test_load_job_model_builds_the_env_from_the_job_config_for_learn_and_evaluat
     reads the action space, mode and depth from the job."""
     from stable_baselines3.common.evaluation import evaluate_policy
 
-    from agents.jobmodel import load_job_model
+    from slimebot.agents.jobmodel import load_job_model
 
     mode, action_space, files = trained
     job = files[0].parent.parent

@@ -13,9 +13,9 @@ import tomli_w
 import torch
 from stable_baselines3 import PPO
 
-from agents.checkpoint import list_checkpoints
-from agents.config import JobConfig
-from runlog.format import read_log_dir
+from slimebot.agents.checkpoint import list_checkpoints
+from slimebot.agents.config import JobConfig
+from slimebot.runlog.format import read_log_dir
 
 JOB_1V1 = {
     "name": "resume-1v1", "mode": "1v1", "seed": 3, "total_steps": 20_480, "checkpoint_every": 4_096,
@@ -63,7 +63,7 @@ def assert_same_run(a: Path, b: Path, names: list[str]) -> None:
 
 
 def train_command(job_file: Path, out: Path) -> list[str]:
-    return [sys.executable, "-m", "orchestrator.cli", "train", str(job_file), "--out", str(out), "--quiet"]
+    return [sys.executable, "-m", "slimebot.orchestrator.cli", "train", str(job_file), "--out", str(out), "--quiet"]
 
 
 def kill_after_checkpoints(job_file: Path, out: Path, n_checkpoints: int, extra_delay_s: float,

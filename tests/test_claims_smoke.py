@@ -13,8 +13,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from results.claims import HOLDS, NOT_ENOUGH, check_claims
-from results.loaders import load_sweep
+from slimebot.results.claims import HOLDS, NOT_ENOUGH, check_claims
+from slimebot.results.loaders import load_sweep
 
 FIXTURE = Path(__file__).resolve().parent / "fixtures" / "claims-smoke"
 

@@ -11,13 +11,13 @@ from pathlib import Path
 
 import pytest
 
-from orchestrator.cli import BENCHES, COMMANDS
+from slimebot.orchestrator.cli import BENCHES, COMMANDS
 
 REPO = Path(__file__).resolve().parents[1]
 
 
 def slimebot(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "orchestrator.cli", *args], cwd=REPO,
+    return subprocess.run([sys.executable, "-m", "slimebot.orchestrator.cli", *args], cwd=REPO,
                           capture_output=True, text=True, timeout=120)
 
 
@@ -82,7 +82,7 @@ def test_bare_slimebot_is_a_usage_error_on_stderr():
 def test_figures_help_imports_no_plotting_or_survival_library():
     """`slimebot figures --help` is quick: matplotlib's pyplot and lifelines (with scipy) load
     only when a figure is drawn or an estimate made."""
-    code = ("import sys\nfrom orchestrator.cli import main\n"
+    code = ("import sys\nfrom slimebot.orchestrator.cli import main\n"
             "try:\n    main(['figures', '--help'])\nexcept SystemExit:\n    pass\n"
             "print(sorted(m for m in ('matplotlib.pyplot', 'lifelines', 'scipy', 'torch') if m in sys.modules))")
     proc = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, timeout=120)
@@ -95,14 +95,14 @@ def test_figures_help_imports_no_plotting_or_survival_library():
 # what the command line does with an error from deep inside a command.
 RAISING_INSIDE = """
 import sys
-import orchestrator.sweep_cli
-from orchestrator.cli import main
-from runlog.errors import UserInputError
+import slimebot.orchestrator.sweep_cli
+from slimebot.orchestrator.cli import main
+from slimebot.runlog.errors import UserInputError
 
 def find_sweeps(results, name):
     raise {error}("{message}")
 
-orchestrator.sweep_cli.find_sweeps = find_sweeps
+slimebot.orchestrator.sweep_cli.find_sweeps = find_sweeps
 sys.exit(main(["sweep", "status", "--results", "runs"]))
 """
 

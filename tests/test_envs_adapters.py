@@ -8,11 +8,11 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 from pettingzoo.test import parallel_api_test
 
-import envs  # noqa: F401  (registers SlimebotVolley-v0)
-from envs.core import GameConfig, SlimeVolleyCore
-from envs.curriculum import DepthCurriculum
-from envs.pettingzoo_env import AGENTS, SlimebotVolley2v2
-from envs.vec_env import SlimeVolleyVecEnv
+import slimebot  # noqa: F401  (registers SlimebotVolley-v0)
+from slimebot.envs.core import GameConfig, SlimeVolleyCore
+from slimebot.envs.curriculum import DepthCurriculum
+from slimebot.envs.pettingzoo_env import AGENTS, SlimebotVolley2v2
+from slimebot.envs.vec_env import SlimeVolleyVecEnv
 
 EPISODE_KEYS = {"seat", "length", "reward", "score", "contacts", "region_steps", "depth", "lives",
                 "terminal_observation", "TimeLimit.truncated", "episode"}

@@ -8,7 +8,7 @@ import sys
 
 
 def _bench(*args: str) -> subprocess.CompletedProcess:
-    command = [sys.executable, "-m", "orchestrator.cli", "bench", "env", "--repeats", "1", "--seconds", "0.01", *args]
+    command = [sys.executable, "-m", "slimebot.orchestrator.cli", "bench", "env", "--repeats", "1", "--seconds", "0.01", *args]
     return subprocess.run(command, capture_output=True, text=True, timeout=120)
 
 
@@ -30,6 +30,6 @@ def test_bench_env_table_and_bad_input():
     assert done.returncode == 0, done.stderr
     assert "1v1" in done.stdout and "2v2" in done.stdout and "1024" in done.stdout
     assert "vector_entry_point" in done.stdout and "sync" in done.stdout
-    bad = subprocess.run([sys.executable, "-m", "orchestrator.cli", "bench", "env", "--repeats", "0"],
+    bad = subprocess.run([sys.executable, "-m", "slimebot.orchestrator.cli", "bench", "env", "--repeats", "0"],
                          capture_output=True, text=True, timeout=60)
     assert bad.returncode == 2 and "--repeats must be >= 1" in bad.stderr

@@ -1,4 +1,4 @@
-"""The gymnasium side: the vector env (``make_vec``), rendering and RecordVideo, making without ``import envs``."""
+"""The gymnasium side: the vector env (``make_vec``), rendering and RecordVideo, making with no import first."""
 
 from __future__ import annotations
 
@@ -11,9 +11,9 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 from gymnasium.vector import AutoresetMode
 
-import envs
-from envs.drawing import count_frames
-from envs.gym_vector_env import SlimebotVolleyVectorEnv
+from slimebot.envs import ENV_ID
+from slimebot.envs.drawing import count_frames
+from slimebot.envs.gym_vector_env import SlimebotVolleyVectorEnv
 
 
 def mirror_opponent(obs: np.ndarray) -> np.ndarray:
@@ -23,7 +23,7 @@ def mirror_opponent(obs: np.ndarray) -> np.ndarray:
 
 # --- the vector env -------------------------------------------------------------------
 def test_make_vec_builds_the_batched_vector_env():
-    env = gym.make_vec(envs.ENV_ID, num_envs=64, vectorization_mode="vector_entry_point")
+    env = gym.make_vec(ENV_ID, num_envs=64, vectorization_mode="vector_entry_point")
     assert isinstance(env, SlimebotVolleyVectorEnv) and env.num_envs == 64
     assert env.metadata["autoreset_mode"] is AutoresetMode.SAME_STEP
     assert env.single_observation_space.shape == (18,) and env.observation_space.shape == (64, 18)
@@ -33,8 +33,8 @@ def test_make_vec_builds_the_batched_vector_env():
     assert obs in env.observation_space and obs.dtype == np.float32
     assert reward.shape == terminated.shape == truncated.shape == (64,)
     assert reward.dtype == np.float64 and terminated.dtype == truncated.dtype == bool
-    assert gym.make_vec(envs.ENV_ID, num_envs=2).__class__ is SlimebotVolleyVectorEnv  # the default mode too
-    discrete = gym.make_vec(envs.ENV_ID, num_envs=3, action_space="discrete")
+    assert gym.make_vec(ENV_ID, num_envs=2).__class__ is SlimebotVolleyVectorEnv  # the default mode too
+    discrete = gym.make_vec(ENV_ID, num_envs=3, action_space="discrete")
     assert discrete.action_space == gym.spaces.MultiDiscrete([18, 18, 18])
 
 
@@ -42,8 +42,8 @@ def test_vector_env_matches_gymnasiums_sync_vector_env_step_for_step():
     """The same games as gymnasium's own SyncVectorEnv (same-step autoreset) over one-game envs:
     observations, rewards, ends and the vector ``infos`` (keys, masks, final_obs, final_info)."""
     kwargs = {"init_depth": 6.0, "max_steps": 400, "opponent": mirror_opponent}
-    ours = gym.make_vec(envs.ENV_ID, num_envs=6, vectorization_mode="vector_entry_point", **kwargs)
-    sync = gym.make_vec(envs.ENV_ID, num_envs=6, vectorization_mode="sync",
+    ours = gym.make_vec(ENV_ID, num_envs=6, vectorization_mode="vector_entry_point", **kwargs)
+    sync = gym.make_vec(ENV_ID, num_envs=6, vectorization_mode="sync",
                         vector_kwargs={"autoreset_mode": AutoresetMode.SAME_STEP}, **kwargs)
     first, _ = ours.reset(seed=11)
     np.testing.assert_array_equal(first, sync.reset(seed=11)[0])
@@ -108,12 +108,12 @@ def test_vector_env_works_with_gymnasiums_episode_statistics_wrapper():
 
 # --- rendering ------------------------------------------------------------------------
 def test_rgb_array_renders_the_replay_picture_of_each_state():
-    check_env(gym.make(envs.ENV_ID, render_mode="rgb_array").unwrapped)  # every render mode declared here
-    env = gym.make(envs.ENV_ID, render_mode="rgb_array", max_steps=40)
+    check_env(gym.make(ENV_ID, render_mode="rgb_array").unwrapped)  # every render mode declared here
+    env = gym.make(ENV_ID, render_mode="rgb_array", max_steps=40)
     env.reset(seed=0)
     first = env.render()
     assert first.dtype == np.uint8 and first.ndim == 3 and first.shape[2] == 3
-    again = gym.make(envs.ENV_ID, render_mode="rgb_array")
+    again = gym.make(ENV_ID, render_mode="rgb_array")
     again.reset(seed=0)
     np.testing.assert_array_equal(again.render(), first)  # a picture of the state, nothing else
     truncated = False
@@ -121,14 +121,14 @@ def test_rgb_array_renders_the_replay_picture_of_each_state():
         *_, truncated, _ = env.step(np.array([1, 0, 1, 0, 0]))
     last = env.render()  # the episode's last state, though the core has reset the game
     assert last.shape == first.shape and not np.array_equal(last, first)
-    plain = gym.make(envs.ENV_ID)
+    plain = gym.make(ENV_ID)
     plain.reset(seed=0)
     with pytest.warns(UserWarning, match="without a render_mode"):
         assert plain.render() is None  # no picture
 
 
 def test_record_video_writes_a_video_of_an_episode(tmp_path):
-    env = gym.make(envs.ENV_ID, render_mode="rgb_array", max_steps=45)
+    env = gym.make(ENV_ID, render_mode="rgb_array", max_steps=45)
     env = gym.wrappers.RecordVideo(env, str(tmp_path / "videos"), episode_trigger=lambda episode: True)
     env.reset(seed=0)
     truncated = terminated = False
@@ -144,17 +144,17 @@ def test_human_mode_needs_a_display(monkeypatch):
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
     if sys.platform.startswith("linux"):
         with pytest.raises(RuntimeError, match="needs a display.*rgb_array"):
-            gym.make(envs.ENV_ID, render_mode="human")
+            gym.make(ENV_ID, render_mode="human")
     with pytest.raises(ValueError, match=r"render_mode must be None or one of \['human', 'rgb_array'\]"):
-        gym.make(envs.ENV_ID, render_mode="ansi")
+        gym.make(ENV_ID, render_mode="ansi")
 
 
-# --- made without importing envs ------------------------------------------------------
+# --- made with no import first ---------------------------------------------------------
 def test_env_id_with_its_module_needs_no_import_first(tmp_path):
-    """gymnasium 1.x has no plugin entry points: "envs:SlimebotVolley-v0" imports the package itself."""
+    """gymnasium 1.x has no plugin entry points: "slimebot:SlimebotVolley-v0" imports the package itself."""
     script = ("import gymnasium as gym\n"
-              "env = gym.make('envs:SlimebotVolley-v0'); env.reset(seed=0); env.step(env.action_space.sample())\n"
-              "vec = gym.make_vec('envs:SlimebotVolley-v0', num_envs=4, vectorization_mode='vector_entry_point')\n"
+              "env = gym.make('slimebot:SlimebotVolley-v0'); env.reset(seed=0); env.step(env.action_space.sample())\n"
+              "vec = gym.make_vec('slimebot:SlimebotVolley-v0', num_envs=4, vectorization_mode='vector_entry_point')\n"
               "print(type(env.unwrapped).__name__, type(vec).__name__)\n")
     # outside the checkout: the installed package is what gymnasium imports
     done = subprocess.run([sys.executable, "-c", script], cwd=tmp_path, capture_output=True, text=True, timeout=60)

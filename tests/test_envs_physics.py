@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from envs.actions import random_buttons
-from envs.core import (BALL_MAX_SPEED, BALL_RADIUS, COURT_HALF_LENGTH, COURT_HEIGHT, DT, GRAVITY, NET_HALF_WIDTH,
+from slimebot.envs.actions import random_buttons
+from slimebot.envs.core import (BALL_MAX_SPEED, BALL_RADIUS, COURT_HALF_LENGTH, COURT_HEIGHT, DT, GRAVITY, NET_HALF_WIDTH,
                        PLAYER_RADIUS, SERVE_DELAY_FRAMES, GameConfig, SlimeVolleyCore)
-from envs.curriculum import DepthCurriculum
+from slimebot.envs.curriculum import DepthCurriculum
 
 EPS = 1e-9
 

@@ -8,9 +8,9 @@ import pickle
 import numpy as np
 import pytest
 
-from envs.actions import random_buttons
-from envs.core import GameConfig, SlimeVolleyCore
-from envs.curriculum import DepthCurriculum
+from slimebot.envs.actions import random_buttons
+from slimebot.envs.core import GameConfig, SlimeVolleyCore
+from slimebot.envs.curriculum import DepthCurriculum
 
 
 def _core(n: int, mode: str, seed: int) -> SlimeVolleyCore:

@@ -8,8 +8,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from envs.core import BALL_RADIUS, PLAYER_RADIUS, GameConfig, ShapingConfig, SlimeVolleyCore
-from envs.curriculum import DepthCurriculum
+from slimebot.envs.core import BALL_RADIUS, PLAYER_RADIUS, GameConfig, ShapingConfig, SlimeVolleyCore
+from slimebot.envs.curriculum import DepthCurriculum
 
 # distinct constants, so each term of a reward can be told apart
 SHAPING = ShapingConfig(own_region_bonus=0.001, teammate_region_penalty=0.01, collision_penalty=0.05,

@@ -12,10 +12,10 @@ import sys
 
 import pytest
 
-from agents.fingerprint import EXPECTED, JOBS, above_avx2_offered, run_fingerprint_job
-from agents.portable_floats import PORTABLE_ENVIRONMENT, cpu_supports_portable_floats, float_state
-from orchestrator.local import workers_need_portable_floats
-from orchestrator.queue import JobQueue
+from slimebot.agents.fingerprint import EXPECTED, JOBS, above_avx2_offered, run_fingerprint_job
+from slimebot.agents.portable_floats import PORTABLE_ENVIRONMENT, cpu_supports_portable_floats, float_state
+from slimebot.orchestrator.local import workers_need_portable_floats
+from slimebot.orchestrator.queue import JobQueue
 
 SUPPORTED, WHY_NOT = cpu_supports_portable_floats()
 
@@ -44,7 +44,7 @@ def test_withholding_the_instruction_sets_above_avx2_changes_no_bit(tmp_path):
 
 def test_a_portable_job_refuses_a_process_started_without_the_settings():
     environment = {k: v for k, v in os.environ.items() if k not in PORTABLE_ENVIRONMENT}
-    code = ("import torch\nfrom agents.portable_floats import check_process\n"
+    code = ("import torch\nfrom slimebot.agents.portable_floats import check_process\n"
             "check_process(False, 'ordinary')\ncheck_process(True, 'portable')")
     proc = subprocess.run([sys.executable, "-c", code], env=environment, capture_output=True, text=True)
     assert proc.returncode == 1
@@ -71,14 +71,14 @@ def test_the_log_records_the_float_state():
 @pytest.mark.skipif(not SUPPORTED, reason=WHY_NOT)
 def test_a_dask_worker_runs_a_portable_job_to_the_same_bits(tmp_path):
     """Through a sweep on Dask (each job in a process of its own); the local workers get the
-    same settings the same way (``orchestrator.local``), and a job without them refuses to run."""
+    same settings the same way (``slimebot.orchestrator.local``), and a job without them refuses to run."""
     import tomli_w
 
-    from agents.fingerprint import job_digest
+    from slimebot.agents.fingerprint import job_digest
 
     sweep_file = tmp_path / "portable.toml"
     sweep_file.write_text(tomli_w.dumps({"sweep": {"name": "portable"}, "base": JOBS["fingerprint-2v2"]}))
-    proc = subprocess.run([sys.executable, "-m", "orchestrator.cli", "sweep", "run", str(sweep_file), "--results",
+    proc = subprocess.run([sys.executable, "-m", "slimebot.orchestrator.cli", "sweep", "run", str(sweep_file), "--results",
                            str(tmp_path / "runs"), "--dask", "local"], capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr[-3000:]
     (job_dir,) = [p.parent for p in (tmp_path / "runs" / "portable").glob("*/job.toml")]

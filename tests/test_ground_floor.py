@@ -1,5 +1,5 @@
-"""The import rule: ``results/`` reads logs without the game, the trainer or the orchestrator
-(``runlog/`` is the floor it stands on), and the game itself needs no gymnasium.
+"""The import rule: ``slimebot.results`` reads logs without the game, the trainer or the orchestrator
+(``slimebot.runlog`` is the floor it stands on), and the game itself needs no gymnasium.
 
 Each check runs in a fresh interpreter whose first act is to install a finder that refuses
 the forbidden packages, so that an import anywhere below (at module level or inside a
@@ -20,7 +20,7 @@ BLOCKER = textwrap.dedent("""
             self.names = names
 
         def find_spec(self, name, path=None, target=None):
-            if name.split(".")[0] in self.names:
+            if name in self.names or name.startswith(tuple(n + "." for n in self.names)):
                 raise ImportError(f"{name} is blocked in this test")
             return None
 """)
@@ -32,10 +32,10 @@ def run_blocked(blocked: set[str], code: str) -> subprocess.CompletedProcess:
 
 
 def test_results_imports_none_of_envs_agents_orchestrator_or_torch():
-    done = run_blocked({"envs", "agents", "orchestrator", "torch", "gymnasium"}, """
+    done = run_blocked({"slimebot.envs", "slimebot.agents", "slimebot.orchestrator", "torch", "gymnasium"}, """
         import importlib, pkgutil
-        import results
-        names = [m.name for m in pkgutil.walk_packages(results.__path__, "results.")]
+        import slimebot.results
+        names = [m.name for m in pkgutil.walk_packages(slimebot.results.__path__, "slimebot.results.")]
         for name in names:
             importlib.import_module(name)
         print(len(names))
@@ -47,9 +47,9 @@ def test_results_imports_none_of_envs_agents_orchestrator_or_torch():
 def test_the_game_needs_no_gymnasium():
     done = run_blocked({"gymnasium"}, """
         import sys
-        import envs.actions, envs.core, envs.curriculum
-        from envs.core import GameConfig, SlimeVolleyCore
-        from envs.curriculum import DepthCurriculum
+        import slimebot.envs.actions, slimebot.envs.core, slimebot.envs.curriculum
+        from slimebot.envs.core import GameConfig, SlimeVolleyCore
+        from slimebot.envs.curriculum import DepthCurriculum
         core = SlimeVolleyCore(2, GameConfig(mode="2v2"), DepthCurriculum(init_depth=3.0), seed=0)
         print(core.reset().shape)
     """)
@@ -60,11 +60,11 @@ def test_the_game_needs_no_gymnasium():
 def test_the_gym_id_is_registered_when_gymnasium_comes_after_the_game():
     done = run_blocked(set(), """
         import sys
-        import envs.core
+        import slimebot.envs.core
         assert "gymnasium" not in sys.modules  # the game alone imports no gymnasium
         import gymnasium as gym
         env = gym.make("SlimebotVolley-v0")
-        again = gym.make("envs:SlimebotVolley-v0")
+        again = gym.make("slimebot:SlimebotVolley-v0")
         print(env.reset(seed=0)[0].shape, again.spec.id)
     """)
     assert done.returncode == 0, done.stderr

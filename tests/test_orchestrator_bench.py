@@ -12,12 +12,12 @@ import math
 
 import pytest
 
-from orchestrator import bench
-from orchestrator import queue as queue_module
-from orchestrator.cli import main as slimebot
-from orchestrator.queue import QUEUE_FILENAME, JobQueue, new_owner_id
-from orchestrator.worker import run_claimed_job
-from results.budget import THESIS_PROGRAM
+from slimebot.orchestrator import bench
+from slimebot.orchestrator import queue as queue_module
+from slimebot.orchestrator.cli import main as slimebot
+from slimebot.orchestrator.queue import QUEUE_FILENAME, JobQueue, new_owner_id
+from slimebot.orchestrator.worker import run_claimed_job
+from slimebot.results.budget import THESIS_PROGRAM
 
 HOUR = 3600.0
 # Rates that never limit: the compute bound is the one left.

@@ -4,7 +4,7 @@ With the small step job of test_orchestrator_stepjob: an adaptive ``distributed.
 grows while jobs wait and shrinks after; dask-jobqueue's ``LocalCluster`` (SLURMCluster's
 machinery, local processes for batch jobs) grows too, and a batch job SIGKILLed mid-job,
 as a walltime would, loses nothing: its job resumes from its checkpoint, every job run
-once. With the real trainer: ``--dask-scheduler-file``, ``orchestrator.run_sweep`` with a
+once. With the real trainer: ``--dask-scheduler-file``, ``slimebot.orchestrator.run_sweep`` with a
 Client or a cluster object, and the SLURM recipe of docs/sweeps.md run as written on
 dask-jobqueue's LocalCluster."""
 
@@ -19,9 +19,9 @@ from pathlib import Path
 import psutil
 import pytest
 
-from orchestrator.dask_backend import DaskBackend, dashboard_link
+from slimebot.orchestrator.dask_backend import DaskBackend, dashboard_link
 from test_orchestrator_run import wait_for
-from orchestrator.queue import JobQueue
+from slimebot.orchestrator.queue import JobQueue
 from test_orchestrator_queue import STEP_JOB, make_queue, step_configs
 from test_orchestrator_stepjob import logged_steps
 
@@ -69,13 +69,13 @@ def test_an_adaptive_local_cluster_grows_while_jobs_wait_and_shrinks_after(tmp_p
     assert_each_job_ran_once(db, tmp_path, steps)
 
 
-# ---- the ways in: a scheduler file, and orchestrator.run_sweep (with the real trainer) -----------
+# ---- the ways in: a scheduler file, and slimebot.orchestrator.run_sweep (with the real trainer) --
 
 
 def test_a_sweep_runs_on_a_scheduler_file_s_cluster_and_from_python_with_a_client_or_a_cluster(tmp_path):
     from distributed import Client, LocalCluster
 
-    import orchestrator
+    from slimebot import orchestrator
     from test_orchestrator_run import assert_all_done_once, run_sweep as run_sweep_command, tiny_sweep
 
     sweep = tiny_sweep(tmp_path, [0])
@@ -128,7 +128,7 @@ def batch_job_processes(cluster) -> list[list[psutil.Process]]:
             tree = [top, *top.children(recursive=True)]
         except psutil.NoSuchProcess:
             continue
-        if any("orchestrator.job_process" in process.cmdline() for process in tree if process.is_running()):
+        if any("slimebot.orchestrator.job_process" in process.cmdline() for process in tree if process.is_running()):
             trees.append(tree)
     return trees
 

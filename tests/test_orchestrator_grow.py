@@ -12,10 +12,10 @@ from pathlib import Path
 
 import torch
 
-from orchestrator.queue import JobQueue
-from results.experiments import facet_keys, grid_keys
-from results.loaders import load_sweep
-from runlog.format import read_log_dir
+from slimebot.orchestrator.queue import JobQueue
+from slimebot.results.experiments import facet_keys, grid_keys
+from slimebot.results.loaders import load_sweep
+from slimebot.runlog.format import read_log_dir
 from test_orchestrator_run import ROOT, run_sweep, slimebot, status, tiny_sweep
 
 import subprocess
@@ -56,7 +56,7 @@ def test_a_raised_total_steps_continues_each_job_bit_for_bit(tmp_path):
 
 
 def test_a_folder_whose_ids_hashed_total_steps_keeps_its_ids(tmp_path):
-    from orchestrator.sweep import read_sweep_file
+    from slimebot.orchestrator.sweep import read_sweep_file
 
     sweep = read_sweep_file(tiny_sweep(tmp_path, [0], total_steps=4_096))
     old_id = "seed0-0123abcd"  # as a version that hashed total_steps named it

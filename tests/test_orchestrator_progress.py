@@ -8,8 +8,8 @@ import os
 import shutil
 import time
 
-from orchestrator.progress import LiveProgress
-from orchestrator.queue import JobRow
+from slimebot.orchestrator.progress import LiveProgress
+from slimebot.orchestrator.queue import JobRow
 
 STEPS = 1_000_000
 

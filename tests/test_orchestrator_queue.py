@@ -11,8 +11,8 @@ from pathlib import Path
 
 import pytest
 
-from orchestrator.local import LocalBackend
-from orchestrator.queue import JobQueue
+from slimebot.orchestrator.local import LocalBackend
+from slimebot.orchestrator.queue import JobQueue
 from test_orchestrator_stepjob import logged_steps
 
 STEP_JOB = "test_orchestrator_stepjob:step_job"
@@ -154,8 +154,8 @@ def test_a_sigkilled_worker_s_job_resumes_and_logs_every_step_once(tmp_path):
 
 
 def test_both_backends_offer_the_backend_interface():
-    from orchestrator.backend import Backend
-    from orchestrator.dask_backend import DaskBackend
+    from slimebot.orchestrator.backend import Backend
+    from slimebot.orchestrator.dask_backend import DaskBackend
 
     assert isinstance(LocalBackend(workers=1), Backend) and isinstance(DaskBackend(address="local"), Backend)
     assert not isinstance(object(), Backend)

@@ -17,8 +17,8 @@ from pathlib import Path
 import psutil
 import pytest
 
-from orchestrator.queue import JobQueue
-from runlog.format import AGENT_NAMES, read_log_dir
+from slimebot.orchestrator.queue import JobQueue
+from slimebot.runlog.format import AGENT_NAMES, read_log_dir
 
 ROOT = Path(__file__).resolve().parent.parent
 TINY = """
@@ -57,7 +57,7 @@ def tiny_sweep(tmp_path: Path, seeds: list[int], total_steps: int = 12_288, name
 
 
 def slimebot(*args: str) -> list[str]:
-    return [sys.executable, "-m", "orchestrator.cli", *args]
+    return [sys.executable, "-m", "slimebot.orchestrator.cli", *args]
 
 
 def run_sweep(sweep_file: Path, results: Path, *options: str, timeout: float = 240) -> subprocess.CompletedProcess:
@@ -239,8 +239,8 @@ def test_a_changed_grid_is_refused_unless_allowed(tmp_path):
 def test_a_sweep_folder_made_before_the_curriculum_keys_moved_is_refused_with_the_reason(tmp_path):
     """Its queue holds configs with eta, init_depth, incremental and stuck under [env], and
     ids hashed from that layout: every job id changed, so the folder cannot resume."""
-    from orchestrator.sweep import read_sweep_file
-    from runlog.layout import MOVED_KEYS
+    from slimebot.orchestrator.sweep import read_sweep_file
+    from slimebot.runlog.layout import MOVED_KEYS
 
     sweep = read_sweep_file(tiny_sweep(tmp_path, [0]))
     old = sweep.jobs[0].config
@@ -291,7 +291,7 @@ def dask_cluster(tmp_path_factory):
 def job_processes() -> list[psutil.Process]:
     found = []
     for process in psutil.process_iter(["cmdline"]):
-        if "orchestrator.job_process" in (process.info["cmdline"] or []):
+        if "slimebot.orchestrator.job_process" in (process.info["cmdline"] or []):
             found.append(process)
     return found
 

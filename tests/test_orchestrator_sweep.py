@@ -7,8 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from orchestrator.cli import main as slimebot
-from orchestrator.sweep import read_sweep_file
+from slimebot.orchestrator.cli import main as slimebot
+from slimebot.orchestrator.sweep import read_sweep_file
 
 SWEEPS = Path(__file__).resolve().parent.parent / "sweeps"
 

@@ -17,11 +17,11 @@ import pytest
 from mcap.reader import make_reader
 from mcap_protobuf.decoder import DecoderFactory
 
-from agents.config import JobConfig
-from agents.job import run_job
-from agents.replay import replay
-from envs.drawing import count_frames, ffmpeg_executable
-from orchestrator.cli import main as slimebot
+from slimebot.agents.config import JobConfig
+from slimebot.agents.job import run_job
+from slimebot.agents.replay import replay
+from slimebot.envs.drawing import count_frames, ffmpeg_executable
+from slimebot.orchestrator.cli import main as slimebot
 
 REPO = Path(__file__).resolve().parents[1]
 SMOKE_1V1 = REPO / "sweeps" / "jobs" / "smoke-1v1.toml"

@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from agents.replay.models import Side
-from agents.replay.play import bodies_from_observation, play
-from envs.actions import random_buttons
-from envs.core import GameConfig, SlimeVolleyCore
-from envs.curriculum import DepthCurriculum
+from slimebot.agents.replay.models import Side
+from slimebot.agents.replay.play import bodies_from_observation, play
+from slimebot.envs.actions import random_buttons
+from slimebot.envs.core import GameConfig, SlimeVolleyCore
+from slimebot.envs.curriculum import DepthCurriculum
 
 
 @pytest.mark.parametrize("mode", ["1v1", "2v2"])

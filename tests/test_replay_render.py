@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from envs.actions import random_buttons
-from envs.core import GameConfig, SlimeVolleyCore
-from envs.curriculum import DepthCurriculum
-from envs.drawing import (BALL, FLOOR, OUTSIDE_DEPTH, SEAT_COLOURS, TRAIL, FrameDrawer, Layout, Trajectory, count_frames,
+from slimebot.envs.actions import random_buttons
+from slimebot.envs.core import GameConfig, SlimeVolleyCore
+from slimebot.envs.curriculum import DepthCurriculum
+from slimebot.envs.drawing import (BALL, FLOOR, OUTSIDE_DEPTH, SEAT_COLOURS, TRAIL, FrameDrawer, Layout, Trajectory, count_frames,
                           ffmpeg_executable, video_path, write_video)
 from test_runlog import PROJECT, loaded_packages
 
@@ -106,7 +106,7 @@ def test_video_suffix_is_checked():
 
 def test_mp4_falls_back_to_gif_without_ffmpeg(tmp_path):
     # imageio-ffmpeg finds no binary when IMAGEIO_FFMPEG_EXE points at a missing file
-    code = ("import sys, numpy as np; from envs.drawing import Trajectory, write_video;"
+    code = ("import sys, numpy as np; from slimebot.envs.drawing import Trajectory, write_video;"
             "z = np.zeros; tr = Trajectory('1v1', 0.0, z((4, 2, 3)), z((4, 3)), z((4, 2)), np.arange(4), z(4));"
             "print(write_video(tr, sys.argv[1]))")
     env = {**os.environ, "IMAGEIO_FFMPEG_EXE": str(tmp_path / "no-ffmpeg")}
@@ -124,7 +124,7 @@ def test_trajectory_shapes_are_checked():
 def test_drawing_needs_only_the_game():
     # the env's rgb_array frames are drawn here: envs/ imports nothing of the project but
     # itself and the ground floor (runlog/)
-    assert loaded_packages("envs.drawing", "envs.render") & PROJECT == {"envs", "runlog"}
+    assert loaded_packages("slimebot.envs.drawing", "slimebot.envs.render") & PROJECT == {"envs", "runlog"}
 
 
 def test_the_ball_leaves_a_short_path_that_stops_at_a_serve():

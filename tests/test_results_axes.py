@@ -12,10 +12,10 @@ from types import SimpleNamespace
 import numpy as np
 import pandas as pd
 
-from orchestrator.sweep import read_sweep_file
-from results.axes import axis_figure, axis_keys, axis_table
-from results.loaders import load_sweep
-from results.synthetic import job_config, job_id_of, simulate_incremental_run, write_job
+from slimebot.orchestrator.sweep import read_sweep_file
+from slimebot.results.axes import axis_figure, axis_keys, axis_table
+from slimebot.results.loaders import load_sweep
+from slimebot.results.synthetic import job_config, job_id_of, simulate_incremental_run, write_job
 
 REPO = Path(__file__).resolve().parents[1]
 RATES = (3e-4, 1e-3)
@@ -53,7 +53,7 @@ def test_a_learning_rate_grid_gets_a_figure_and_a_table_per_value(tmp_path):
 def test_slimebot_figures_reports_the_axis(tmp_path):
     learning_rate_sweep(tmp_path / "runs")
     out = tmp_path / "figures"
-    done = subprocess.run([sys.executable, "-m", "orchestrator.cli", "figures", "--results", str(tmp_path / "runs"),
+    done = subprocess.run([sys.executable, "-m", "slimebot.orchestrator.cli", "figures", "--results", str(tmp_path / "runs"),
                            "--out", str(out), "--format", "png", "--workers", "1"],
                           capture_output=True, text=True, cwd=REPO, timeout=300)
     assert done.returncode == 0, done.stderr[-3000:]

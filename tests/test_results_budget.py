@@ -2,9 +2,9 @@
 
 import pytest
 
-from results.budget import THESIS_PROGRAM, job_rates, pack, projection
-from results.loaders import load_sweep
-from results.synthetic import job_config, scripted_run, write_job
+from slimebot.results.budget import THESIS_PROGRAM, job_rates, pack, projection
+from slimebot.results.loaders import load_sweep
+from slimebot.results.synthetic import job_config, scripted_run, write_job
 
 
 def test_pack_is_bounded_by_the_longest_job_and_by_the_total():

@@ -12,9 +12,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from results.claims import CLAIMS, DOES_NOT_HOLD, HOLDS, NOT_ENOUGH, check_claims, claims_markdown, share_verdict
-from results.loaders import load_sweep
-from results.synthetic import job_config, scripted_run, write_job
+from slimebot.results.claims import CLAIMS, DOES_NOT_HOLD, HOLDS, NOT_ENOUGH, check_claims, claims_markdown, share_verdict
+from slimebot.results.loaders import load_sweep
+from slimebot.results.synthetic import job_config, scripted_run, write_job
 
 M = 1_000_000
 SEEDS = range(6)       # the fewest seeds whose unanimous share decides at level 1/2
@@ -237,7 +237,7 @@ def test_eta12_fails_means_no_play_above_random_at_the_new_depth(tmp_path):
 def test_higher_delta_less_sensitive_on_the_curve_areas(tmp_path):
     """Decided at a 4M horizon: the claim's own is the thesis's 20M, under the same rule, and
     writing 20M-step synthetic logs of 500-step episodes would take most of a minute."""
-    from results.claims import CLAIMS, Facts, decide
+    from slimebot.results.claims import CLAIMS, Facts, decide
 
     claim = next(c for c in CLAIMS if c.id == "higher-delta-less-sensitive")
     params = {**claim.params, "horizon": 4 * M}
@@ -292,7 +292,7 @@ def test_dip_past_the_players_diameter(tmp_path):
 
 def dip_job(job_dir, seed, increments, length_at, budget=6 * M, every=10_000, close_last=True):
     """An eta-1 job whose training episodes end every ``every`` steps with length ``length_at(step)``."""
-    from results.synthetic import SyntheticRun
+    from slimebot.results.synthetic import SyntheticRun
 
     steps = np.arange(every, (budget if close_last else budget // 2) + 1, every)
     n = len(steps)
@@ -389,7 +389,7 @@ def test_every_claim_has_a_verdict_and_the_figures_command_writes_them(tmp_path)
     import subprocess
     import sys
 
-    from results import registry
+    from slimebot.results import registry
 
     sweep = tmp_path / "runs" / "mixed"
     for seed in SEEDS:
@@ -412,7 +412,7 @@ def test_every_claim_has_a_verdict_and_the_figures_command_writes_them(tmp_path)
     (sweep / registry.REGISTRATION).write_text(json.dumps(registered))
 
     out = tmp_path / "fig"
-    proc = subprocess.run([sys.executable, "-m", "orchestrator.cli", "figures", "--results", str(sweep), "--out", str(out),
+    proc = subprocess.run([sys.executable, "-m", "slimebot.orchestrator.cli", "figures", "--results", str(sweep), "--out", str(out),
                            "--format", "png", "--workers", "1"], capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
     written = {c["id"]: c for c in json.loads((out / "claims.json").read_text())}
@@ -429,7 +429,7 @@ def test_every_claim_has_a_verdict_and_the_figures_command_writes_them(tmp_path)
 
 
 def test_a_sweep_registers_its_claims_at_launch_and_keeps_them(tmp_path):
-    from results import registry
+    from slimebot.results import registry
 
     first = registry.register(tmp_path)
     saved = json.loads(first.read_text())
@@ -445,7 +445,7 @@ def test_a_sweep_registers_its_claims_at_launch_and_keeps_them(tmp_path):
 
 def recall(job_dir, lengths_by_depth):
     """What ``slimebot eval`` writes: one /eval/recall message per depth, in recall/segment-00001.mcap."""
-    from runlog.format import RECALL, RECALL_DIR, RunLog
+    from slimebot.runlog.format import RECALL, RECALL_DIR, RunLog
 
     log = RunLog(job_dir / RECALL_DIR, job_dir.name, {"config": {}, "versions": {}})
     for depth, length in lengths_by_depth.items():
@@ -468,7 +468,7 @@ def test_no_forgetting_from_the_final_policys_evaluations(tmp_path):
 
 
 def test_the_report_states_each_2v2_jobs_regions_and_shaping_constants(tmp_path):
-    from results.report import team_settings_markdown
+    from slimebot.results.report import team_settings_markdown
 
     config = job_config(mode="2v2", reward="shaped", init_depth=0.0)
     config["env"].update(region_axis="auto", region_line="shared",

@@ -7,8 +7,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from orchestrator.cli import main
-from results.synthetic import job_config, scripted_run, write_job
+from slimebot.orchestrator.cli import main
+from slimebot.results.synthetic import job_config, scripted_run, write_job
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -73,17 +73,17 @@ def test_bad_input_is_one_clear_line(tmp_path, capsys, argv, message):
 
 def test_figures_never_import_torch_or_the_trainer(tmp_path):
     _sweep(tmp_path)
-    code = ("import sys; from orchestrator.cli import main; "
+    code = ("import sys; from slimebot.orchestrator.cli import main; "
             f"assert main(['figures', '--results', {str(tmp_path / 'results')!r}, '--out', {str(tmp_path / 'o')!r}, "
             "'--format', 'png', '--workers', '1']) == 0; "
-            "bad = [m for m in sys.modules if m == 'torch' or m.startswith(('torch.', 'agents', 'stable_baselines3'))]; "
+            "bad = [m for m in sys.modules if m == 'torch' or m.startswith(('torch.', 'slimebot.agents', 'stable_baselines3'))]; "
             "assert not bad, bad")
     subprocess.run([sys.executable, "-c", code], cwd=REPO, check=True, capture_output=True)
 
 
 def test_extra_report_sections_plug_in_with_their_own_flag(tmp_path, monkeypatch):
-    from results import cli
-    from results.report import ReportSection
+    from slimebot.results import cli
+    from slimebot.results.report import ReportSection
 
     class Provider:
         def add_arguments(self, parser):

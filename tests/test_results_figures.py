@@ -3,13 +3,13 @@
 import numpy as np
 import pytest
 
-from results.curves import Curve, on_grid, rolling_mean, seed_band, values_at
-from results.figure_data import FigureData, Skipped
-from results.experiments import INCREMENTAL, TEAM_3D
-from results.figures import (EXPERIMENT_FIGURES, THESIS_DELTAS, THESIS_ETAS, THESIS_FIGURES, FigureOptions, build_figures,
+from slimebot.results.curves import Curve, on_grid, rolling_mean, seed_band, values_at
+from slimebot.results.figure_data import FigureData, Skipped
+from slimebot.results.experiments import INCREMENTAL, TEAM_3D
+from slimebot.results.figures import (EXPERIMENT_FIGURES, THESIS_DELTAS, THESIS_ETAS, THESIS_FIGURES, FigureOptions, build_figures,
                              figure_order, thesis_figure)
-from results.loaders import load_sweep
-from results.synthetic import job_config, scripted_run, write_job
+from slimebot.results.loaders import load_sweep
+from slimebot.results.synthetic import job_config, scripted_run, write_job
 
 
 def _by_stem(items):

@@ -7,10 +7,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from results.experiments import INCREMENTAL, STATIONARY, TEAM_2D, TEAM_3D, experiment_of, facet_keys, flatten_config
-from results.loaders import ProblemKind, find_sweeps, load_sweep
-from results.synthetic import job_config, scripted_run, write_job
-from runlog.format import CHAMPION, EPISODE, EVAL, INCREMENT, INT_FIELDS, UPDATE
+from slimebot.results.experiments import INCREMENTAL, STATIONARY, TEAM_2D, TEAM_3D, experiment_of, facet_keys, flatten_config
+from slimebot.results.loaders import ProblemKind, find_sweeps, load_sweep
+from slimebot.results.synthetic import job_config, scripted_run, write_job
+from slimebot.runlog.format import CHAMPION, EPISODE, EVAL, INCREMENT, INT_FIELDS, UPDATE
 
 
 def _incremental_job(sweep: Path, delta, eta, seed, lengths, **kwargs) -> Path:
@@ -169,7 +169,7 @@ def test_a_job_written_before_the_curriculum_keys_moved_loads_in_the_new_layout(
     """job.toml of a pre-0.2.0 job kept eta, init_depth, incremental and stuck under [env]."""
     import tomli_w
 
-    from runlog.layout import MOVED_KEYS
+    from slimebot.runlog.layout import MOVED_KEYS
 
     sweep = tmp_path / "sw"
     job = _incremental_job(sweep, 500, 4, 0, [100] * 5)
@@ -189,7 +189,7 @@ def test_grid_columns_group_without_warnings_or_phantom_rows_and_stationary_jobs
     config) is not counted in any of them."""
     import warnings
 
-    from results.synthetic import job_config, job_id_of, simulate_incremental_run, write_job
+    from slimebot.results.synthetic import job_config, job_id_of, simulate_incremental_run, write_job
 
     for seed, (delta, eta) in enumerate([(500.0, 1.0), (800.0, 4.0)]):
         config = job_config(delta=delta, eta=eta, seed=seed, total_steps=400_000, checkpoint_every=200_000, name="g")
@@ -214,11 +214,11 @@ def test_grid_columns_group_without_warnings_or_phantom_rows_and_stationary_jobs
 def test_a_running_job_is_read_up_to_its_open_segment_s_last_complete_chunk(tmp_path, monkeypatch):
     """MCAP readable while a job runs: the writer completes a chunk at least every
     LIVE_FLUSH_S (here at once), and ``include_open`` reads the open ``.part`` that far."""
-    import runlog.format
-    from results.synthetic import job_config, job_id_of, simulate_incremental_run, write_job
-    from runlog.format import read_open_segment
+    import slimebot.runlog.format
+    from slimebot.results.synthetic import job_config, job_id_of, simulate_incremental_run, write_job
+    from slimebot.runlog.format import read_open_segment
 
-    monkeypatch.setattr(runlog.format, "LIVE_FLUSH_S", 0.0)
+    monkeypatch.setattr(slimebot.runlog.format, "LIVE_FLUSH_S", 0.0)
     config = job_config(seed=0, total_steps=400_000, checkpoint_every=150_000, name="run")
     job = write_job(tmp_path / "run" / job_id_of(config), config, simulate_incremental_run(config), close_last=False)
     (part,) = (job / "log").glob("*.part")

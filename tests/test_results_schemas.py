@@ -12,8 +12,8 @@ import pytest
 from mcap.reader import make_reader
 from test_agents_job import small_job
 
-from agents.job import run_job
-from runlog.format import AFTER_TRAINING, TOPIC_FIELDS, closed_segments, read_log_dir, topic_schema
+from slimebot.agents.job import run_job
+from slimebot.runlog.format import AFTER_TRAINING, TOPIC_FIELDS, closed_segments, read_log_dir, topic_schema
 
 REPO = Path(__file__).resolve().parents[1]
 

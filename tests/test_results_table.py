@@ -3,11 +3,11 @@
 import numpy as np
 import pytest
 
-from results.figures import FigureOptions, experiment_runs
-from results.loaders import load_sweep
-from results.synthetic import job_config, scripted_run, write_job
-from results.stats import bootstrap_interval
-from results.table import heatmap_figure, job_times, summarize, table_markdown
+from slimebot.results.figures import FigureOptions, experiment_runs
+from slimebot.results.loaders import load_sweep
+from slimebot.results.synthetic import job_config, scripted_run, write_job
+from slimebot.results.stats import bootstrap_interval
+from slimebot.results.table import heatmap_figure, job_times, summarize, table_markdown
 
 BUDGET = 20_000
 

@@ -1,4 +1,4 @@
-"""The log format (``runlog.format``): its reader against the mcap library's, damage, and its imports."""
+"""The log format (``slimebot.runlog.format``): its reader against the mcap library's, damage, and its imports."""
 
 import subprocess
 import sys
@@ -7,7 +7,7 @@ import pytest
 from mcap.reader import make_reader
 from mcap.writer import CompressionType, Writer
 
-from runlog.format import (EPISODE, EVAL, INCREMENT, JOB, CorruptSegmentError, Record, RunLog, closed_segments,
+from slimebot.runlog.format import (EPISODE, EVAL, INCREMENT, JOB, CorruptSegmentError, Record, RunLog, closed_segments,
                            read_log_dir, read_records, read_segment)
 
 
@@ -93,12 +93,14 @@ PROJECT = {"runlog", "envs", "agents", "orchestrator", "results", "torch"}  # to
 
 
 def loaded_packages(*modules: str) -> set[str]:
-    """The top-level packages a fresh interpreter holds after importing ``modules``."""
-    code = f"import sys, {', '.join(modules)}; print(' '.join({{m.split('.')[0] for m in sys.modules}}))"
+    """The packages a fresh interpreter holds after importing ``modules``: top-level ones, and
+    slimebot's own by their names under it (``slimebot.envs.core`` counts as ``envs``)."""
+    code = (f"import sys, {', '.join(modules)}; "
+            "print(' '.join({m.removeprefix('slimebot.').split('.')[0] for m in sys.modules}))")
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
     return set(done.stdout.split())
 
 
 def test_runlog_imports_nothing_of_the_project_but_itself():
-    assert loaded_packages("runlog.format") & PROJECT == {"runlog"}
+    assert loaded_packages("slimebot.runlog.format") & PROJECT == {"runlog"}

@@ -11,7 +11,7 @@ import sys
 import textwrap
 from pathlib import Path
 
-from results.synthetic import job_config, job_id_of, simulate_incremental_run, write_job
+from slimebot.results.synthetic import job_config, job_id_of, simulate_incremental_run, write_job
 from test_orchestrator_run import ROOT, tiny_sweep
 
 ENV = dict(os.environ, OMP_NUM_THREADS="1", MKL_NUM_THREADS="1")
@@ -26,8 +26,8 @@ def run_script(path: Path, code: str, timeout: float = 240) -> subprocess.Comple
 def test_run_sweep_from_a_script_without_a_main_guard_runs_every_job_once(tmp_path):
     sweep = tiny_sweep(tmp_path, [0, 1], total_steps=4_096)
     done = run_script(tmp_path / "run.py", f"""
-        import orchestrator
-        states = orchestrator.run_sweep({str(sweep)!r}, {str(tmp_path / 'runs')!r}, workers=2, progress=False)
+        import slimebot
+        states = slimebot.run_sweep({str(sweep)!r}, {str(tmp_path / 'runs')!r}, workers=2, progress=False)
         print(sorted((s["state"], s["attempts"]) for s in states.values()))
         """)
     assert done.returncode == 0, done.stderr[-3000:]
@@ -41,7 +41,7 @@ def test_load_sweep_from_a_script_without_a_main_guard(tmp_path):
         config = job_config(seed=seed, total_steps=400_000, checkpoint_every=200_000, name="s")
         write_job(tmp_path / "runs" / "s" / job_id_of(config), config, simulate_incremental_run(config))
     done = run_script(tmp_path / "analysis.py", """
-        from results.loaders import load_sweep
+        from slimebot.results.loaders import load_sweep
         sweep = load_sweep("runs/s", workers=2)
         print("jobs", len(sweep.jobs), "episodes", len(sweep.episodes) > 0)
         """)
@@ -52,8 +52,8 @@ def test_load_sweep_from_a_script_without_a_main_guard(tmp_path):
 def test_a_local_dask_cluster_from_an_unguarded_script_fails_at_once_naming_the_fix(tmp_path):
     sweep = tiny_sweep(tmp_path, [0], total_steps=4_096)
     done = run_script(tmp_path / "dask_run.py", f"""
-        import orchestrator
-        orchestrator.run_sweep({str(sweep)!r}, {str(tmp_path / 'runs')!r}, client="local", workers=1)
+        import slimebot
+        slimebot.run_sweep({str(sweep)!r}, {str(tmp_path / 'runs')!r}, client="local", workers=1)
         """, timeout=120)
     assert done.returncode != 0
     last = done.stderr.strip().splitlines()[-1]
@@ -62,7 +62,7 @@ def test_a_local_dask_cluster_from_an_unguarded_script_fails_at_once_naming_the_
 
 def test_the_guard_is_recognised_and_a_guarded_script_may_start_processes(tmp_path):
     done = run_script(tmp_path / "guarded.py", """
-        from runlog.mainscript import unguarded_main_line
+        from slimebot.runlog.mainscript import unguarded_main_line
 
         def where():
             return unguarded_main_line()

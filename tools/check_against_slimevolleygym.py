@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from envs.core import SlimeVolleyCore, GameConfig  # noqa: E402
+from slimebot.envs.core import SlimeVolleyCore, GameConfig  # noqa: E402
 
 REF_GROUND = 1.5  # slimevolleygym's REF_U: its floor height
 

@@ -41,7 +41,7 @@ def main() -> int:
         copy_logs(args.source / "claims-smoke", FIXTURE)
         return 0
     with tempfile.TemporaryDirectory() as tmp:
-        subprocess.run([sys.executable, "-m", "orchestrator.cli", "sweep", "run", str(SWEEP), "--results", tmp,
+        subprocess.run([sys.executable, "-m", "slimebot.orchestrator.cli", "sweep", "run", str(SWEEP), "--results", tmp,
                         "--workers", "2"], check=True)
         copy_logs(Path(tmp) / "claims-smoke", FIXTURE)
     return 0

@@ -25,10 +25,10 @@ import numpy as np
 import pandas as pd
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from orchestrator.queue import QUEUE_FILENAME, JobQueue  # noqa: E402
-from results.jobfacts import first_eval_reaching  # noqa: E402
-from results.loaders import find_sweeps, load_sweep  # noqa: E402
-from runlog.format import EVAL  # noqa: E402
+from slimebot.orchestrator.queue import QUEUE_FILENAME, JobQueue  # noqa: E402
+from slimebot.results.jobfacts import first_eval_reaching  # noqa: E402
+from slimebot.results.loaders import find_sweeps, load_sweep  # noqa: E402
+from slimebot.runlog.format import EVAL  # noqa: E402
 
 GROUP_KEYS = ("ppo.preset", "env.action_space", "curriculum.init_depth")
 

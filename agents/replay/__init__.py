@@ -1,7 +1,7 @@
 """Replays: watch trained agents play, as a video (top and side views) and a 3D MCAP scene.
 
 :func:`replay` is what ``slimebot replay`` runs: find the models (:mod:`.models`), play
-the episodes (:mod:`.play`), draw the video (:mod:`envs.drawing`) and record the scene
+the episodes (:mod:`.play`), draw the video (:mod:`slimebot.envs.drawing`) and record the scene
 (:mod:`.scene`). Every input is checked before the first step is played.
 """
 
@@ -10,11 +10,11 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from agents.replay.models import Side, champion_side, final_depth, job_config, job_folder, load_side
-from agents.replay.play import play
-from agents.replay.scene import write_scene
-from envs.drawing import Trajectory, video_path, write_video
-from runlog.errors import UserInputError
+from slimebot.agents.replay.models import Side, champion_side, final_depth, job_config, job_folder, load_side
+from slimebot.agents.replay.play import play
+from slimebot.agents.replay.scene import write_scene
+from slimebot.envs.drawing import Trajectory, video_path, write_video
+from slimebot.runlog.errors import UserInputError
 
 OPPONENTS = ("champion", "random")
 

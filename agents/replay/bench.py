@@ -23,14 +23,14 @@ from pathlib import Path
 import torch
 from stable_baselines3.common.policies import ActorCriticPolicy
 
-from agents.replay.models import Side
-from agents.replay.play import play
-from agents.replay.scene import write_scene
-from envs.core import GameConfig
-from envs.drawing import FrameDrawer, ffmpeg_executable, write_video
-from envs.spaces import action_space, observation_space
-from runlog.errors import UserInputError
-from runlog.game import MODES
+from slimebot.agents.replay.models import Side
+from slimebot.agents.replay.play import play
+from slimebot.agents.replay.scene import write_scene
+from slimebot.envs.core import GameConfig
+from slimebot.envs.drawing import FrameDrawer, ffmpeg_executable, write_video
+from slimebot.envs.spaces import action_space, observation_space
+from slimebot.runlog.errors import UserInputError
+from slimebot.runlog.game import MODES
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

@@ -25,12 +25,12 @@ from gymnasium import spaces
 from stable_baselines3 import PPO
 from stable_baselines3.common.policies import BasePolicy
 
-from agents.champions import ChampionStore
-from agents.config import JobConfig, read_toml
-from envs.actions import N_BUTTONS, N_DISCRETE, random_buttons, to_buttons
-from runlog.errors import UserInputError
-from runlog.format import AGENT_NAMES, CHAMPIONS_DIR, FINAL_DIR, INCREMENT, JOB_TOML, LOG_DIR, read_log_dir
-from runlog.game import MODES, OBS_DIM
+from slimebot.agents.champions import ChampionStore
+from slimebot.agents.config import JobConfig, read_toml
+from slimebot.envs.actions import N_BUTTONS, N_DISCRETE, random_buttons, to_buttons
+from slimebot.runlog.errors import UserInputError
+from slimebot.runlog.format import AGENT_NAMES, CHAMPIONS_DIR, FINAL_DIR, INCREMENT, JOB_TOML, LOG_DIR, read_log_dir
+from slimebot.runlog.game import MODES, OBS_DIM
 
 OBS_DIM_TO_MODE = {dim: mode for mode, dim in OBS_DIM.items()}
 

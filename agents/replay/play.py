@@ -16,11 +16,11 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from agents.replay.models import Side
-from envs.core import GameConfig, SlimeVolleyCore, bodies_from_observation
-from envs.curriculum import DepthCurriculum
-from envs.drawing import Trajectory
-from runlog.game import MAX_DEPTH
+from slimebot.agents.replay.models import Side
+from slimebot.envs.core import GameConfig, SlimeVolleyCore, bodies_from_observation
+from slimebot.envs.curriculum import DepthCurriculum
+from slimebot.envs.drawing import Trajectory
+from slimebot.runlog.game import MAX_DEPTH
 
 
 def play(right: Side, left: Side, mode: str, depth: float, episodes: int = 1, max_steps: int | None = None,

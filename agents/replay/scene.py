@@ -31,10 +31,10 @@ from foxglove_schemas_protobuf.Vector3_pb2 import Vector3
 from google.protobuf.timestamp_pb2 import Timestamp
 from mcap_protobuf.writer import Writer
 
-from envs.core import BALL_RADIUS, COURT_HALF_LENGTH, DT, NET_HALF_WIDTH, NET_HEIGHT, PLAYER_RADIUS, STUB_RADIUS
-from envs.drawing import BALL, FLOOR, NET, OUTSIDE_DEPTH, SEAT_COLOURS, WALL, Trajectory
-from runlog.errors import UserInputError
-from runlog.game import MAX_DEPTH
+from slimebot.envs.core import BALL_RADIUS, COURT_HALF_LENGTH, DT, NET_HALF_WIDTH, NET_HEIGHT, PLAYER_RADIUS, STUB_RADIUS
+from slimebot.envs.drawing import BALL, FLOOR, NET, OUTSIDE_DEPTH, SEAT_COLOURS, WALL, Trajectory
+from slimebot.runlog.errors import UserInputError
+from slimebot.runlog.game import MAX_DEPTH
 
 FRAME_ID = "court"
 COURT_TOPIC = "/court"
