@@ -21,7 +21,7 @@ from pathlib import Path
 
 import pytest
 
-from results.synthetic import job_config, job_id_of, simulate_incremental_run, write_job
+from slimebot.results.synthetic import job_config, job_id_of, simulate_incremental_run, write_job
 
 REPO = Path(__file__).resolve().parents[1]
 README = REPO / "README.md"
@@ -116,5 +116,5 @@ def test_the_docs_say_how_to_install_the_cpu_torch_and_open_a_log_in_foxglove():
     figures = (REPO / "docs" / "figures.md").read_text()
     assert "docs/foxglove/training.json" in figures and "log/segment-*.mcap" in figures
     envs = (REPO / "docs" / "envs.md").read_text()
-    assert 'gym.make("envs:SlimebotVolley-v0"' in envs and "import envs," not in envs
+    assert 'gym.make("slimebot:SlimebotVolley-v0"' in envs and "envs:SlimebotVolley" not in envs
     assert 'gym.make("slimebot:SlimebotVolley-v0")' in readme
