@@ -2,7 +2,7 @@
 
 Everything a job does is a function of its :class:`JobConfig`. :meth:`JobConfig.from_dict`
 is the single place where input is checked: an unknown or misspelt key, a value of the
-wrong type or out of range is a :class:`runlog.errors.UserInputError` naming the source
+wrong type or out of range is a :class:`slimebot.runlog.errors.UserInputError` naming the source
 file, the dotted key and what is allowed, before any work starts. Defaults that depend on
 the mode or on the PPO preset are resolved there too, so :meth:`JobConfig.to_dict` writes
 the full, resolved config (what ran, exactly). That dict is the one form a job travels in
@@ -72,13 +72,13 @@ from dataclasses import asdict, dataclass, field, fields, is_dataclass
 from pathlib import Path
 from typing import Any, get_type_hints
 
-from envs.actions import ACTION_SPACES
-from envs.core import REGION_AXES, REGION_LINES, REWARDS, ShapingConfig
-from envs.curriculum import Curriculum, CurriculumError
-from runlog.errors import UserInputError
-from runlog.format import JOB_TOML
-from runlog.game import HORIZON_1V1, MAX_EPISODE_STEPS, MODES
-from runlog.layout import moved_keys_in, read_toml, set_dotted, upgrade_moved_keys
+from slimebot.envs.actions import ACTION_SPACES
+from slimebot.envs.core import REGION_AXES, REGION_LINES, REWARDS, ShapingConfig
+from slimebot.envs.curriculum import Curriculum, CurriculumError
+from slimebot.runlog.errors import UserInputError
+from slimebot.runlog.format import JOB_TOML
+from slimebot.runlog.game import HORIZON_1V1, MAX_EPISODE_STEPS, MODES
+from slimebot.runlog.layout import moved_keys_in, read_toml, set_dotted, upgrade_moved_keys
 
 #: env.region_axis: the game's axes, or "auto" (JobConfig.region_axis picks one)
 REGION_AXIS_CHOICES = ("auto", *REGION_AXES)
@@ -170,7 +170,7 @@ class EnvSettings:
 
 @dataclass(frozen=True)
 class CurriculumSettings(Curriculum):
-    """Algorithm 6.3 (:class:`envs.curriculum.Curriculum`: init_depth, incremental, stuck,
+    """Algorithm 6.3 (:class:`slimebot.envs.curriculum.Curriculum`: init_depth, incremental, stuck,
     eta, delta) and the evaluation whose mean episode length it decides on."""
 
     eval_every: int = 100_000

@@ -18,16 +18,16 @@ The cluster arithmetic of docs/scaling.md, one flag each (given together, they r
 order, and only they run):
 
 3. ``--launcher``: the queue's sustained rate under contention. ``--launcher-jobs``
-   (2,000) tiny jobs (:func:`~orchestrator.measurements.tiny_job`: one lease renewal and
-   one progress report, no work) run by the real :class:`~orchestrator.local.LocalBackend` on one queue file,
+   (2,000) tiny jobs (:func:`~slimebot.orchestrator.measurements.tiny_job`: one lease renewal and
+   one progress report, no work) run by the real :class:`~slimebot.orchestrator.local.LocalBackend` on one queue file,
    once for each count in ``--launcher-workers`` (1 and 4 worker processes). A tiny job
-   is :data:`~orchestrator.measurements.TRANSACTIONS_PER_TINY_JOB` write transactions: its claim, the renewal, its
+   is :data:`~slimebot.orchestrator.measurements.TRANSACTIONS_PER_TINY_JOB` write transactions: its claim, the renewal, its
    progress report and the final one, its completion. *Sustained*: the jobs finished
    between the 10th and the 90th percentile of the finish times, over that time, so that
    the workers' start-up and the last ones running dry are left out (the wall-clock
    rate, with them, is printed too).
 4. ``--dask``: the Dask backend's overhead per task. ``--dask-jobs`` (200) tiny jobs
-   through :class:`~orchestrator.dask_backend.DaskBackend` on a ``distributed.LocalCluster``
+   through :class:`~slimebot.orchestrator.dask_backend.DaskBackend` on a ``distributed.LocalCluster``
    of ``--dask-workers`` (2) single-thread worker processes on 127.0.0.1, started before
    the clock starts. A tiny job does nothing, so all its time is overhead (the launcher's
    grant, the job's own process, the result): ``wall_per_task_s`` = wall / jobs, and
@@ -38,7 +38,7 @@ order, and only they run):
    (``sweeps/repro.toml``, 54 jobs), or those given as ``--program NAME=SWEEP.toml,...``.
    A job takes its steps at its (mode, preset)'s rate plus the Dask overhead per task;
    the wall time is the largest of the jobs packed onto the cores, the launcher's time
-   and the filesystem's (:mod:`orchestrator.cluster`: the model, and
+   and the filesystem's (:mod:`slimebot.orchestrator.cluster`: the model, and
    ``--fs-checkpoints-per-s``, an assumption of 10 checkpoint writes a second unless you
    measured your shared filesystem; of several ``--launcher`` runs, the slowest counts).
 
@@ -49,7 +49,7 @@ order, and only they run):
    read from ``--sweep-figures FILE`` (the ``--json`` of such a run). The projection
    prints as Markdown tables.
 
-The measurements are :mod:`orchestrator.measurements`'; this module is the command and
+The measurements are :mod:`slimebot.orchestrator.measurements`'; this module is the command and
 its printing. Every mode prints plain figures, or one JSON object with ``--json``::
 
     slimebot bench train --json > train.json                   # per-job steps/s per preset
@@ -69,14 +69,14 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
-from orchestrator.cluster import (DEFAULT_FS_CHECKPOINTS_PER_S, cluster_rates, program_jobs, project_program,
+from slimebot.orchestrator.cluster import (DEFAULT_FS_CHECKPOINTS_PER_S, cluster_rates, program_jobs, project_program,
                                   projection_markdown, train_rates)
-from orchestrator.measurements import (TINY_PROGRESS_REPORTS, TINY_RENEWALS, TRANSACTIONS_PER_TINY_JOB,
+from slimebot.orchestrator.measurements import (TINY_PROGRESS_REPORTS, TINY_RENEWALS, TRANSACTIONS_PER_TINY_JOB,
                                        measure_dask_overhead, measure_launcher, measure_queue_overhead,
                                        measure_scaling)
-from results.projection import CLUSTER_CORES, PROGRAMS, program_files
-from runlog.errors import UserInputError
-from runlog.game import MODES
+from slimebot.results.projection import CLUSTER_CORES, PROGRAMS, program_files
+from slimebot.runlog.errors import UserInputError
+from slimebot.runlog.game import MODES
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

@@ -6,7 +6,7 @@ A job takes its steps at its (mode, preset)'s rate (:func:`train_rates`: the fig
 ``slimebot bench train --json``) plus the Dask overhead per task; the wall time is the
 largest of (:func:`wall_time`):
 
-- the jobs packed longest first onto the cores (:func:`results.projection.pack`, the one
+- the jobs packed longest first onto the cores (:func:`slimebot.results.projection.pack`, the one
   projection the report and ``bench train`` make too), which is at least the longest job
   and at least the total core-time over the cores;
 - the launcher: every job's claim to completion at its sustained jobs/s, plus the running
@@ -20,13 +20,13 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Sequence
 
-from agents.bench import figures_by_mode
-from orchestrator.backend import DEFAULT_LEASE_S
-from orchestrator.sweep import read_sweep_file
-from orchestrator.worker import queue_writes_per_s
-from results.projection import CLUSTER_CORES, ProgramJob, job_seconds, pack
-from runlog.duration import HOUR_S, readable
-from runlog.errors import UserInputError
+from slimebot.agents.bench import figures_by_mode
+from slimebot.orchestrator.backend import DEFAULT_LEASE_S
+from slimebot.orchestrator.sweep import read_sweep_file
+from slimebot.orchestrator.worker import queue_writes_per_s
+from slimebot.results.projection import CLUSTER_CORES, ProgramJob, job_seconds, pack
+from slimebot.runlog.duration import HOUR_S, readable
+from slimebot.runlog.errors import UserInputError
 
 RATE_KEY = "steps_per_s_with_eval"  # the figure of `slimebot bench train --json` a job runs at
 DEFAULT_FS_CHECKPOINTS_PER_S = 10.0
@@ -52,7 +52,7 @@ def program_jobs(sweep_files: Sequence[Path]) -> list[ProgramJob]:
 
 def train_rates(figures: dict[str, Any]) -> dict[tuple[str, str], float]:
     """(mode, preset) -> steps/s of one job on one core, from ``slimebot bench train --json``'s
-    figures (by mode, then preset; :func:`agents.bench.figures_by_mode` reads the older shape too)."""
+    figures (by mode, then preset; :func:`slimebot.agents.bench.figures_by_mode` reads the older shape too)."""
     return {(mode, preset): result[RATE_KEY]
             for mode, presets in figures_by_mode(figures).items() for preset, result in presets.items()}
 

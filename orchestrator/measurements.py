@@ -1,6 +1,6 @@
-"""The four measurements of ``slimebot bench sweep`` (:mod:`orchestrator.bench` has what
+"""The four measurements of ``slimebot bench sweep`` (:mod:`slimebot.orchestrator.bench` has what
 each means and the command that prints them): worker scaling and the queue's overhead per
-job, and, for the cluster arithmetic (:mod:`orchestrator.cluster`), the queue's sustained
+job, and, for the cluster arithmetic (:mod:`slimebot.orchestrator.cluster`), the queue's sustained
 rate under contention (``--launcher``) and the Dask backend's overhead per task (``--dask``).
 
 The last two time the machinery alone: their jobs are tiny (:func:`tiny_job`), a lease
@@ -17,17 +17,17 @@ import time
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
-from orchestrator.backend import DEFAULT_LEASE_S, DEFAULT_MAX_ATTEMPTS
-from orchestrator.local import LocalBackend
-from orchestrator.queue import QUEUE_FILENAME, JobQueue, JobRow, new_owner_id
-from orchestrator.worker import queue_writes_per_s, run_claimed_job
-from runlog.duration import MINUTE_S
-from runlog.errors import UserInputError
+from slimebot.orchestrator.backend import DEFAULT_LEASE_S, DEFAULT_MAX_ATTEMPTS
+from slimebot.orchestrator.local import LocalBackend
+from slimebot.orchestrator.queue import QUEUE_FILENAME, JobQueue, JobRow, new_owner_id
+from slimebot.orchestrator.worker import queue_writes_per_s, run_claimed_job
+from slimebot.runlog.duration import MINUTE_S
+from slimebot.runlog.errors import UserInputError
 
 # The tiny job of --launcher and --dask (see tiny_job), and the write transactions each one is:
 # its claim, its renewals, its progress reports plus the final report (ProgressReporter.flush),
 # its completion. tests/test_orchestrator_bench.py counts them.
-TINY_JOB_FUNCTION = "orchestrator.measurements:tiny_job"
+TINY_JOB_FUNCTION = "slimebot.orchestrator.measurements:tiny_job"
 TINY_RENEWALS = 1
 TINY_PROGRESS_REPORTS = 1
 TRANSACTIONS_PER_TINY_JOB = 1 + TINY_RENEWALS + TINY_PROGRESS_REPORTS + 1 + 1
@@ -50,7 +50,7 @@ def measure_scaling(workers: int, steps: int, jobs: int, folder: Path) -> dict:
     """Worker scaling: :func:`bench_job_sweep`'s real training jobs run by ``workers`` local
     worker processes; the aggregate rate from launch to the last job done, the jobs' own
     rates, and the CPU time the workers got."""
-    from orchestrator.sweep import parse_sweep  # the job config (and the game): not for the tiny jobs' processes
+    from slimebot.orchestrator.sweep import parse_sweep  # the job config (and the game): not for the tiny jobs' processes
 
     sweep = parse_sweep(bench_job_sweep(steps, jobs), source="<bench sweep>")
     sweep_dir = folder / f"workers-{workers}"
@@ -192,7 +192,7 @@ def measure_dask_overhead(jobs: int, workers: int, folder: Path, lease_s: float 
     single-thread worker processes on 127.0.0.1 (its start-up is not timed)."""
     from distributed import Client, LocalCluster
 
-    from orchestrator.dask_backend import DaskBackend
+    from slimebot.orchestrator.dask_backend import DaskBackend
 
     run_dir = folder / "dask"
     run_dir.mkdir(parents=True)

@@ -20,9 +20,9 @@ import sys
 import time
 from typing import Any, TextIO
 
-from orchestrator.queue import JobQueue
-from orchestrator.status import format_totals, job_status, totals
-from runlog.duration import clock
+from slimebot.orchestrator.queue import JobQueue
+from slimebot.orchestrator.status import format_totals, job_status, totals
+from slimebot.runlog.duration import clock
 
 
 BLOCK_SHARE = 0.5  # of the terminal's lines, for the live block at most

@@ -5,7 +5,7 @@ projected onto N cores.
 A job's rate is its steps over the wall-clock time between its first and last logged
 training episode (``log_time_ns``), so it includes evaluations and checkpoints, and is the
 rate of one job on one core (jobs run with one torch thread each). Rates are summarised
-per experiment (the median over jobs). The projection (:mod:`results.projection`) assumes
+per experiment (the median over jobs). The projection (:mod:`slimebot.results.projection`) assumes
 one job per core, the jobs packed longest first, and nothing else: the wall time is the
 larger of the total work over the cores and the longest single job.
 """
@@ -15,11 +15,11 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from results.experiments import EXPERIMENTS
-from results.loaders import Sweep
-from results.projection import CLUSTER_CORES, DEVELOPMENT_CORES, ProgramJob, project, shipped_program
-from runlog.duration import HOUR_S
-from runlog.format import EPISODE
+from slimebot.results.experiments import EXPERIMENTS
+from slimebot.results.loaders import Sweep
+from slimebot.results.projection import CLUSTER_CORES, DEVELOPMENT_CORES, ProgramJob, project, shipped_program
+from slimebot.runlog.duration import HOUR_S
+from slimebot.runlog.format import EPISODE
 
 CORES = (DEVELOPMENT_CORES, *CLUSTER_CORES)
 

@@ -1,6 +1,6 @@
 """A program of training jobs projected onto N cores: the one projection that the report's
-budget section (:mod:`results.budget`), ``slimebot bench train`` and ``slimebot bench sweep
---project`` (``orchestrator.cluster``, which adds the launcher's and the filesystem's limits)
+budget section (:mod:`slimebot.results.budget`), ``slimebot bench train`` and ``slimebot bench sweep
+--project`` (``slimebot.orchestrator.cluster``, which adds the launcher's and the filesystem's limits)
 all make.
 
 A program is the jobs of some sweep files; the thesis's (chapter 8) is
@@ -17,10 +17,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Iterable, Sequence
 
-from results.experiments import experiment_of
-from runlog.duration import HOUR_S
-from runlog.layout import read_toml
-from runlog.sweepfile import expand_jobs
+from slimebot.results.experiments import experiment_of
+from slimebot.runlog.duration import HOUR_S
+from slimebot.runlog.layout import read_toml
+from slimebot.runlog.sweepfile import expand_jobs
 
 SWEEPS_DIR = Path(__file__).resolve().parents[1] / "sweeps"
 # The cores a program is projected onto: the development machine's, and clusters of three sizes.

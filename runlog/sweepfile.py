@@ -1,9 +1,9 @@
 """A sweep file's jobs as it writes them: each grid point over the base, then each explicit
-job over the base (``orchestrator.sweep`` has the format).
+job over the base (``slimebot.orchestrator.sweep`` has the format).
 
 This is only the expansion, with no job config validation (that is the trainer's,
-``agents.config``): ``orchestrator.sweep`` validates every job it gives, and the analysis
-(``results.projection``) reads the thesis's program from its sweep files by it, without
+``slimebot.agents.config``): ``slimebot.orchestrator.sweep`` validates every job it gives, and the analysis
+(``slimebot.results.projection``) reads the thesis's program from its sweep files by it, without
 the trainer.
 """
 
@@ -16,8 +16,8 @@ import re
 from pathlib import Path
 from typing import Any
 
-from runlog.errors import UserInputError
-from runlog.layout import dotted_items, set_dotted
+from slimebot.runlog.errors import UserInputError
+from slimebot.runlog.layout import dotted_items, set_dotted
 
 
 def expand_jobs(data: dict[str, Any], source: Path | str, default_name: str) -> list[tuple[str, dict[str, Any]]]:

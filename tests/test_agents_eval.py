@@ -9,12 +9,12 @@ import sys
 import numpy as np
 import pytest
 
-from agents.config import JobConfig
-from agents.eval_cli import evaluate_saved
-from agents.job import run_job
-from agents.portable_floats import cpu_supports_portable_floats
-from results.loaders import load_job
-from runlog.format import JOB_TOML, RECALL, RECALL_DIR, read_log_dir
+from slimebot.agents.config import JobConfig
+from slimebot.agents.eval_cli import evaluate_saved
+from slimebot.agents.job import run_job
+from slimebot.agents.portable_floats import cpu_supports_portable_floats
+from slimebot.results.loaders import load_job
+from slimebot.runlog.format import JOB_TOML, RECALL, RECALL_DIR, read_log_dir
 from tests.test_agents_job import small_job
 
 
@@ -35,7 +35,7 @@ def test_eval_logs_the_final_policy_at_each_depth_and_the_loaders_read_it(tmp_pa
 def test_eval_refuses_an_unfinished_job_and_bad_depths(tmp_path):
     with pytest.raises(FileNotFoundError, match="final model"):
         evaluate_saved(tmp_path, [0.0])
-    proc = subprocess.run([sys.executable, "-m", "orchestrator.cli", "eval", "--help"], capture_output=True, text=True)
+    proc = subprocess.run([sys.executable, "-m", "slimebot.orchestrator.cli", "eval", "--help"], capture_output=True, text=True)
     assert proc.returncode == 0 and "--depths" in proc.stdout
 
 
@@ -52,7 +52,7 @@ def test_eval_of_a_portable_job_runs_with_portable_floats(tmp_path):
     supported, why = cpu_supports_portable_floats()
     if not supported:
         pytest.skip(why)
-    proc = subprocess.run([sys.executable, "-m", "orchestrator.cli", "eval", str(job), "--depths", "0", "--episodes", "1"],
+    proc = subprocess.run([sys.executable, "-m", "slimebot.orchestrator.cli", "eval", str(job), "--depths", "0", "--episodes", "1"],
                           capture_output=True, text=True, env={**os.environ, "ATEN_CPU_CAPABILITY": ""})
     assert proc.returncode == 0, proc.stderr
     [record] = [r.payload for r in read_log_dir(job / RECALL_DIR, [RECALL])]

@@ -12,12 +12,12 @@ import math
 
 import pytest
 
-from orchestrator import bench, cluster, measurements
-from orchestrator import queue as queue_module
-from orchestrator.cli import main as slimebot
-from orchestrator.queue import QUEUE_FILENAME, JobQueue, new_owner_id
-from orchestrator.worker import run_claimed_job
-from results.projection import SWEEPS_DIR, ProgramJob, program_files, shipped_program
+from slimebot.orchestrator import bench, cluster, measurements
+from slimebot.orchestrator import queue as queue_module
+from slimebot.orchestrator.cli import main as slimebot
+from slimebot.orchestrator.queue import QUEUE_FILENAME, JobQueue, new_owner_id
+from slimebot.orchestrator.worker import run_claimed_job
+from slimebot.results.projection import SWEEPS_DIR, ProgramJob, program_files, shipped_program
 
 HOUR = 3600.0
 # Rates that never limit: the compute bound is the one left.

@@ -11,8 +11,8 @@ from pathlib import Path
 
 import pytest
 
-from orchestrator.local import LocalBackend
-from orchestrator.queue import JobQueue
+from slimebot.orchestrator.local import LocalBackend
+from slimebot.orchestrator.queue import JobQueue
 from test_orchestrator_stepjob import logged_steps
 
 STEP_JOB = "test_orchestrator_stepjob:step_job"
@@ -154,8 +154,8 @@ def test_a_sigkilled_worker_s_job_resumes_and_logs_every_step_once(tmp_path):
 
 
 def test_every_registered_backend_offers_the_backend_interface():
-    from orchestrator.backend import BACKENDS, Backend, make_backend
-    from orchestrator.dask_backend import DaskBackend
+    from slimebot.orchestrator.backend import BACKENDS, Backend, make_backend
+    from slimebot.orchestrator.dask_backend import DaskBackend
 
     made = {name: make_backend(name, "local" if name == "dask" else None, workers=3, lease_s=7, max_attempts=2)
             for name in BACKENDS}

@@ -2,11 +2,11 @@
 
 import pytest
 
-from orchestrator.sweep import read_sweep_file
-from results.budget import job_rates, projection
-from results.projection import PROGRAMS, ProgramJob, pack, program_files, shipped_program
-from results.loaders import load_sweep
-from results.synthetic import job_config, scripted_run, write_job
+from slimebot.orchestrator.sweep import read_sweep_file
+from slimebot.results.budget import job_rates, projection
+from slimebot.results.projection import PROGRAMS, ProgramJob, pack, program_files, shipped_program
+from slimebot.results.loaders import load_sweep
+from slimebot.results.synthetic import job_config, scripted_run, write_job
 
 
 def test_pack_is_bounded_by_the_longest_job_and_by_the_total():
@@ -50,11 +50,11 @@ def test_the_thesis_program_is_chapter_8_s():
 
 def test_without_the_program_s_sweep_files_the_report_says_so(tmp_path, monkeypatch):
     """An installed wheel carries no sweeps/: the report's budget section says why it is empty."""
-    import results.projection
-    from results.budget import projection_markdown
+    from slimebot.results import projection as projection_module
+    from slimebot.results.budget import projection_markdown
 
     config = job_config(seed=0, stuck=True, total_steps=10_000, checkpoint_every=10_000)
     write_job(tmp_path / "depth0-seed0", config, scripted_run([1000] * 10))
-    monkeypatch.setattr(results.projection, "SWEEPS_DIR", tmp_path / "no-sweeps")
+    monkeypatch.setattr(projection_module, "SWEEPS_DIR", tmp_path / "no-sweeps")
     text = projection_markdown(load_sweep(tmp_path, workers=1))
     assert text.startswith("The thesis's program cannot be projected here") and "no-sweeps" in text

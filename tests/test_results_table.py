@@ -3,11 +3,11 @@
 import numpy as np
 import pytest
 
-from results.figures import FigureOptions, experiment_runs
-from results.loaders import load_sweep
-from results.synthetic import job_config, scripted_run, write_job
-from results.stats import bootstrap_interval
-from results.table import heatmap_figure, job_times, summarize, table_markdown
+from slimebot.results.figures import FigureOptions, experiment_runs
+from slimebot.results.loaders import load_sweep
+from slimebot.results.synthetic import job_config, scripted_run, write_job
+from slimebot.results.stats import bootstrap_interval
+from slimebot.results.table import heatmap_figure, job_times, summarize, table_markdown
 
 BUDGET = 20_000
 
@@ -99,7 +99,7 @@ def test_bootstrap_interval_is_reproducible_and_covers_the_mean():
 def test_the_depth_0_leaving_curves_count_a_seed_that_never_left_as_censored(tmp_path):
     """Three stationary depth-0 seeds: one leaves random play at 4k and plays near-optimally at 8k,
     one leaves at 12k only, one never leaves (censored at its last step, 20k)."""
-    from results.survival import leaving_figure
+    from slimebot.results.survival import leaving_figure
 
     plan = {0: (4000, 8000), 1: (12000, None), 2: (None, None)}
     for seed, (leave, optimal) in plan.items():
