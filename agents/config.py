@@ -67,10 +67,11 @@ A job file, with every default of a 1v1 job of the ``thesis`` preset::
 from __future__ import annotations
 
 import difflib
+import functools
 import math
-from dataclasses import asdict, dataclass, field, fields, is_dataclass
+from dataclasses import MISSING, Field, asdict, dataclass, field, fields, is_dataclass
 from pathlib import Path
-from typing import Any, get_type_hints
+from typing import Any, TypeVar, get_type_hints
 
 from envs.actions import ACTION_SPACES
 from envs.core import REGION_AXES, REGION_LINES, REWARDS, ShapingConfig
@@ -157,14 +158,35 @@ ACTIVATIONS: dict[str, str] = {"tanh": "Tanh", "relu": "ReLU", "elu": "ELU", "le
 ADVANTAGE_SCOPES = ("minibatch", "rollout")
 
 
+# --- the settings ----------------------------------------------------------------------------
+# A field's type is its first check (bool, int, float, str; a dataclass is a table of its
+# own). A field with a range or a list of choices declares them with its default through
+# :func:`setting`; the validator reads both from the field (dataclasses.fields) and lists no
+# key by hand. envs' dataclasses, which cannot import this module, put the same keywords in
+# a plain metadata dict (envs.core.SHAPING_RANGE).
+
+
+def setting(default: Any, *, low: float | None = None, high: float | None = None, low_open: bool = False,
+            high_open: bool = False, choices: tuple[Any, ...] | None = None) -> Any:
+    """A field with its default and the values a job config accepts: ``[low, high]`` (a
+    bound left out is unbounded; ``low_open``/``high_open`` exclude it) or one of ``choices``.
+
+    The keywords are kept in the field's metadata as they are and handed to
+    :meth:`_Validator.value`, which checks them.
+    """
+    return field(default=default, metadata={"low": low, "high": high, "low_open": low_open, "high_open": high_open,
+                                            "choices": choices})
+
+
 @dataclass(frozen=True)
 class EnvSettings:
     training: bool = True
-    action_space: str = JOB_ACTION_SPACE
-    n_games: int = 1  # resolved from the preset
-    reward: str = "common"  # 2v2 only: "common" | "shaped"
-    region_axis: str = "auto"  # 2v2 shaping: "x" (front/back), "z" (left/right), or auto
-    region_line: str = "shared"  # z regions: who owns z = 0 (envs.core.REGION_LINES)
+    action_space: str = setting(JOB_ACTION_SPACE, choices=ACTION_SPACES)
+    n_games: int = setting(1, low=1, high=4096)  # resolved from the preset
+    reward: str = setting("common", choices=REWARDS)  # 2v2 only: "common" | "shaped"
+    # 2v2 shaping: "x" (front/back), "z" (left/right), or auto
+    region_axis: str = setting("auto", choices=REGION_AXIS_CHOICES)
+    region_line: str = setting("shared", choices=REGION_LINES)  # z regions: who owns z = 0
     shaping: ShapingConfig = field(default_factory=ShapingConfig)  # 2v2 shaped reward's constants
 
 
@@ -173,24 +195,24 @@ class CurriculumSettings(Curriculum):
     """Algorithm 6.3 (:class:`envs.curriculum.Curriculum`: init_depth, incremental, stuck,
     eta, delta) and the evaluation whose mean episode length it decides on."""
 
-    eval_every: int = 100_000
-    eval_episodes: int = 100  # resolved from the mode (MODE_DEFAULTS)
+    eval_every: int = setting(100_000, low=0, low_open=True)
+    eval_episodes: int = setting(100, low=1, high=10_000)  # resolved from the mode (MODE_DEFAULTS)
 
 
 @dataclass(frozen=True)
 class SelfPlaySettings:
-    champion_threshold: float = 0.5
+    champion_threshold: float = setting(0.5, low=-10.0, high=10.0)  # resolved from the mode (MODE_DEFAULTS)
 
 
 @dataclass(frozen=True)
 class PPOSettings:
     """A preset plus overrides; :attr:`kwargs` are the stable-baselines3 PPO keywords."""
 
-    preset: str = "thesis"
+    preset: str = setting("thesis", choices=tuple(PRESETS))
     kwargs: dict[str, Any] = field(default_factory=dict)
     # "rollout": the learner turns SB3's per-minibatch normalization off and normalizes
     # each rollout's advantages itself (agents.learners.Learner.train); see ADVANTAGE_SCOPES.
-    normalize_advantage_over: str = "minibatch"
+    normalize_advantage_over: str = setting("minibatch", choices=ADVANTAGE_SCOPES)
 
     @property
     def rollout_steps(self) -> int:
@@ -201,20 +223,21 @@ class PPOSettings:
 @dataclass(frozen=True)
 class TurnBasedSettings:
     enabled: bool = False
-    swap_every: int = 10
+    swap_every: int = setting(10, low=1, high=10**9)
 
 
 @dataclass(frozen=True)
 class JobConfig:
-    name: str
-    mode: str = "1v1"
-    seed: int = 0
-    total_steps: int = HORIZON_1V1
-    checkpoint_every: int = 500_000
-    torch_threads: int = 1
+    name: str  # a job file without one is named after the file
+    mode: str = setting("1v1", choices=MODES)
+    seed: int = setting(0, low=0, high=2**31 - 1)
+    total_steps: int = setting(HORIZON_1V1, low=0, low_open=True)
+    checkpoint_every: int = setting(500_000, low=0, low_open=True)
+    torch_threads: int = setting(1, low=1, high=256)
     portable_floats: bool = False
     tensorboard: bool = False  # live scalars for TensorBoard (agents.live); changes no step's outcome
-    stop_at_eval_length: float = 0.0  # > 0: end at the first evaluation of that mean length (agents.job)
+    # > 0: end at the first evaluation of that mean length (agents.job)
+    stop_at_eval_length: float = setting(0.0, low=0.0, high=MAX_EPISODE_STEPS)
     env: EnvSettings = field(default_factory=EnvSettings)
     curriculum: CurriculumSettings = field(default_factory=CurriculumSettings)
     selfplay: SelfPlaySettings = field(default_factory=SelfPlaySettings)
@@ -316,8 +339,24 @@ def _rebuild(cls: type, d: dict[str, Any], source: str, prefix: str) -> Any:
 # --- validation ------------------------------------------------------------------------------
 
 
+_Settings = TypeVar("_Settings")
+
+
+@functools.cache
+def _typed_fields(cls: type) -> dict[str, tuple[Field, Any]]:
+    """``cls``'s fields by name, each with its type (the annotations are strings here)."""
+    hints = get_type_hints(cls)
+    return {f.name: (f, hints[f.name]) for f in fields(cls)}
+
+
 class _Validator:
-    """Checks one job dict; every error names the source, the dotted key and what is allowed."""
+    """Checks one job dict; every error names the source, the dotted key and what is allowed.
+
+    The keys, types, ranges and choices come from the settings dataclasses' fields
+    (:func:`setting`); by hand are only the rules a single field cannot state: the defaults
+    that follow the mode or the preset, the checks across fields, the moved keys and the
+    stable-baselines3 keywords of ``[ppo]``.
+    """
 
     def __init__(self, source: str):
         self.source = source
@@ -363,35 +402,61 @@ class _Validator:
             raise self.fail(full, f"= {v!r} is out of range {lo}{_fmt(low)}, {_fmt(high)}{hi}")
         return v
 
+    def setting(self, cls: type, name: str, d: dict[str, Any], prefix: str, defaults: dict[str, Any]) -> Any:
+        """Field ``name`` of ``cls`` from its table ``d``, checked against the field's type and
+        the range or choices it declares. Its default is the dataclass's, unless ``defaults``
+        (dotted keys) resolves it otherwise."""
+        f, kind = _typed_fields(cls)[name]
+        key = prefix + name
+        if key in defaults:
+            default = defaults[key]
+        else:
+            default = f.default if f.default is not MISSING else f.default_factory()
+        return self.value(d, name, prefix, default, kind, **f.metadata)
+
+    def settings(self, cls: type[_Settings], d: dict[str, Any], prefix: str, defaults: dict[str, Any],
+                 given: dict[str, Any] | None = None) -> _Settings:
+        """``cls`` (a settings dataclass) from its table ``d``: every key one of its fields,
+        every field checked (:meth:`setting`) or, a dataclass itself, built from its own table.
+        ``given`` holds the fields already validated by hand."""
+        self.check_keys(d, list(_typed_fields(cls)), prefix)
+        given = given or {}
+        values: dict[str, Any] = {}
+        for name, (_, kind) in _typed_fields(cls).items():
+            if name in given:
+                values[name] = given[name]
+            elif is_dataclass(kind):
+                values[name] = self.settings(kind, self.table(d.get(name), prefix + name), f"{prefix}{name}.", defaults)
+            else:
+                values[name] = self.setting(cls, name, d, prefix, defaults)
+        try:
+            return cls(**values)
+        except CurriculumError as err:
+            # Curriculum checks its own ranges (envs.curriculum), for any caller, not just a
+            # job config: its error names the field, which here becomes the dotted key.
+            raise self.fail(prefix + err.key, err.problem) from None
+
     def job(self, d: dict[str, Any]) -> JobConfig:
         d = self.table(d, "<top level>")
         self.check_moved(d)
-        tables = ["env", "curriculum", "selfplay", "ppo", "turn_based"]
-        self.check_keys(d, ["name", "mode", "seed", "total_steps", "checkpoint_every", "torch_threads", "portable_floats",
-                            "tensorboard", "stop_at_eval_length", *tables], "")
-        mode = self.value(d, "mode", "", "1v1", str, choices=MODES)
-        name = self.value(d, "name", "", Path(self.source).stem, str)
+        self.check_keys(d, list(_typed_fields(JobConfig)), "")
+        # By hand, first: the mode and the PPO preset decide other fields' defaults (the
+        # mode's MODE_DEFAULTS, the preset's n_games), and a job without a name is named
+        # after its file. [ppo] and [env] are then checked before the other fields, as
+        # they always were, so that a job with several mistakes is told the same first one.
+        defaults: dict[str, Any] = {"name": Path(self.source).stem}
+        mode = self.setting(JobConfig, "mode", d, "", defaults)
+        defaults.update(MODE_DEFAULTS[mode])
+        name = self.setting(JobConfig, "name", d, "", defaults)
         if not name:
             raise self.fail("name", "must not be empty")
         ppo = self.ppo(self.table(d.get("ppo"), "ppo"), mode)
-        env = self.env(self.table(d.get("env"), "env"), ppo.preset)
-        config = JobConfig(
-            name=name,
-            mode=mode,
-            seed=self.value(d, "seed", "", _JOB.seed, int, low=0, high=2**31 - 1),
-            total_steps=self.value(d, "total_steps", "", _JOB.total_steps, int, low=0, low_open=True),
-            checkpoint_every=self.value(d, "checkpoint_every", "", _JOB.checkpoint_every, int, low=0, low_open=True),
-            torch_threads=self.value(d, "torch_threads", "", _JOB.torch_threads, int, low=1, high=256),
-            portable_floats=self.value(d, "portable_floats", "", _JOB.portable_floats, bool),
-            tensorboard=self.value(d, "tensorboard", "", _JOB.tensorboard, bool),
-            stop_at_eval_length=self.value(d, "stop_at_eval_length", "", _JOB.stop_at_eval_length, float,
-                                           low=0.0, high=MAX_EPISODE_STEPS),
-            env=env,
-            curriculum=self.curriculum(self.table(d.get("curriculum"), "curriculum"), mode),
-            selfplay=self.selfplay(self.table(d.get("selfplay"), "selfplay"), mode),
-            ppo=ppo,
-            turn_based=self.turn_based(self.table(d.get("turn_based"), "turn_based"), mode),
-        )
+        defaults["env.n_games"] = PRESETS[ppo.preset]["n_games"]
+        env = self.settings(EnvSettings, self.table(d.get("env"), "env"), "env.", defaults)
+        config = self.settings(JobConfig, d, "", defaults, given={"name": name, "mode": mode, "env": env, "ppo": ppo})
+        # By hand: the rules across fields.
+        if config.turn_based.enabled and mode != "2v2":
+            raise self.fail("turn_based.enabled", "is a 2v2 setting (teammates take turns); this job's mode is 1v1")
         if mode == "1v1" and env.reward != "common":
             raise self.fail("env.reward", f"= {env.reward!r} is a 2v2 setting; a 1v1 job plays the common reward")
         rollout = config.steps_per_rollout
@@ -406,67 +471,16 @@ class _Validator:
             old, new = moved[0]
             raise self.fail(old, f"has moved: write it as {new!r} (the [{new.split('.')[0]}] table)")
 
-    def env(self, d: dict[str, Any], preset: str) -> EnvSettings:
-        p, default = "env.", EnvSettings()
-        self.check_keys(d, [f.name for f in fields(EnvSettings)], p)
-        return EnvSettings(
-            training=self.value(d, "training", p, default.training, bool),
-            action_space=self.value(d, "action_space", p, default.action_space, str, choices=ACTION_SPACES),
-            n_games=self.value(d, "n_games", p, PRESETS[preset]["n_games"], int, low=1, high=4096),
-            reward=self.value(d, "reward", p, default.reward, str, choices=REWARDS),
-            region_axis=self.value(d, "region_axis", p, default.region_axis, str, choices=REGION_AXIS_CHOICES),
-            region_line=self.value(d, "region_line", p, default.region_line, str, choices=REGION_LINES),
-            shaping=self.shaping(self.table(d.get("shaping"), "env.shaping")),
-        )
-
-    def shaping(self, d: dict[str, Any]) -> ShapingConfig:
-        p = "env.shaping."
-        names = [f.name for f in fields(ShapingConfig)]
-        self.check_keys(d, names, p)
-        defaults = ShapingConfig()
-        return ShapingConfig(**{n: self.value(d, n, p, getattr(defaults, n), float, low=-100.0, high=100.0) for n in names})
-
-    def curriculum(self, d: dict[str, Any], mode: str) -> CurriculumSettings:
-        p, default = "curriculum.", CurriculumSettings()
-        self.check_keys(d, [f.name for f in fields(CurriculumSettings)], p)
-        try:  # the curriculum checks its own ranges (envs.curriculum.Curriculum)
-            return CurriculumSettings(
-                init_depth=self.value(d, "init_depth", p, default.init_depth, float),
-                incremental=self.value(d, "incremental", p, default.incremental, bool),
-                stuck=self.value(d, "stuck", p, default.stuck, bool),
-                eta=self.value(d, "eta", p, default.eta, float),
-                delta=self.value(d, "delta", p, default.delta, float),
-                eval_every=self.value(d, "eval_every", p, default.eval_every, int, low=0, low_open=True),
-                eval_episodes=self.value(d, "eval_episodes", p, MODE_DEFAULTS[mode]["curriculum.eval_episodes"], int,
-                                         low=1, high=10_000),
-            )
-        except CurriculumError as err:
-            raise self.fail(p + err.key, err.problem) from None
-
-    def selfplay(self, d: dict[str, Any], mode: str) -> SelfPlaySettings:
-        p = "selfplay."
-        self.check_keys(d, ["champion_threshold"], p)
-        default = MODE_DEFAULTS[mode]["selfplay.champion_threshold"]
-        return SelfPlaySettings(champion_threshold=self.value(d, "champion_threshold", p, default, float, low=-10.0, high=10.0))
-
-    def turn_based(self, d: dict[str, Any], mode: str) -> TurnBasedSettings:
-        p, default = "turn_based.", TurnBasedSettings()
-        self.check_keys(d, ["enabled", "swap_every"], p)
-        settings = TurnBasedSettings(
-            enabled=self.value(d, "enabled", p, default.enabled, bool),
-            swap_every=self.value(d, "swap_every", p, default.swap_every, int, low=1, high=10**9),
-        )
-        if settings.enabled and mode != "2v2":
-            raise self.fail("turn_based.enabled", "is a 2v2 setting (teammates take turns); this job's mode is 1v1")
-        return settings
-
     def ppo(self, d: dict[str, Any], mode: str) -> PPOSettings:
+        """[ppo] by hand: beside PPOSettings' own two fields it takes stable-baselines3's
+        keywords (PPO_KEYWORDS), laid over the recipe and the preset into ``kwargs``; their
+        ranges are SB3's, not settings of this project's."""
         p = "ppo."
         if "tensorboard_log" in d:  # SB3's keyword; the job's learners keep their own loggers
             raise self.fail(p + "tensorboard_log", "is not taken here: set tensorboard = true at the top of the job "
                             "(each job streams to <job>/tensorboard/; tensorboard --logdir RESULTS shows them all)")
-        self.check_keys(d, ["preset", "normalize_advantage_over", *PPO_KEYWORDS], p)
-        preset = self.value(d, "preset", p, PPOSettings.preset, str, choices=tuple(PRESETS))
+        self.check_keys(d, [name for name in _typed_fields(PPOSettings) if name != "kwargs"] + list(PPO_KEYWORDS), p)
+        preset = self.setting(PPOSettings, "preset", d, p, {})
         base = {k: v for k, v in PRESETS[preset].items() if k != "n_games"}
         kwargs: dict[str, Any] = {**RECIPE, **MODE_RECIPE[mode], **base}
         for key, kinds in PPO_KEYWORDS.items():
@@ -483,8 +497,7 @@ class _Validator:
                 kwargs[key] = self.value(d, key, p, None, float, low=0.0)
             else:
                 kwargs[key] = self.value(d, key, p, None, kind)
-        scope = self.value(d, "normalize_advantage_over", p, PPOSettings.normalize_advantage_over, str,
-                           choices=ADVANTAGE_SCOPES)
+        scope = self.setting(PPOSettings, "normalize_advantage_over", d, p, {})
         if kwargs["batch_size"] < 2 and kwargs.get("normalize_advantage", True) and scope == "minibatch":
             raise self.fail("ppo.batch_size", "must be at least 2 when advantages are normalized per minibatch")
         for key in ("gamma", "gae_lambda"):
@@ -517,6 +530,4 @@ def _fmt(x: Any) -> str:
         return "inf"
     return f"{x:g}" if isinstance(x, float) else str(x)
 
-
-_JOB = JobConfig(name="defaults")  # the top-level keys' defaults, for the validator
 

@@ -84,24 +84,29 @@ _BUTTON_TO_VELOCITY[LEFT, 2] = -PLAYER_SPEED_Z
 #: front (9) and back (15) start positions, a quarter of the court.
 REGION_SPLIT_X = 12.0
 
+#: The range a job config accepts for every shaping constant, as each field's metadata: the
+#: range keywords of agents.config's ``setting``, in a plain dict (envs do not import agents).
+SHAPING_RANGE: dict[str, float] = {"low": -100.0, "high": 100.0}
+
 
 @dataclass(frozen=True)
 class ShapingConfig:
     """Reward shaping of 2v2 (thesis section 8.2); every constant a setting.
 
     Defaults are the thesis's 2D run (0.001 bonus, 0.01 penalty); its 3D run used
-    ``own_region_bonus=0.01, teammate_region_penalty=0.001``.
+    ``own_region_bonus=0.01, teammate_region_penalty=0.001``. Each field's ``metadata``
+    declares the range a job config accepts (:data:`SHAPING_RANGE`; agents.config checks it).
     """
 
-    own_region_bonus: float = 0.001
-    teammate_region_penalty: float = 0.01
-    collision_penalty: float = 0.05
+    own_region_bonus: float = field(default=0.001, metadata=SHAPING_RANGE)
+    teammate_region_penalty: float = field(default=0.01, metadata=SHAPING_RANGE)
+    collision_penalty: float = field(default=0.05, metadata=SHAPING_RANGE)
     #: what the teammate responsible for the region where the ball landed loses
-    landing_penalty: float = 2.0
+    landing_penalty: float = field(default=2.0, metadata=SHAPING_RANGE)
     #: what the other teammate loses when the ball lands in its partner's region
-    other_landing_penalty: float = 0.0
+    other_landing_penalty: float = field(default=0.0, metadata=SHAPING_RANGE)
     #: what both teammates win when the opponents lose a life
-    point_reward: float = 1.0
+    point_reward: float = field(default=1.0, metadata=SHAPING_RANGE)
 
 
 @dataclass(frozen=True)
