@@ -5,13 +5,16 @@ from __future__ import annotations
 import copy
 import subprocess
 import sys
+import re
 import tomllib
+from dataclasses import fields, is_dataclass
 from pathlib import Path
+from typing import Any, get_type_hints
 
 import pytest
 
-from agents.config import PRESETS, JobConfig
-from runlog.layout import MOVED_KEYS
+from agents.config import PPO_KEYWORDS, PRESETS, JobConfig, PPOSettings
+from runlog.layout import MOVED_KEYS, set_dotted
 
 
 def test_presets_set_the_documented_update():
@@ -177,3 +180,56 @@ def test_the_docstring_example_is_the_defaults():
     example = example.replace("# n_games = 16", "n_games = 1")
     written = JobConfig.from_dict(tomllib.loads(example)).to_dict()
     assert written == JobConfig.from_dict({"name": "smoke-1v1"}).to_dict()
+
+
+def _tables(cls: type = JobConfig, prefix: str = "") -> list[tuple[str, type]]:
+    """Every table of a job config: its dotted prefix and its settings dataclass."""
+    hints = get_type_hints(cls)
+    nested = [_tables(hints[f.name], f"{prefix}{f.name}.") for f in fields(cls) if is_dataclass(hints[f.name])]
+    return [(prefix, cls)] + [table for tables in nested for table in tables]
+
+
+def _settings() -> list[tuple[str, Any]]:
+    """Every field of a settings dataclass a job file sets, dotted, with the field
+    (PPOSettings.kwargs aside: its keys are stable-baselines3's)."""
+    return [(prefix + f.name, f) for prefix, cls in _tables() for f in fields(cls)
+            if not is_dataclass(get_type_hints(cls)[f.name]) and (cls, f.name) != (PPOSettings, "kwargs")]
+
+
+@pytest.mark.parametrize("mode", ["1v1", "2v2"])
+def test_every_declared_field_is_a_key_and_its_declared_range_is_checked(mode):
+    """The validator takes each field of the dataclasses and checks the range or choices it
+    declares (agents.config.setting; envs.core.SHAPING_RANGE): none is listed by hand."""
+    resolved = JobConfig.from_dict({"name": "t", "mode": mode}).to_dict()
+    for dotted, f in _settings():
+        raw = {"name": "t", "mode": mode}
+        value = resolved
+        for part in dotted.split("."):
+            value = value[part]
+        set_dotted(raw, dotted, value)  # every field written out at its resolved value: the same job
+        assert JobConfig.from_dict(raw).to_dict() == resolved, dotted
+        meta = f.metadata
+        wrong = []
+        if meta.get("choices") is not None:
+            wrong.append(("no such choice", "is not allowed"))
+        if meta.get("low") is not None:
+            wrong.append((meta["low"] if meta.get("low_open") else meta["low"] - 1, "is out of range"))
+        if meta.get("high") is not None:
+            wrong.append((meta["high"] if meta.get("high_open") else meta["high"] + 1, "is out of range"))
+        for bad, problem in wrong:
+            raw = {"name": "t", "mode": mode}
+            set_dotted(raw, dotted, bad)
+            with pytest.raises(ValueError, match=rf"key '{re.escape(dotted)}' = .* {problem}"):
+                JobConfig.from_dict(raw)
+    assert len(_settings()) > 30  # the walk above found the tables' fields
+
+
+@pytest.mark.parametrize("prefix, cls", _tables(), ids=lambda x: x if isinstance(x, str) else "")
+def test_an_unknown_key_is_refused_naming_the_fields(prefix, cls):
+    allowed = [f.name for f in fields(cls) if (cls, f.name) != (PPOSettings, "kwargs")]
+    if cls is PPOSettings:
+        allowed += list(PPO_KEYWORDS)
+    raw: dict[str, Any] = {"name": "t"}
+    set_dotted(raw, prefix + "no_such_key", 1)
+    with pytest.raises(ValueError, match=re.escape(f"key '{prefix}no_such_key' is unknown (allowed: {', '.join(allowed)})")):
+        JobConfig.from_dict(raw)
