@@ -320,19 +320,26 @@ def _table_of(d: dict[str, Any], key: str, source: str) -> dict[str, Any]:
     return d[key]
 
 
+@functools.cache
+def _typed_fields(cls: type) -> dict[str, tuple[Field, Any]]:
+    """``cls``'s fields by name, each with its type (resolved: the annotations are strings,
+    ``from __future__ import annotations``)."""
+    hints = get_type_hints(cls)
+    return {f.name: (f, hints[f.name]) for f in fields(cls)}
+
+
 def _rebuild(cls: type, d: dict[str, Any], source: str, prefix: str) -> Any:
     """``cls`` (a dataclass) from exactly its fields, nested dataclasses from their tables."""
-    names = [f.name for f in fields(cls)]
-    if set(d) != set(names):
-        odd = sorted(set(d) ^ set(names))
+    typed = _typed_fields(cls)
+    if set(d) != set(typed):
+        odd = sorted(set(d) ^ set(typed))
         raise UserInputError(f"{source}: not a resolved job config (key {prefix + odd[0]!r} "
                              f"{'is unknown' if odd[0] in d else 'is missing'})")
-    hints = get_type_hints(cls)
     values = {}
-    for f in fields(cls):
-        value, kind = d[f.name], hints[f.name]
+    for name, (_, kind) in typed.items():
+        value = d[name]
         nested = is_dataclass(kind) and isinstance(value, dict)
-        values[f.name] = _rebuild(kind, value, source, f"{prefix}{f.name}.") if nested else value
+        values[name] = _rebuild(kind, value, source, f"{prefix}{name}.") if nested else value
     return cls(**values)
 
 
@@ -340,13 +347,6 @@ def _rebuild(cls: type, d: dict[str, Any], source: str, prefix: str) -> Any:
 
 
 _Settings = TypeVar("_Settings")
-
-
-@functools.cache
-def _typed_fields(cls: type) -> dict[str, tuple[Field, Any]]:
-    """``cls``'s fields by name, each with its type (the annotations are strings here)."""
-    hints = get_type_hints(cls)
-    return {f.name: (f, hints[f.name]) for f in fields(cls)}
 
 
 class _Validator:
@@ -402,7 +402,7 @@ class _Validator:
             raise self.fail(full, f"= {v!r} is out of range {lo}{_fmt(low)}, {_fmt(high)}{hi}")
         return v
 
-    def setting(self, cls: type, name: str, d: dict[str, Any], prefix: str, defaults: dict[str, Any]) -> Any:
+    def field_value(self, cls: type, name: str, d: dict[str, Any], prefix: str, defaults: dict[str, Any]) -> Any:
         """Field ``name`` of ``cls`` from its table ``d``, checked against the field's type and
         the range or choices it declares. Its default is the dataclass's, unless ``defaults``
         (dotted keys) resolves it otherwise."""
@@ -417,7 +417,7 @@ class _Validator:
     def settings(self, cls: type[_Settings], d: dict[str, Any], prefix: str, defaults: dict[str, Any],
                  given: dict[str, Any] | None = None) -> _Settings:
         """``cls`` (a settings dataclass) from its table ``d``: every key one of its fields,
-        every field checked (:meth:`setting`) or, a dataclass itself, built from its own table.
+        every field checked (:meth:`field_value`) or, a dataclass itself, built from its own table.
         ``given`` holds the fields already validated by hand."""
         self.check_keys(d, list(_typed_fields(cls)), prefix)
         given = given or {}
@@ -428,7 +428,7 @@ class _Validator:
             elif is_dataclass(kind):
                 values[name] = self.settings(kind, self.table(d.get(name), prefix + name), f"{prefix}{name}.", defaults)
             else:
-                values[name] = self.setting(cls, name, d, prefix, defaults)
+                values[name] = self.field_value(cls, name, d, prefix, defaults)
         try:
             return cls(**values)
         except CurriculumError as err:
@@ -439,15 +439,15 @@ class _Validator:
     def job(self, d: dict[str, Any]) -> JobConfig:
         d = self.table(d, "<top level>")
         self.check_moved(d)
-        self.check_keys(d, list(_typed_fields(JobConfig)), "")
+        self.check_keys(d, list(_typed_fields(JobConfig)), "")  # before the mode's value, as always
         # By hand, first: the mode and the PPO preset decide other fields' defaults (the
         # mode's MODE_DEFAULTS, the preset's n_games), and a job without a name is named
         # after its file. [ppo] and [env] are then checked before the other fields, as
         # they always were, so that a job with several mistakes is told the same first one.
         defaults: dict[str, Any] = {"name": Path(self.source).stem}
-        mode = self.setting(JobConfig, "mode", d, "", defaults)
+        mode = self.field_value(JobConfig, "mode", d, "", defaults)
         defaults.update(MODE_DEFAULTS[mode])
-        name = self.setting(JobConfig, "name", d, "", defaults)
+        name = self.field_value(JobConfig, "name", d, "", defaults)
         if not name:
             raise self.fail("name", "must not be empty")
         ppo = self.ppo(self.table(d.get("ppo"), "ppo"), mode)
@@ -480,7 +480,7 @@ class _Validator:
             raise self.fail(p + "tensorboard_log", "is not taken here: set tensorboard = true at the top of the job "
                             "(each job streams to <job>/tensorboard/; tensorboard --logdir RESULTS shows them all)")
         self.check_keys(d, [name for name in _typed_fields(PPOSettings) if name != "kwargs"] + list(PPO_KEYWORDS), p)
-        preset = self.setting(PPOSettings, "preset", d, p, {})
+        preset = self.field_value(PPOSettings, "preset", d, p, {})
         base = {k: v for k, v in PRESETS[preset].items() if k != "n_games"}
         kwargs: dict[str, Any] = {**RECIPE, **MODE_RECIPE[mode], **base}
         for key, kinds in PPO_KEYWORDS.items():
@@ -497,7 +497,7 @@ class _Validator:
                 kwargs[key] = self.value(d, key, p, None, float, low=0.0)
             else:
                 kwargs[key] = self.value(d, key, p, None, kind)
-        scope = self.setting(PPOSettings, "normalize_advantage_over", d, p, {})
+        scope = self.field_value(PPOSettings, "normalize_advantage_over", d, p, {})
         if kwargs["batch_size"] < 2 and kwargs.get("normalize_advantage", True) and scope == "minibatch":
             raise self.fail("ppo.batch_size", "must be at least 2 when advantages are normalized per minibatch")
         for key in ("gamma", "gae_lambda"):
