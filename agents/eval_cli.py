@@ -79,6 +79,7 @@ def evaluate_saved(job_dir: Path | str, depths, episodes: int | None = None) -> 
     if bad or (episodes is not None and episodes < 1):
         raise UserInputError(f"depths must lie in [0, {MAX_DEPTH:g}] and --episodes be at least 1 (got {bad or episodes})")
     check_process(config.portable_floats, config.name)
+    torch.set_num_threads(config.torch_threads)   # the job's own: the thread count moves the bits, as in training
     floats = float_state()
     models = [PPO.load(job_dir / FINAL_DIR / f"{n}.zip", device="cpu") for n in names]
     learners = [Learner(name=n, seat=seat, ppo=ppo, capture=_CaptureFormat()) for seat, (n, ppo) in enumerate(zip(names, models))]

@@ -56,4 +56,5 @@ def test_eval_of_a_portable_job_runs_with_portable_floats(tmp_path):
                           capture_output=True, text=True, env={**os.environ, "ATEN_CPU_CAPABILITY": ""})
     assert proc.returncode == 0, proc.stderr
     [record] = [r.payload for r in read_log_dir(job / RECALL_DIR, [RECALL])]
-    assert record["wall"]["floats"]["portable"] == "yes" and record["wall"]["floats"]["torch_kernels"] == "AVX2"
+    floats = record["wall"]["floats"]
+    assert floats["portable"] == "yes" and floats["torch_kernels"] == "AVX2" and floats["torch_threads"] == "1"
