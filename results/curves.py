@@ -88,6 +88,16 @@ def seed_band(curves: list[Curve], grid: np.ndarray, bootstrap: bool = True) -> 
     return Band(grid, mean, std, n, np.asarray(low), np.asarray(high))
 
 
+def held_until(curve: Curve, step: float) -> Curve:
+    """The curve with its last value held until ``step``: a job that ended at ``step`` last
+    knew that value (its episodes in progress then never finished). Without it, the mean over
+    seeds near the end would leave out the seeds whose last episode ended earliest: the ones
+    playing the longest episodes."""
+    if len(curve) == 0 or curve.x[-1] >= step:
+        return curve
+    return Curve(np.append(curve.x, step), np.append(curve.y, curve.y[-1]))
+
+
 def values_at(curve: Curve, steps: np.ndarray) -> np.ndarray:
     """The curve's value at given steps, as its drawn line passes there (linear between points;
     the first or last value outside them): where a red diamond sits on the line."""

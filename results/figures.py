@@ -22,7 +22,8 @@ from typing import Any, Callable
 
 import numpy as np
 
-from slimebot.results.curves import DEFAULT_WINDOW, GRID_POINTS, Curve, episode_curve, eval_curve, seed_band, step_grid, thin, values_at
+from slimebot.results.curves import (DEFAULT_WINDOW, GRID_POINTS, Curve, episode_curve, eval_curve, held_until, seed_band,
+                                     step_grid, thin, values_at)
 from slimebot.results.experiments import (DELTA, ETA, EXPERIMENTS, INCREMENTAL, INIT_DEPTH, REWARD, SEED, STATIONARY, TEAM_2D,
                                  TEAM_3D, facet_keys, flatten_config)
 from slimebot.results.figure_data import FigureData, Markers, Panel, Series, Skipped
@@ -184,8 +185,11 @@ class Runs:
         self.suffix, self.facet = suffix, facet        # file-name suffix and caption text of the facet
         self.flat = {j: flatten_config(sweep.configs[j]) for j in self.job_ids}
         budgets = [int(sweep.configs[j].get("total_steps", 0)) for j in self.job_ids]
-        done = sweep.jobs.set_index("job_id")["steps_done"]
+        jobs = sweep.jobs.set_index("job_id")
+        done = jobs["steps_done"]
         self.last_step = max([*budgets, *(int(done[j]) for j in self.job_ids)], default=1) or 1
+        # where each ended job's curves hold their last value to (a running job's stop where its logs do)
+        self.ended_at = {j: float(done[j]) for j in self.job_ids if bool(jobs.loc[j, "finished"])}
         self.grid = step_grid(self.last_step, options.grid_points)
 
     def value(self, job_id: str, key: str):
@@ -207,13 +211,17 @@ class Runs:
         curves = []
         for source in sources:
             if source == "train":
-                curves.append((source, episode_curve(self.sweep.job_topic(EPISODE, job_id), "length", self.options.window)))
+                curve = episode_curve(self.sweep.job_topic(EPISODE, job_id), "length", self.options.window)
             else:
-                curves.append((source, eval_curve(self.sweep.job_topic(EVAL, job_id))))
+                curve = eval_curve(self.sweep.job_topic(EVAL, job_id))
+            curves.append((source, self._to_the_end(job_id, curve)))
         return curves
 
     def episode_field_curve(self, job_id: str, column: str) -> Curve:
-        return episode_curve(self.sweep.job_topic(EPISODE, job_id), column, self.options.window)
+        return self._to_the_end(job_id, episode_curve(self.sweep.job_topic(EPISODE, job_id), column, self.options.window))
+
+    def _to_the_end(self, job_id: str, curve: Curve) -> Curve:
+        return held_until(curve, self.ended_at[job_id]) if job_id in self.ended_at else curve
 
     def increments(self, job_id: str) -> np.ndarray:
         rows = self.sweep.job_topic(INCREMENT, job_id)

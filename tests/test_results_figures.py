@@ -166,3 +166,19 @@ def test_one_table_numbers_names_and_orders_the_thesis_figures():
     assert all(f.drawn_by is EXPERIMENT_FIGURES[f.experiment] for f in THESIS_FIGURES)
     ordered = sorted(["fig-extra-delta300-etas", "fig-B.01", "fig-8.10_ppo.preset-fast", "fig-8.10", "fig-8.09"], key=figure_order)
     assert ordered == ["fig-8.09", "fig-8.10", "fig-8.10_ppo.preset-fast", "fig-B.01", "fig-extra-delta300-etas"]
+
+
+def test_a_finished_seed_whose_last_episode_ended_early_stays_in_the_mean_to_the_end(tmp_path):
+    """Seed 1 plays episodes of 700 steps: its last ends at 29,400 of a 30,000-step job. The mean
+    over seeds at the last step holds its last value, rather than dropping it (the longest
+    players' episodes end earliest before the budget: leaving them out bends the mean down)."""
+    budget = 30_000
+    for seed, length in ((0, 600), (1, 700)):
+        evals = [(s, 0.0, float(length)) for s in range(3000, budget + 1, 3000)]
+        config = job_config(delta=500, eta=1, seed=seed, total_steps=budget, checkpoint_every=10_000)
+        write_job(tmp_path / "inc" / f"delta500-eta1-seed{seed}", config,
+                  scripted_run([length] * (budget // length), evals=evals))
+    sweep = load_sweep(tmp_path / "inc", workers=1)
+    assert sweep.jobs["finished"].all()
+    series = _by_stem(build_figures(sweep, FigureOptions(window=5)))["fig-8.08"].panels[0].series[0]
+    assert series.x[-1] == budget and series.y[-1] == pytest.approx(650.0)
