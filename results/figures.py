@@ -268,6 +268,7 @@ def length_label(options: FigureOptions) -> str:
 
 
 SOURCE_NAMES = {"train": "training (rolling mean)", "eval": "evaluation mean"}
+SEED_LINE_COLOR = "0.78"   # light grey: each seed under the mean
 SINGLE_CURVE_COLORS = ("tab:blue", "tab:green")
 EVAL_COLOR = "tab:purple"
 
@@ -289,6 +290,15 @@ def length_series(runs: Runs, jobs: list[str], label: str, color: str | None = N
     return out
 
 
+def seed_lines(runs: Runs, jobs: list[str]) -> list[Series]:
+    """Each job's own length curve in light grey, under the mean (one legend entry for all):
+    where seeds differ as much as at depth 0, the mean alone hides who learned."""
+    if len(jobs) < 2:
+        return []
+    curves = [thin(runs.length_curves(job)[0][1]) for job in jobs]
+    return [Series("each seed" if i == 0 else "", c.x, c.y, color=SEED_LINE_COLOR) for i, c in enumerate(curves)]
+
+
 def field_series(runs: Runs, jobs: list[str], column: str, label: str, color: str | None = None) -> Series:
     """Rolling mean of an episode column (a teammate's reward, contacts, ...) over ``jobs``."""
     curves = [runs.episode_field_curve(job, column) for job in jobs]
@@ -302,7 +312,9 @@ def _combine(curves: list[Curve], runs: Runs, label: str, color, band: bool, das
         return Series(label, curve.x, curve.y, None, color, dashed)
     kind = runs.options.band
     stats = seed_band(curves, runs.grid, bootstrap=band and kind == "bootstrap")
-    keep = stats.n > 0
+    # a mean over seeds only where every seed has a value: where some have stopped (a job that
+    # ended at stop_at_eval_length) or are still running, the rest's mean is another quantity
+    keep = stats.n == len(curves)
     suffix = f" (mean of {len(curves)} seeds)"
     low, high = (stats.low, stats.high) if kind == "bootstrap" else (stats.mean - stats.std, stats.mean + stats.std)
     return Series(label + suffix, stats.x[keep], stats.mean[keep], (low[keep], high[keep]) if band else None, color,
@@ -334,10 +346,13 @@ def stationary_figures(runs: Runs) -> list[FigureData | Skipped]:
         if not jobs:
             out.append(Skipped(stem, number, f"no stationary job with curriculum.init_depth = {depth} (depths here: {have})"))
             continue
-        panel = Panel(figure.shows, length_label(runs.options), series=length_series(runs, jobs, f"depth {depth}", "tab:blue"),
+        panel = Panel(figure.shows, length_label(runs.options),
+                      series=seed_lines(runs, jobs) + length_series(runs, jobs, f"depth {depth}", "tab:blue"),
                       hlines=RANDOM_PLAY_LINE, ylim=LENGTH_RANGE)
+        each = (" Each seed's curve in grey; the mean over seeds (blue) where every seed has a value."
+                if len(jobs) > 1 else "")
         out.append(FigureData(stem, number, f"Fig. {number}: 1v1 self-play PPO, depth fixed at {depth}{runs.facet}",
-                              f"Episode length of {len(jobs)} stationary run(s) at depth {depth} over environment steps.",
+                              f"Episode length of {len(jobs)} stationary run(s) at depth {depth} over environment steps.{each}",
                               [panel], jobs))
     (figure,) = thesis_figures(STATIONARY, "depths")
     number, stem, thesis_depths = figure.number, figure.stem + runs.suffix, figure.grid["depths"]

@@ -182,3 +182,15 @@ def test_a_finished_seed_whose_last_episode_ended_early_stays_in_the_mean_to_the
     assert sweep.jobs["finished"].all()
     series = _by_stem(build_figures(sweep, FigureOptions(window=5)))["fig-8.08"].panels[0].series[0]
     assert series.x[-1] == budget and series.y[-1] == pytest.approx(650.0)
+
+
+def test_depth_0_draws_each_seed_and_a_mean_only_where_every_seed_has_a_value(tmp_path):
+    """Seed 1 stops at 2,000 steps (a job ended at stop_at_eval_length): the mean ends there,
+    and each seed's own curve is drawn under it."""
+    for seed, episodes in ((0, 10), (1, 4)):
+        config = job_config(seed=seed, stuck=True, total_steps=5000, checkpoint_every=5000)
+        write_job(tmp_path / "st" / f"depth0-seed{seed}", config, scripted_run([500] * episodes))
+    panel = _by_stem(build_figures(load_sweep(tmp_path / "st", workers=1)))["fig-8.04"].panels[0]
+    *seeds, mean = panel.series
+    assert [s.label for s in seeds] == ["each seed", ""] and seeds[0].x[-1] == 5000 and seeds[1].x[-1] == 2000
+    assert mean.label.endswith("(mean of 2 seeds)") and mean.x.max() <= 2000
