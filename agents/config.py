@@ -75,10 +75,10 @@ from typing import Any, get_type_hints
 from slimebot.envs.actions import ACTION_SPACES
 from slimebot.envs.core import REGION_AXES, REGION_LINES, REWARDS, ShapingConfig
 from slimebot.envs.curriculum import Curriculum, CurriculumError
+from slimebot.runlog.config_keys import moved_keys_in, read_toml, set_dotted, upgrade_moved_keys
 from slimebot.runlog.errors import UserInputError
 from slimebot.runlog.format import JOB_TOML
 from slimebot.runlog.game import HORIZON_1V1, MAX_EPISODE_STEPS, MODES
-from slimebot.runlog.layout import moved_keys_in, read_toml, set_dotted, upgrade_moved_keys
 
 #: env.region_axis: the game's axes, or "auto" (JobConfig.region_axis picks one)
 REGION_AXIS_CHOICES = ("auto", *REGION_AXES)

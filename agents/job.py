@@ -56,10 +56,10 @@ from slimebot.agents.portable_floats import check_process, float_state
 from slimebot.agents.rollout import GameStream, collect_rollout
 from slimebot.envs.core import GameConfig, SlimeVolleyCore
 from slimebot.envs.curriculum import DepthCurriculum
+from slimebot.runlog.config_keys import RESUMABLE_KEYS, dotted_items, upgrade_moved_keys
 from slimebot.runlog.errors import UserInputError
 from slimebot.runlog.format import (CHAMPION, CHAMPIONS_DIR, CHECKPOINTS_DIR, EPISODE, EVAL, FINAL_DIR, INCREMENT, JOB_TOML, LOG_DIR,
                            UPDATE, RunLog)
-from slimebot.runlog.layout import RESUMABLE_KEYS, dotted_items, upgrade_moved_keys
 
 CHECKPOINT_FORMAT = 1
 # Game i of a job seeded s has seed s * stride + i: jobs with nearby seeds share no games.

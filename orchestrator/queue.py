@@ -37,8 +37,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable
 
+from slimebot.runlog.config_keys import RESUMABLE_KEYS, job_identity
 from slimebot.runlog.errors import UserInputError
-from slimebot.runlog.layout import RESUMABLE_KEYS, job_identity
 
 QUEUE_FILENAME = "queue.sqlite"
 STATES = ("pending", "running", "done", "failed", "cancelled")
@@ -210,9 +210,9 @@ class JobQueue:
         transaction (two launchers starting together see one consistent queue).
 
         A sweep job is the queued job of the same id or, failing that, of the same
-        :func:`~slimebot.runlog.layout.job_identity` (a folder whose ids were made when they still
+        :func:`~slimebot.runlog.config_keys.job_identity` (a folder whose ids were made when they still
         hashed ``total_steps``): it keeps the queued id. Where its
-        :data:`~slimebot.runlog.layout.RESUMABLE_KEYS` changed, the queued config takes the new
+        :data:`~slimebot.runlog.config_keys.RESUMABLE_KEYS` changed, the queued config takes the new
         values, and a ``done`` job whose ``total_steps`` rose is ``pending`` again: it
         continues from its last checkpoint. A lower ``total_steps`` than a job has run, or
         a change under a launcher running the job now, is refused (``ValueError``).

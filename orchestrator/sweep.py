@@ -29,7 +29,7 @@ Job ids (``docs/log-format.md``) are readable and stable: the grid values, then 
 of the job's config, e.g. ``delta1500-eta4-seed3-1f0c9a2e``. The same grid point always
 maps to the same id (and folder); any change of its config gives a new id, except a
 change of the keys that only say how far a job runs and how it is checkpointed
-(``slimebot.runlog.layout.RESUMABLE_KEYS``: ``total_steps``, ``checkpoint_every``,
+(``slimebot.runlog.config_keys.RESUMABLE_KEYS``: ``total_steps``, ``checkpoint_every``,
 ``tensorboard``), which the hash leaves out: a raised ``total_steps`` continues the
 job in its folder.
 """
@@ -44,8 +44,8 @@ from pathlib import Path
 from typing import Any
 
 from slimebot.agents.config import JobConfig
+from slimebot.runlog.config_keys import RESUMABLE_KEYS, read_toml
 from slimebot.runlog.errors import UserInputError
-from slimebot.runlog.layout import RESUMABLE_KEYS, read_toml
 from slimebot.runlog.sweepfile import expand_jobs, sweep_table
 
 SWEEP_TABLES = {"sweep", "base", "grid", "jobs"}
@@ -119,6 +119,6 @@ def parse_sweep(data: dict[str, Any], source: Path | str) -> Sweep:
 
 def config_hash(raw: dict[str, Any]) -> str:
     """8 hex digits of the job's config as written in the sweep (its name and the
-    :data:`~slimebot.runlog.layout.RESUMABLE_KEYS` left out)."""
+    :data:`~slimebot.runlog.config_keys.RESUMABLE_KEYS` left out)."""
     content = {k: v for k, v in raw.items() if k != "name" and k not in RESUMABLE_KEYS}
     return hashlib.sha1(json.dumps(content, sort_keys=True, separators=(",", ":")).encode()).hexdigest()[:8]

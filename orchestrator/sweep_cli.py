@@ -40,8 +40,8 @@ from slimebot.orchestrator.backend import DEFAULT_LEASE_S, DEFAULT_MAX_ATTEMPTS,
 from slimebot.orchestrator.queue import QUEUE_FILENAME, JobQueue, SyncResult
 from slimebot.orchestrator.status import find_sweeps, format_table, job_status, totals
 from slimebot.orchestrator.sweep import Sweep, read_sweep_file
+from slimebot.runlog.config_keys import MOVED_KEYS, moved_keys_in
 from slimebot.runlog.errors import UserInputError
-from slimebot.runlog.layout import MOVED_KEYS, moved_keys_in
 
 REMOVED_DIR = "removed"  # a sweep folder's removed jobs, kept aside
 EXIT_INTERRUPTED = 130

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 from typing import Any, Iterable
 
-from slimebot.runlog.layout import RESUMABLE_KEYS, dotted_items
+from slimebot.runlog.config_keys import RESUMABLE_KEYS, dotted_items
 
 STATIONARY, INCREMENTAL, TEAM_2D, TEAM_3D = "stationary", "incremental", "team-2d", "team-3d"
 EXPERIMENTS = (STATIONARY, INCREMENTAL, TEAM_2D, TEAM_3D)

@@ -46,10 +46,10 @@ except ModuleNotFoundError:  # Python 3.10
 
 from slimebot.results.experiments import experiment_of, flatten_config, grid_keys, irrelevant_keys
 from slimebot.results.parallel import pool_map
+from slimebot.runlog.config_keys import upgrade_moved_keys
 from slimebot.runlog.format import (AFTER_TRAINING, AGENT_NAMES, CHAMPION, EPISODE, EVAL, FINAL_DIR, INCREMENT, INT_FIELDS, JOB,
                            JOB_TOML, LOG_DIR, PART_SUFFIX, RECALL, RECALL_DIR, TOPIC_FIELDS, UPDATE, CorruptSegmentError,
                            closed_segments, read_open_segment, read_segment, segment_number, segment_path)
-from slimebot.runlog.layout import upgrade_moved_keys
 
 
 # what the figures and the table read; /ppo/update is the bulk of a log and plots nothing
@@ -243,7 +243,7 @@ def _all_of_length(values: list, n: int) -> bool:
 
 
 def read_config(job_dir: Path) -> tuple[dict[str, Any] | None, Problem | None]:
-    """The job's config from its job.toml (in the current layout: slimebot.runlog.layout), or (None, why not)."""
+    """The job's config from its job.toml (in the current layout: slimebot.runlog.config_keys), or (None, why not)."""
     path = job_dir / JOB_TOML
     if not path.is_file():
         return None, Problem(ProblemKind.CONFIG_MISSING, path)

@@ -18,8 +18,8 @@ from pathlib import Path
 from typing import Any, Callable, Iterable, Sequence
 
 from slimebot.results.experiments import experiment_of
+from slimebot.runlog.config_keys import read_toml
 from slimebot.runlog.duration import HOUR_S
-from slimebot.runlog.layout import read_toml
 from slimebot.runlog.sweepfile import expand_jobs
 
 SWEEPS_DIR = Path(__file__).resolve().parents[1] / "sweeps"

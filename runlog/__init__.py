@@ -4,7 +4,7 @@
   range, the episode limit, the thesis's horizons).
 - :mod:`slimebot.runlog.format`: the log format of a training run (topics, schemas, writer, reader);
   ``agents/`` writes logs through it and ``results/`` reads them through it.
-- :mod:`slimebot.runlog.layout`: job and sweep files' TOML and the job config's dotted keys;
+- :mod:`slimebot.runlog.config_keys`: job and sweep files' TOML and the job config's dotted keys;
   :mod:`slimebot.runlog.sweepfile`: a sweep file's jobs as written (its grid and explicit jobs over
   its base); :mod:`slimebot.runlog.mainscript`: whether the main script may be re-run by spawned
   processes.

@@ -16,8 +16,8 @@ import re
 from pathlib import Path
 from typing import Any
 
+from slimebot.runlog.config_keys import dotted_items, set_dotted
 from slimebot.runlog.errors import UserInputError
-from slimebot.runlog.layout import dotted_items, set_dotted
 
 
 def expand_jobs(data: dict[str, Any], source: Path | str, default_name: str) -> list[tuple[str, dict[str, Any]]]:

@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 from slimebot.agents.config import PRESETS, JobConfig
-from slimebot.runlog.layout import MOVED_KEYS
+from slimebot.runlog.config_keys import MOVED_KEYS
 
 
 def test_presets_set_the_documented_update():

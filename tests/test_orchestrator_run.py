@@ -240,7 +240,7 @@ def test_a_sweep_folder_made_before_the_curriculum_keys_moved_is_refused_with_th
     """Its queue holds configs with eta, init_depth, incremental and stuck under [env], and
     ids hashed from that layout: every job id changed, so the folder cannot resume."""
     from slimebot.orchestrator.sweep import read_sweep_file
-    from slimebot.runlog.layout import MOVED_KEYS
+    from slimebot.runlog.config_keys import MOVED_KEYS
 
     sweep = read_sweep_file(tiny_sweep(tmp_path, [0]))
     old = sweep.jobs[0].config

@@ -169,7 +169,7 @@ def test_a_job_written_before_the_curriculum_keys_moved_loads_in_the_new_layout(
     """job.toml of a pre-0.2.0 job kept eta, init_depth, incremental and stuck under [env]."""
     import tomli_w
 
-    from slimebot.runlog.layout import MOVED_KEYS
+    from slimebot.runlog.config_keys import MOVED_KEYS
 
     sweep = tmp_path / "sw"
     job = _incremental_job(sweep, 500, 4, 0, [100] * 5)
