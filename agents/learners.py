@@ -28,7 +28,7 @@ from slimebot.agents import fast_ppo
 from slimebot.agents.config import ACTIVATIONS, JobConfig
 from slimebot.agents.fast_policy import sampler
 from slimebot.envs.actions import N_BUTTONS, random_buttons, to_buttons
-from slimebot.envs.spaces import action_space, observation_space
+from slimebot.envs.adapter_common import action_space, observation_space
 from slimebot.runlog.format import AGENT_NAMES
 
 # Argument validation of torch.distributions costs more than the sampling itself at these

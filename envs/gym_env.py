@@ -7,7 +7,7 @@ its observation batch ``[1, 18]`` to actions ``[1, 5]`` (buttons) or ``[1]``
 
 ``terminated``: a side lost all its lives; ``truncated``: the time limit (3000 steps)
 came first. The last step's ``info`` carries the episode's numbers
-(:func:`slimebot.envs.spaces.episode_info`). ``reset(seed=s)`` seeds the game as game 0 of a core
+(:func:`slimebot.envs.adapter_common.episode_info`). ``reset(seed=s)`` seeds the game as game 0 of a core
 seeded ``s``; ``reset()`` after an episode's end takes the episode the core started by
 itself, so the env plays exactly as that game of a batched core does.
 
@@ -27,10 +27,10 @@ import gymnasium as gym
 import numpy as np
 
 from slimebot.envs.actions import DEFAULT_ACTION_SPACE, N_BUTTONS, check_action_space, random_buttons
+from slimebot.envs.adapter_common import DepthControl
+from slimebot.envs.adapter_common import action_space as make_action_space
+from slimebot.envs.adapter_common import OpponentPolicy, actions_to_buttons, episode_info, make_core, observation_space, opponent_buttons, truncated
 from slimebot.envs.core import DT
-from slimebot.envs.spaces import DepthControl
-from slimebot.envs.spaces import action_space as make_action_space
-from slimebot.envs.spaces import Opponent, actions_to_buttons, episode_info, make_core, observation_space, opponent_buttons, truncated
 from slimebot.runlog.game import MAX_EPISODE_STEPS
 
 if TYPE_CHECKING:
@@ -70,7 +70,7 @@ class SlimebotVolleyEnv(DepthControl, gym.Env):
         self,
         training: bool = True,
         action_space: str = DEFAULT_ACTION_SPACE,
-        opponent: Opponent | None = None,
+        opponent: OpponentPolicy | None = None,
         max_steps: int = MAX_EPISODE_STEPS,
         render_mode: str | None = None,
         **curriculum: Any,

@@ -13,7 +13,7 @@ does: a game whose episode ends is reset within the same ``step``, which returns
 episode's first observation, and ``infos`` carries (gymnasium's vector form: arrays over
 the sub-envs, each with a ``_key`` mask) ``final_obs`` (an object array of the ended
 episodes' last observations) and ``final_info``: the episode's numbers
-(:func:`slimebot.envs.spaces.episode_info`), one array per field. Steps where nothing ended give
+(:func:`slimebot.envs.adapter_common.episode_info`), one array per field. Steps where nothing ended give
 ``infos == {}``. Rewards are float64, as gymnasium's own vector envs give them.
 
 ``reset(seed=s)``: game ``i`` gets seed ``s + i`` (gymnasium's ``SyncVectorEnv`` seeds its
@@ -31,8 +31,8 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from slimebot.envs.actions import DEFAULT_ACTION_SPACE
-from slimebot.envs.spaces import action_space as make_action_space
-from slimebot.envs.spaces import (LearnerSeats, Opponent, RandomButtons, episode_arrays, make_core, observation_space,
+from slimebot.envs.adapter_common import action_space as make_action_space
+from slimebot.envs.adapter_common import (LearnerSeats, OpponentPolicy, RandomButtons, episode_arrays, make_core, observation_space,
                          truncated, vector_info)
 from slimebot.runlog.game import MAX_EPISODE_STEPS
 
@@ -58,7 +58,7 @@ class SlimebotVolleyVectorEnv(LearnerSeats, VectorEnv):
         num_envs: int = 1,
         training: bool = True,
         action_space: str = DEFAULT_ACTION_SPACE,
-        opponent: Opponent | None = None,
+        opponent: OpponentPolicy | None = None,
         max_steps: int = MAX_EPISODE_STEPS,
         render_mode: str | None = None,
         **curriculum: Any,

@@ -4,7 +4,7 @@ Agents, in the core's seat order: ``right_1``, ``right_2`` (the right team: team
 front, teammate-2 behind), ``left_1``, ``left_2``. Every step needs an action from each
 of them. The episode ends for all four at once: ``terminations`` when a side lost all its
 lives, ``truncations`` when the time limit came first; the last step's ``infos`` carry
-the episode's numbers (:func:`slimebot.envs.spaces.episode_info`) and ``agents`` becomes empty.
+the episode's numbers (:func:`slimebot.envs.adapter_common.episode_info`) and ``agents`` becomes empty.
 """
 
 from __future__ import annotations
@@ -16,10 +16,10 @@ from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
 from slimebot.envs.actions import DEFAULT_ACTION_SPACE, N_BUTTONS, check_action_space
+from slimebot.envs.adapter_common import DepthControl
+from slimebot.envs.adapter_common import action_space as make_action_space
+from slimebot.envs.adapter_common import actions_to_buttons, episode_info, make_core, observation_space, truncated
 from slimebot.envs.core import ShapingConfig
-from slimebot.envs.spaces import DepthControl
-from slimebot.envs.spaces import action_space as make_action_space
-from slimebot.envs.spaces import actions_to_buttons, episode_info, make_core, observation_space, truncated
 from slimebot.runlog.game import MAX_EPISODE_STEPS
 
 AGENTS = ("right_1", "right_2", "left_1", "left_2")

@@ -15,7 +15,7 @@ step for every game together, so a self-play opponent costs one batched forward 
 e.g. ``opponent=lambda obs: model.predict(obs)[0]``. The default is :class:`RandomButtons`.
 
 At an episode's end its ``info`` carries the episode's numbers (see
-:func:`slimebot.envs.spaces.episode_info`), ``terminal_observation``, ``TimeLimit.truncated`` and
+:func:`slimebot.envs.adapter_common.episode_info`), ``terminal_observation``, ``TimeLimit.truncated`` and
 SB3's ``episode`` dict (``r``, ``l``, ``t``) as ``Monitor`` would write it; the game is
 already reset and ``obs`` holds its first observation (SB3's convention).
 
@@ -35,9 +35,9 @@ import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvStepReturn
 
 from slimebot.envs.actions import DEFAULT_ACTION_SPACE
+from slimebot.envs.adapter_common import action_space as make_action_space
+from slimebot.envs.adapter_common import LearnerSeats, OpponentPolicy, RandomButtons, episode_info, make_core, observation_space, truncated
 from slimebot.envs.core import ShapingConfig
-from slimebot.envs.spaces import action_space as make_action_space
-from slimebot.envs.spaces import LearnerSeats, Opponent, RandomButtons, episode_info, make_core, observation_space, truncated
 from slimebot.runlog.game import MAX_EPISODE_STEPS
 
 __all__ = ["RandomButtons", "SlimeVolleyVecEnv"]
@@ -51,7 +51,7 @@ class SlimeVolleyVecEnv(LearnerSeats, VecEnv):
         mode: "1v1" or "2v2".
         action_space: the learner's: "multibinary" (``MultiBinary(5)``) or "discrete" (``Discrete(18)``).
         opponent: the batched policy of the other seats, answering in either encoding
-            (told apart by shape); default :class:`~slimebot.envs.spaces.RandomButtons`.
+            (told apart by shape); default :class:`~slimebot.envs.adapter_common.RandomButtons`.
         seed: game ``i`` gets seed ``seed + i``; the default opponent is seeded with it too.
         **curriculum: ``init_depth``, ``incremental``, ``stuck``, ``eta``, ``delta``: the depth
             curriculum (:class:`~slimebot.envs.curriculum.Curriculum`).
@@ -66,7 +66,7 @@ class SlimeVolleyVecEnv(LearnerSeats, VecEnv):
         mode: str = "1v1",
         *,
         action_space: str = DEFAULT_ACTION_SPACE,
-        opponent: Opponent | None = None,
+        opponent: OpponentPolicy | None = None,
         seed: int = 0,
         training: bool = True,
         reward: str = "common",

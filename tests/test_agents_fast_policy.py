@@ -11,7 +11,7 @@ from stable_baselines3.common.policies import ActorCriticPolicy
 import numpy as np
 
 from slimebot.agents.fast_policy import FastSampler, categorical_sample, sampler, supports
-from slimebot.envs.spaces import observation_space
+from slimebot.envs.adapter_common import observation_space
 
 OBS = observation_space(30)  # the learners' (2v2) space
 

@@ -1,7 +1,7 @@
 """A job's saved models load with the project's envs and go on training, as SB3 users expect.
 
 ``PPO.load(path, env=...)`` refuses an env whose spaces differ from the model's, so the
-learners must be built with the envs' own spaces (:mod:`slimebot.envs.spaces`).
+learners must be built with the envs' own spaces (:mod:`slimebot.envs.adapter_common`).
 """
 
 from __future__ import annotations

@@ -26,9 +26,9 @@ from stable_baselines3.common.policies import ActorCriticPolicy
 from slimebot.agents.replay.models import Side
 from slimebot.agents.replay.play import play
 from slimebot.agents.replay.scene import write_scene
+from slimebot.envs.adapter_common import action_space, observation_space
 from slimebot.envs.core import GameConfig
 from slimebot.envs.drawing import FrameDrawer, ffmpeg_executable, write_video
-from slimebot.envs.spaces import action_space, observation_space
 from slimebot.runlog.errors import UserInputError
 from slimebot.runlog.game import MODES
 

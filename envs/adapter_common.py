@@ -22,7 +22,7 @@ from slimebot.runlog.game import MAX_EPISODE_STEPS
 
 #: A batched policy for the seats the adapter does not expose: observations [M, obs_dim]
 #: to actions [M, 5] (buttons) or [M] (Discrete(18)).
-Opponent = Callable[[np.ndarray], np.ndarray]
+OpponentPolicy = Callable[[np.ndarray], np.ndarray]
 
 
 def make_core(
@@ -157,7 +157,7 @@ def truncated(ended: EpisodeStats) -> np.ndarray:
     return ended.lives.min(axis=1) > 0
 
 
-def opponent_buttons(opponent: Opponent, obs: np.ndarray) -> np.ndarray:
+def opponent_buttons(opponent: OpponentPolicy, obs: np.ndarray) -> np.ndarray:
     """Call ``opponent`` on a batch of observations; its actions as buttons [M, 5].
 
     Actions of shape [M, 5] are buttons, of shape [M] ``Discrete(18)`` actions.
@@ -194,10 +194,10 @@ class LearnerSeats(DepthControl):
     core: SlimeVolleyCore
     encoding: str
     team_size: int
-    opponent: Opponent
+    opponent: OpponentPolicy
     _obs: np.ndarray  # every seat's last observation [N, P, obs_dim]: what the opponent answers
 
-    def _set_up_seats(self, core: SlimeVolleyCore, action_space: str, opponent: Opponent) -> None:
+    def _set_up_seats(self, core: SlimeVolleyCore, action_space: str, opponent: OpponentPolicy) -> None:
         self.core = core
         self.encoding = check_action_space(action_space)
         self.team_size = core.n_players // 2
