@@ -78,7 +78,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def bench_preset(mode: str, preset: str, min_steps: int = MIN_BENCH_STEPS, trained: Path | None = None) -> dict[str, Any]:
     """One (mode, preset) measured; with ``trained`` (a model zip), its policy plays at depth 24."""
-    from slimebot.agents.job import Job
+    from slimebot.agents.job import TrainingJob
     from slimebot.agents.learners import frozen_copy
     from slimebot.runlog.format import RunLog
 
@@ -88,7 +88,7 @@ def bench_preset(mode: str, preset: str, min_steps: int = MIN_BENCH_STEPS, train
         job_dict["curriculum"] = {"init_depth": 24.0, "stuck": True, "delta": 3000.0}
     config = JobConfig.from_dict(job_dict)
     with tempfile.TemporaryDirectory() as tmp:
-        job = Job(config, Path(tmp), "bench")
+        job = TrainingJob(config, Path(tmp), "bench")
         job.log = RunLog(Path(tmp) / "log", "bench", {"config": config.to_dict(), "versions": {}})
         if trained is not None:
             load_policy(job.learners[0].policy, trained)

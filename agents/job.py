@@ -109,13 +109,13 @@ def run_job(config: JobConfig, out_dir: Path | str, job_id: str | None = None,
             on_progress: Callable[[dict[str, Any]], None] | None = None) -> JobResult:
     """Run the job in ``out_dir``, resuming from its newest valid checkpoint if it has one."""
     out_dir = Path(out_dir)
-    job = Job(config, out_dir, job_id or out_dir.name)
+    job = TrainingJob(config, out_dir, job_id or out_dir.name)
     with _stop_on_signals(job):
         return job.run(on_progress)
 
 
 @contextlib.contextmanager
-def _stop_on_signals(job: "Job"):
+def _stop_on_signals(job: "TrainingJob"):
     """SIGTERM / SIGINT ask the job to checkpoint and stop (a second SIGINT stops at once)."""
     if threading.current_thread() is not threading.main_thread():
         yield  # signals are only delivered to the main thread; the caller handles them
@@ -148,7 +148,7 @@ def package_versions() -> dict[str, str]:
     return versions
 
 
-class Job:
+class TrainingJob:
     """The state of one job and the steps of its loop (see the module docstring)."""
 
     def __init__(self, config: JobConfig, out_dir: Path, job_id: str):

@@ -54,7 +54,7 @@ _NAME_PATTERN = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]*$")
 
 
 @dataclass(frozen=True)
-class Job:
+class SweepJob:
     """One expanded job: its id and its resolved config (a ``JobConfig.to_dict()``)."""
 
     id: str
@@ -62,27 +62,27 @@ class Job:
 
 
 @dataclass(frozen=True)
-class Sweep:
+class SweepFile:
     """A validated sweep file."""
 
     name: str
     description: str
     source: Path
-    jobs: tuple[Job, ...]
+    jobs: tuple[SweepJob, ...]
 
     @property
     def job_ids(self) -> list[str]:
         return [job.id for job in self.jobs]
 
 
-def read_sweep_file(path: Path | str) -> Sweep:
+def read_sweep_file(path: Path | str) -> SweepFile:
     """Read, expand and validate a sweep file. Raises ``ValueError`` naming the file and
     the key, ``FileNotFoundError`` if there is no such file."""
     path = Path(path)
     return parse_sweep(read_toml(path, "sweep file"), source=path)
 
 
-def parse_sweep(data: dict[str, Any], source: Path | str) -> Sweep:
+def parse_sweep(data: dict[str, Any], source: Path | str) -> SweepFile:
     """Expand and validate a sweep already read from TOML (``source`` names it in errors)."""
     source = Path(source)
     unknown = sorted(set(data) - SWEEP_TABLES)
@@ -113,8 +113,8 @@ def parse_sweep(data: dict[str, Any], source: Path | str) -> Sweep:
         seen[job_id] = number
         raw["name"] = job_id
         config = JobConfig.from_dict(raw, source=f"{source}, job {job_id}")  # the one validation
-        jobs.append(Job(job_id, config.to_dict()))
-    return Sweep(name=name, description=description, source=source, jobs=tuple(jobs))
+        jobs.append(SweepJob(job_id, config.to_dict()))
+    return SweepFile(name=name, description=description, source=source, jobs=tuple(jobs))
 
 
 def config_hash(raw: dict[str, Any]) -> str:

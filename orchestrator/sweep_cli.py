@@ -39,7 +39,7 @@ from typing import Any
 from slimebot.orchestrator.backend import DEFAULT_LEASE_S, DEFAULT_MAX_ATTEMPTS, Backend, make_backend
 from slimebot.orchestrator.queue import QUEUE_FILENAME, JobQueue, SyncResult
 from slimebot.orchestrator.status import find_sweeps, format_table, job_status, totals
-from slimebot.orchestrator.sweep import Sweep, read_sweep_file
+from slimebot.orchestrator.sweep import SweepFile, read_sweep_file
 from slimebot.runlog.config_keys import MOVED_KEYS, moved_keys_in
 from slimebot.runlog.errors import UserInputError
 
@@ -129,7 +129,7 @@ def run_sweep(sweep_path: Path | str, results: Path | str, client: Any = None, *
     return {s["id"]: s for s in statuses}
 
 
-def _open_sweep(sweep_file: Path, results: Path, allow_changes: bool, backend: Backend) -> tuple[Sweep, Path, Path]:
+def _open_sweep(sweep_file: Path, results: Path, allow_changes: bool, backend: Backend) -> tuple[SweepFile, Path, Path]:
     """Read and check the sweep file, make or check its folder and queue, and say so."""
     sweep = read_sweep_file(sweep_file)  # every job validated before anything is written
     _check_extras(sweep, backend)
@@ -148,7 +148,7 @@ def _open_sweep(sweep_file: Path, results: Path, allow_changes: bool, backend: B
     return sweep, sweep_dir, db_path
 
 
-def _check_extras(sweep: Sweep, backend: Backend) -> None:
+def _check_extras(sweep: SweepFile, backend: Backend) -> None:
     """Local workers use this machine's packages: a job asking for TensorBoard where it is
     not installed is refused now, not once per attempt of every job."""
     from slimebot.orchestrator.local import LocalBackend
@@ -202,7 +202,7 @@ def _backend(dask: Any, workers: int | None, lease_s: float, max_attempts: int) 
                         max_attempts=max_attempts)
 
 
-def _prepare_queue(sweep: Sweep, sweep_dir: Path, db_path: Path, allow_changes: bool) -> SyncResult:
+def _prepare_queue(sweep: SweepFile, sweep_dir: Path, db_path: Path, allow_changes: bool) -> SyncResult:
     """Make or check the sweep's queue (raised budgets are taken in; new or dropped jobs
     only if ``allow_changes``)."""
     fresh = not db_path.exists()

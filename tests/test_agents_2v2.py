@@ -10,7 +10,7 @@ import torch
 from stable_baselines3 import PPO
 
 from slimebot.agents.config import JobConfig
-from slimebot.agents.job import Job
+from slimebot.agents.job import TrainingJob
 from slimebot.agents.rollout import collect_rollout
 from slimebot.runlog.format import AFTER_TRAINING, TOPIC_FIELDS, read_log_dir
 from test_agents_job import PEAK_MEMORY_LIMIT_KB, train_measuring_memory
@@ -46,7 +46,7 @@ def test_each_teammate_buffer_holds_its_own_observations_and_shaped_rewards(tmp_
     config = JobConfig.from_dict({
         "name": "buffers", "mode": "2v2", "env": {"n_games": 4, "reward": "shaped", "region_axis": "x"},
         "ppo": {"preset": "parallel", "n_steps": 64, "batch_size": 64}})
-    job = Job(config, tmp_path, "buffers")
+    job = TrainingJob(config, tmp_path, "buffers")
     core = job.games.core
     seen = []  # (observation before the step, reward of the step), from the real core
 
@@ -80,7 +80,7 @@ def test_turn_based_freezes_the_other_teammate(tmp_path):
         "env": {"n_games": 4}, "curriculum": {"eval_every": 100_000},
         "ppo": {"preset": "parallel", "n_steps": 128, "batch_size": 128},
         "turn_based": {"enabled": True, "swap_every": 2}})
-    job = Job(config, tmp_path, "turns")
+    job = TrainingJob(config, tmp_path, "turns")
     job._resume_or_start()
     snapshot = lambda: [{k: v.clone() for k, v in l.policy.state_dict().items()} for l in job.learners]
     changed = []
