@@ -39,8 +39,8 @@ from typing import Any, Iterable
 
 from slimebot.runlog.config_keys import RESUMABLE_KEYS, job_identity
 from slimebot.runlog.errors import UserInputError
+from slimebot.runlog.format import QUEUE_FILENAME  # noqa: F401 (re-exported: the queue's file in a sweep folder)
 
-QUEUE_FILENAME = "queue.sqlite"
 STATES = ("pending", "running", "done", "failed", "cancelled")
 FINISHED_STATES = ("done", "failed", "cancelled")
 ERROR_TAIL_CHARS = 4000

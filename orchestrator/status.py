@@ -13,19 +13,16 @@ from typing import Any
 
 from slimebot.orchestrator.queue import QUEUE_FILENAME, STATES, JobRow
 from slimebot.runlog.duration import clock
+from slimebot.runlog.format import holds_queue, sweep_dirs
 
 STALE_RATE_S = 120.0  # a running job's steps/s older than this is not used for ETAs
 
 
 def find_sweeps(results: Path, sweep: str | None = None) -> list[Path]:
-    """The sweep folders (each holding a queue) under ``results``, or ``results`` itself."""
+    """The sweep folders (each holding a queue) under ``results``, or ``results`` itself:
+    :func:`~slimebot.runlog.format.sweep_dirs`, those holding a queue."""
     results = Path(results)
-    if (results / QUEUE_FILENAME).is_file():
-        found = [results]
-    else:
-        found = sorted(p.parent for p in results.glob(f"*/{QUEUE_FILENAME}"))
-    if sweep is not None:
-        found = [p for p in found if p.name == sweep]
+    found = sweep_dirs(results, sweep, holds=holds_queue)
     if not found:
         what = f"sweep {sweep!r}" if sweep else "sweep"
         raise FileNotFoundError(f"no {what} under {results} (a sweep folder holds {QUEUE_FILENAME}; "

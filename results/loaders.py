@@ -49,7 +49,8 @@ from slimebot.results.parallel import pool_map
 from slimebot.runlog.config_keys import upgrade_moved_keys
 from slimebot.runlog.format import (AFTER_TRAINING, AGENT_NAMES, CHAMPION, EPISODE, EVAL, FINAL_DIR, INCREMENT, INT_FIELDS, JOB,
                            JOB_TOML, LOG_DIR, PART_SUFFIX, RECALL, RECALL_DIR, TOPIC_FIELDS, UPDATE, CorruptSegmentError,
-                           closed_segments, read_open_segment, read_segment, segment_number, segment_path)
+                           closed_segments, job_dirs, read_open_segment, read_segment, segment_number, segment_path,
+                           sweep_dirs)
 
 
 # what the figures and the table read; /ppo/update is the bulk of a log and plots nothing
@@ -167,43 +168,25 @@ class Sweep:
 
 # ----------------------------------------------------------------------------- discovery
 
-def is_job_dir(path: Path) -> bool:
-    return path.is_dir() and ((path / JOB_TOML).is_file() or (path / LOG_DIR).is_dir())
-
-
-def job_dirs(sweep_dir: Path) -> list[Path]:
-    return sorted(p for p in Path(sweep_dir).iterdir() if is_job_dir(p))
-
-
 def find_sweeps(results_dir: Path | str, name: str | None = None) -> list[Path]:
-    """The sweep folders under ``results_dir`` (or ``results_dir`` itself if it is one).
+    """The sweep folders under ``results_dir`` (or ``results_dir`` itself if it is one):
+    :func:`~slimebot.runlog.format.sweep_dirs`, those holding job folders.
 
     Raises ``FileNotFoundError`` naming what is missing.
     """
     results_dir = Path(results_dir)
     if not results_dir.is_dir():
         raise FileNotFoundError(f"results folder {results_dir} does not exist")
+    found = sweep_dirs(results_dir, name)
+    if found:
+        return found
     if name is not None:
-        sweep_dir = results_dir / name
-        if not sweep_dir.is_dir() and results_dir.name == name and job_dirs(results_dir):
-            sweep_dir = results_dir
-        if not sweep_dir.is_dir():
-            known = ", ".join(p.name for p in _sweep_dirs(results_dir)) or "none"
-            raise FileNotFoundError(f"no sweep {name!r} in {results_dir} (sweeps there: {known})")
-        if not job_dirs(sweep_dir):
-            raise FileNotFoundError(f"sweep folder {sweep_dir} holds no job folders (<job-id>/job.toml or <job-id>/log/)")
-        return [sweep_dir]
-    if job_dirs(results_dir):
-        return [results_dir]
-    sweeps = _sweep_dirs(results_dir)
-    if not sweeps:
-        raise FileNotFoundError(
-            f"{results_dir} holds no sweep: expected <sweep>/<job-id>/job.toml or <sweep>/<job-id>/log/segment-*.mcap")
-    return sweeps
-
-
-def _sweep_dirs(results_dir: Path) -> list[Path]:
-    return sorted(p for p in results_dir.iterdir() if p.is_dir() and not p.name.startswith(".") and job_dirs(p))
+        if (results_dir / name).is_dir():
+            raise FileNotFoundError(f"sweep folder {results_dir / name} holds no job folders (<job-id>/job.toml or <job-id>/log/)")
+        known = ", ".join(p.name for p in sweep_dirs(results_dir)) or "none"
+        raise FileNotFoundError(f"no sweep {name!r} in {results_dir} (sweeps there: {known})")
+    raise FileNotFoundError(
+        f"{results_dir} holds no sweep: expected <sweep>/<job-id>/job.toml or <sweep>/<job-id>/log/segment-*.mcap")
 
 
 # ----------------------------------------------------------------------------- one job
@@ -455,7 +438,7 @@ def load_sweep(sweep_dir: Path | str, topics: Iterable[str] = FIGURE_TOPICS, wor
         raise FileNotFoundError(f"sweep folder {sweep_dir} does not exist")
     dirs = job_dirs(sweep_dir)
     if not dirs:
-        sweeps = _sweep_dirs(sweep_dir)
+        sweeps = sweep_dirs(sweep_dir)
         if sweeps:  # the results folder above the sweeps, an easy slip
             raise FileNotFoundError(f"{sweep_dir} is a results folder holding sweeps {', '.join(p.name for p in sweeps)}; "
                                     f"pass one of them, e.g. {sweeps[0]}")

@@ -11,6 +11,8 @@ Writing: :class:`RunLog`. Reading: :func:`read_segment` decodes one closed segme
 one :class:`TopicMessages` per topic (what the figures want: columns); :func:`read_records`
 and :func:`read_log_dir` give the same messages one :class:`Record` at a time, in the
 order they were written. A damaged segment raises :class:`CorruptSegmentError`.
+Finding logs: :func:`job_dirs` (a sweep folder's job folders) and :func:`sweep_dirs` (a results
+folder's sweep folders), the one definition the figures and the orchestrator share.
 
 Segments
 --------
@@ -36,7 +38,7 @@ import time
 import zlib
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Iterable, Iterator
+from typing import Any, Callable, Iterable, Iterator
 
 import zstandard
 from mcap.opcode import Opcode
@@ -65,6 +67,10 @@ CHECKPOINTS_DIR = "checkpoints"
 CHAMPIONS_DIR = "champions"    # gen-NNNN/, the frozen opponents
 FINAL_DIR = "final"            # the models at the end
 RECALL_DIR = "recall"          # the MCAP segments of `slimebot eval` (one per run), beside log/
+
+# --- a sweep's folder: one per sweep under a results folder (``--results``), named after the
+# sweep; it holds the sweep's queue (there from ``slimebot sweep run`` on) and a folder per job
+QUEUE_FILENAME = "queue.sqlite"  # the queue (slimebot.orchestrator.queue)
 
 SEGMENT_GLOB = "segment-*.mcap"
 PART_SUFFIX = ".part"
@@ -213,6 +219,48 @@ def segment_number(path: Path) -> int:
 def closed_segments(log_dir: Path) -> list[Path]:
     """The closed segments of a log folder, in order."""
     return sorted(Path(log_dir).glob(SEGMENT_GLOB))
+
+
+# --- the folders ----------------------------------------------------------------------
+
+def is_job_dir(path: Path) -> bool:
+    """A job folder: it holds the job's config or its log."""
+    return path.is_dir() and ((path / JOB_TOML).is_file() or (path / LOG_DIR).is_dir())
+
+
+def job_dirs(sweep_dir: Path) -> list[Path]:
+    """The job folders of a sweep folder, sorted."""
+    return sorted(p for p in Path(sweep_dir).iterdir() if is_job_dir(p))
+
+
+def holds_jobs(path: Path) -> bool:
+    """A sweep folder as the results see it: it holds job folders (logs to read)."""
+    return path.is_dir() and bool(job_dirs(path))
+
+
+def holds_queue(path: Path) -> bool:
+    """A sweep folder as the orchestrator sees it: it holds the sweep's queue (before any job folder)."""
+    return (Path(path) / QUEUE_FILENAME).is_file()
+
+
+def sweep_dirs(results: Path | str, name: str | None = None,
+               holds: Callable[[Path], bool] = holds_jobs) -> list[Path]:
+    """The sweep folders of a results folder, or the folder itself if it is one.
+
+    A sweep folder is ``results`` itself or, if it is not one, a folder in it (hidden ones
+    aside), sorted; with ``name``, ``results/name`` or ``results`` itself by that name.
+    What marks one is what the caller reads from it: ``holds`` is :func:`holds_jobs` (the
+    results: job folders) or :func:`holds_queue` (the orchestrator: the queue). Empty if
+    there is none; each caller says why in its own words.
+    """
+    results = Path(results)
+    if name is not None:
+        return [p for p in (results / name, results) if p.name == name and holds(p)][:1]
+    if holds(results):
+        return [results]
+    if not results.is_dir():
+        return []
+    return sorted(p for p in results.iterdir() if p.is_dir() and not p.name.startswith(".") and holds(p))
 
 
 # --- writing --------------------------------------------------------------------------

@@ -111,3 +111,24 @@ def test_durations_print_as_a_clock_or_in_a_legible_unit():
 
     assert [clock(s) for s in (None, 0, 59.6, 3599.4, 90_061)] == ["-", "0:00:00", "0:01:00", "0:59:59", "25:01:01"]
     assert [readable(s) for s in (0.51, 42, 450, 112_320, 786_240)] == ["0.51 s", "42 s", "7.5 min", "31.2 h", "9.1 days"]
+
+
+def test_one_definition_of_a_sweep_folder_serves_the_figures_and_the_orchestrator(tmp_path):
+    from slimebot.runlog.format import QUEUE_FILENAME, holds_queue, sweep_dirs
+
+    def sweep(name: str, queue: bool, job: bool):
+        (tmp_path / name).mkdir()
+        if queue:
+            (tmp_path / name / QUEUE_FILENAME).write_text("")
+        if job:
+            (tmp_path / name / "job-1" / "log").mkdir(parents=True)
+        return tmp_path / name
+
+    a, b, c = sweep("a", queue=True, job=True), sweep("b", queue=False, job=True), sweep("c", queue=True, job=False)
+    hidden = sweep(".hidden", queue=True, job=True)
+    assert sweep_dirs(tmp_path) == [a, b]  # the figures: job folders (logs copied without the queue too)
+    assert sweep_dirs(tmp_path, holds=holds_queue) == [a, c]  # the orchestrator: the queue (no job started yet too)
+    assert sweep_dirs(a) == sweep_dirs(a, holds=holds_queue) == [a]  # a sweep folder is its own
+    assert sweep_dirs(tmp_path, "c") == [] and sweep_dirs(tmp_path, "c", holds=holds_queue) == [c]
+    assert sweep_dirs(a, "a") == [a] and sweep_dirs(tmp_path, ".hidden") == [hidden]  # by name: hidden ones too
+    assert sweep_dirs(tmp_path / "nowhere") == sweep_dirs(tmp_path / "nowhere", holds=holds_queue) == []
