@@ -115,6 +115,6 @@ def test_the_docs_say_how_to_install_the_cpu_torch_and_open_a_log_in_foxglove():
     assert "PyTorch's CPU wheel index" in readme and "--index-url" in readme
     figures = (REPO / "docs" / "figures.md").read_text()
     assert "docs/foxglove/training.json" in figures and "log/segment-*.mcap" in figures
-    envs = (REPO / "docs" / "slimebot.envs.md").read_text()
+    envs = (REPO / "docs" / "envs.md").read_text()
     assert 'gym.make("slimebot:SlimebotVolley-v0"' in envs and "envs:SlimebotVolley" not in envs
     assert 'gym.make("slimebot:SlimebotVolley-v0")' in readme
