@@ -29,7 +29,7 @@ Job ids (``docs/log-format.md``) are readable and stable: the grid values, then 
 of the job's config, e.g. ``delta1500-eta4-seed3-1f0c9a2e``. The same grid point always
 maps to the same id (and folder); any change of its config gives a new id, except a
 change of the keys that only say how far a job runs and how it is checkpointed
-(``slimebot.runlog.layout.RESUMABLE_KEYS``: ``total_steps``, ``checkpoint_every``,
+(``slimebot.runlog.config_keys.RESUMABLE_KEYS``: ``total_steps``, ``checkpoint_every``,
 ``tensorboard``), which the hash leaves out: a raised ``total_steps`` continues the
 job in its folder.
 """
@@ -44,8 +44,8 @@ from pathlib import Path
 from typing import Any
 
 from slimebot.agents.config import JobConfig
+from slimebot.runlog.config_keys import RESUMABLE_KEYS, read_toml
 from slimebot.runlog.errors import UserInputError
-from slimebot.runlog.layout import RESUMABLE_KEYS, read_toml
 from slimebot.runlog.sweepfile import expand_jobs, sweep_table
 
 SWEEP_TABLES = {"sweep", "base", "grid", "jobs"}
@@ -54,7 +54,7 @@ _NAME_PATTERN = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]*$")
 
 
 @dataclass(frozen=True)
-class Job:
+class SweepJob:
     """One expanded job: its id and its resolved config (a ``JobConfig.to_dict()``)."""
 
     id: str
@@ -62,27 +62,27 @@ class Job:
 
 
 @dataclass(frozen=True)
-class Sweep:
+class SweepFile:
     """A validated sweep file."""
 
     name: str
     description: str
     source: Path
-    jobs: tuple[Job, ...]
+    jobs: tuple[SweepJob, ...]
 
     @property
     def job_ids(self) -> list[str]:
         return [job.id for job in self.jobs]
 
 
-def read_sweep_file(path: Path | str) -> Sweep:
+def read_sweep_file(path: Path | str) -> SweepFile:
     """Read, expand and validate a sweep file. Raises ``ValueError`` naming the file and
     the key, ``FileNotFoundError`` if there is no such file."""
     path = Path(path)
     return parse_sweep(read_toml(path, "sweep file"), source=path)
 
 
-def parse_sweep(data: dict[str, Any], source: Path | str) -> Sweep:
+def parse_sweep(data: dict[str, Any], source: Path | str) -> SweepFile:
     """Expand and validate a sweep already read from TOML (``source`` names it in errors)."""
     source = Path(source)
     unknown = sorted(set(data) - SWEEP_TABLES)
@@ -113,12 +113,12 @@ def parse_sweep(data: dict[str, Any], source: Path | str) -> Sweep:
         seen[job_id] = number
         raw["name"] = job_id
         config = JobConfig.from_dict(raw, source=f"{source}, job {job_id}")  # the one validation
-        jobs.append(Job(job_id, config.to_dict()))
-    return Sweep(name=name, description=description, source=source, jobs=tuple(jobs))
+        jobs.append(SweepJob(job_id, config.to_dict()))
+    return SweepFile(name=name, description=description, source=source, jobs=tuple(jobs))
 
 
 def config_hash(raw: dict[str, Any]) -> str:
     """8 hex digits of the job's config as written in the sweep (its name and the
-    :data:`~slimebot.runlog.layout.RESUMABLE_KEYS` left out)."""
+    :data:`~slimebot.runlog.config_keys.RESUMABLE_KEYS` left out)."""
     content = {k: v for k, v in raw.items() if k != "name" and k not in RESUMABLE_KEYS}
     return hashlib.sha1(json.dumps(content, sort_keys=True, separators=(",", ":")).encode()).hexdigest()[:8]

@@ -14,7 +14,7 @@ from typing import Any, get_type_hints
 import pytest
 
 from slimebot.agents.config import PPO_KEYWORDS, PRESETS, JobConfig, PPOSettings
-from slimebot.runlog.layout import MOVED_KEYS, set_dotted
+from slimebot.runlog.config_keys import MOVED_KEYS, set_dotted
 
 
 def test_presets_set_the_documented_update():
