@@ -72,7 +72,7 @@ class LiveProgress:
         elif s["state"] == "running":
             line += f" (try {s['tries']}, from step {s['steps_done']:,}) on {s['worker']}"
         elif s["state"] == "done":
-            line += f" ({s['steps_total']:,} steps, depth {s['depth']:g})" if s["depth"] is not None else ""
+            line += f" ({s['steps_done']:,} steps, depth {s['depth']:g})" if s["depth"] is not None else ""
         elif s["error"]:
             line += f": {s['error'].strip().splitlines()[-1]}"
         return line

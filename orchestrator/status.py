@@ -38,8 +38,9 @@ def job_status(row: JobRow, now: float | None = None) -> dict[str, Any]:
     now = time.time() if now is None else now
     steps_total = row.steps_total or int(row.config.get("total_steps", 0))
     steps_done = row.steps_done or 0
-    if row.state == "done":
-        steps_done = max(steps_done, steps_total)
+    if row.state == "done" and not steps_done:   # done without a progress report: its budget is what it ran
+        steps_done = steps_total
+    # a done job's steps are those it ran: fewer than its budget when it ended early (stop_at_eval_length)
     rate = row.steps_per_s if row.state == "running" and row.updated and now - row.updated < STALE_RATE_S else None
     eta_s = (steps_total - steps_done) / rate if rate else None
     return {

@@ -85,3 +85,17 @@ def test_few_running_jobs_are_all_shown_and_a_pipe_gets_the_totals_line(monkeypa
     pipe = io.StringIO()
     LiveProgress(pipe)(queue)
     assert pipe.getvalue().splitlines()[2:] == [block[2]]
+
+
+def test_a_job_that_ended_early_shows_the_steps_it_ran():
+    """A job that ended at stop_at_eval_length ran fewer steps than its budget: the status and
+    the live done line say how many (a done job that never reported counts its budget)."""
+    from dataclasses import replace
+
+    from slimebot.orchestrator.status import job_status
+
+    early = replace(job_row(0, "done"), steps_done=300_000)
+    status = job_status(early)
+    assert (status["steps_done"], status["steps_total"]) == (300_000, STEPS)
+    assert "(300,000 steps, depth 4)" in LiveProgress._change_line(status)
+    assert job_status(job_row(1, "done"))["steps_done"] == STEPS
