@@ -213,10 +213,11 @@ def area_jobs(sweep, delta, by_eta, seeds=SEEDS, budget=4 * M, done=1.0):
 
 def test_eta1_fastest_at_delta500_by_a_permutation_test(tmp_path):
     holds, fails, few, running = (tmp_path / n for n in "abcd")
-    area_jobs(holds, 500.0, {1.0: 2000, 4.0: 1000, 12.0: 500})
-    area_jobs(fails, 500.0, {1.0: 500, 4.0: 2000, 12.0: 1000})
-    area_jobs(few, 500.0, {1.0: 2000, 4.0: 1000, 12.0: 500}, seeds=range(2))   # p >= 1/6 with two seeds a side
-    area_jobs(running, 500.0, {1.0: 2000, 4.0: 1000, 12.0: 500}, done=0.5)
+    # 1M-step jobs: the claim compares the curves over the steps every run has, whatever the budget
+    area_jobs(holds, 500.0, {1.0: 2000, 4.0: 1000, 12.0: 500}, budget=M)
+    area_jobs(fails, 500.0, {1.0: 500, 4.0: 2000, 12.0: 1000}, budget=M)
+    area_jobs(few, 500.0, {1.0: 2000, 4.0: 1000, 12.0: 500}, seeds=range(2), budget=M)   # p >= 1/6 with two seeds a side
+    area_jobs(running, 500.0, {1.0: 2000, 4.0: 1000, 12.0: 500}, done=0.5, budget=M)
     result = assert_verdicts("eta-1-fastest-at-delta-500", holds, fails, running)
     assert result.reason.startswith("steps")
     assert "permutation p" in verdict(holds, "eta-1-fastest-at-delta-500").measured
@@ -235,12 +236,12 @@ def test_eta12_fails_means_no_play_above_random_at_the_new_depth(tmp_path):
 
 
 def test_higher_delta_less_sensitive_on_the_curve_areas(tmp_path):
-    """Decided at a 4M horizon: the claim's own is the thesis's 20M, under the same rule, and
+    """Decided at a 1M horizon: the claim's own is the thesis's 20M, under the same rule, and
     writing 20M-step synthetic logs of 500-step episodes would take most of a minute."""
     from slimebot.results.claims import CLAIMS, Facts, decide
 
     claim = next(c for c in CLAIMS if c.id == "higher-delta-less-sensitive")
-    params = {**claim.params, "horizon": 4 * M}
+    params = {**claim.params, "horizon": M}
 
     def decided(sweep):
         return decide(Facts(load_sweep(sweep, workers=1)), claim, params)
@@ -249,15 +250,15 @@ def test_higher_delta_less_sensitive_on_the_curve_areas(tmp_path):
     for sweep, low, high in ((holds, {1.0: 2500, 12.0: 500}, {1.0: 2500, 12.0: 2400}),
                              (fails, {1.0: 2500, 12.0: 2400}, {1.0: 2500, 12.0: 500}),
                              (same, {1.0: 2500, 12.0: 1500}, {1.0: 2500, 12.0: 1500})):
-        area_jobs(sweep, 500.0, low, budget=4 * M)
-        area_jobs(sweep, 2500.0, high, budget=4 * M)
-    area_jobs(short, 500.0, {1.0: 2500, 12.0: 500}, budget=2 * M)
-    area_jobs(short, 2500.0, {1.0: 2500, 12.0: 2400}, budget=2 * M)
+        area_jobs(sweep, 500.0, low, budget=M)
+        area_jobs(sweep, 2500.0, high, budget=M)
+    area_jobs(short, 500.0, {1.0: 2500, 12.0: 500}, budget=M // 2)
+    area_jobs(short, 2500.0, {1.0: 2500, 12.0: 2400}, budget=M // 2)
     got = [decided(sweep) for sweep in (holds, fails, same)]
     assert [r.verdict for r in got] == [HOLDS, DOES_NOT_HOLD, NOT_ENOUGH], [f"{r.verdict}: {r.reason}; {r.measured}" for r in got]
     assert "interval" in got[2].reason
     result = decided(short)   # before the horizon the curves may still meet
-    assert result.verdict == NOT_ENOUGH and "4M" in result.reason
+    assert result.verdict == NOT_ENOUGH and "1M" in result.reason
 
 
 def to_24_by(step):
