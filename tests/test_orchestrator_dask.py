@@ -139,7 +139,7 @@ def test_a_dask_jobqueue_cluster_grows_and_a_batch_job_killed_at_its_walltime_lo
     from dask_jobqueue.local import LocalCluster  # what SLURMCluster is, with local processes for batch jobs
 
     steps = 400
-    db = make_queue(tmp_path, step_configs(6, steps, step_seconds=0.02))  # about 8 s a job
+    db = make_queue(tmp_path, step_configs(6, steps, step_seconds=0.012))  # about 5 s a job
     seen: list[tuple[int, int]] = []  # at each launcher tick: (workers, jobs waiting)
     started: set[str] = set()  # the batch jobs' ids (here: their process ids)
     killed: list[psutil.Process] = []
