@@ -63,13 +63,13 @@ def evaluate_saved(job_dir: Path | str, depths, episodes: int | None = None) -> 
     from slimebot.agents.job import package_versions
     from slimebot.agents.learners import Learner, Opponent, _CaptureFormat
     from slimebot.agents.portable_floats import check_process, float_state
-    from slimebot.agents.replay.models import final_depth, job_config
+    from slimebot.agents.replay.models import final_depth
     from slimebot.envs.core import GameConfig
 
     job_dir = Path(job_dir)
     if not (job_dir / FINAL_DIR).is_dir():
         raise FileNotFoundError(f"{job_dir} has no final model ({FINAL_DIR}/): only a finished job can be evaluated")
-    config = job_config(job_dir)
+    config = JobConfig.of_job(job_dir)
     names = AGENT_NAMES[config.mode]
     missing = [n for n in names if not (job_dir / FINAL_DIR / f"{n}.zip").is_file()]
     if missing:

@@ -24,7 +24,8 @@ from typing import Any
 import numpy as np
 from stable_baselines3 import PPO
 
-from slimebot.agents.replay.models import champion_side, final_depth, job_config, job_folder, load_model, model_files
+from slimebot.agents.config import JobConfig
+from slimebot.agents.replay.models import champion_side, final_depth, job_folder, load_model, model_files
 from slimebot.envs.actions import N_BUTTONS
 from slimebot.runlog.errors import UserInputError
 from slimebot.runlog.format import AGENT_NAMES, CHAMPIONS_DIR
@@ -50,7 +51,7 @@ def load_job_model(job: Path | str, agent: str | None = None, *, n_games: int = 
     if found is None:
         raise FileNotFoundError(f"{job}: not a job folder (one holding job.toml), nor inside one")
     job = found
-    config = job_config(job)
+    config = JobConfig.of_job(job)
     names = AGENT_NAMES[config.mode]
     agent = agent or names[0]
     if agent not in names:

@@ -10,7 +10,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from slimebot.agents.replay.models import Side, champion_side, final_depth, job_config, job_folder, load_side
+from slimebot.agents.config import JobConfig
+from slimebot.agents.replay.models import Side, champion_side, final_depth, job_folder, load_side
 from slimebot.agents.replay.play import play
 from slimebot.agents.replay.scene import write_scene
 from slimebot.envs.drawing import Trajectory, video_path, write_video
@@ -75,7 +76,7 @@ def replay(model: Path | str, out: Path | str | None, opponent: str | None = Non
     model = Path(model)
     right = load_side(model)
     job = job_folder(model)
-    config = job_config(job) if job is not None else None
+    config = JobConfig.of_job(job) if job is not None else None
     left = resolve_opponent(opponent, job, notes)
     if left.mode is not None and left.mode != right.mode:
         raise UserInputError(f"the opponent ({left.name}) is a {left.mode} model but {model} is {right.mode}: "

@@ -151,10 +151,6 @@ def champion_side(job: Path) -> Side:
     return load_side(gen, name=f"champion {gen.name}")
 
 
-def job_config(job: Path) -> JobConfig:
-    return JobConfig.of_job(job)
-
-
 def final_depth(job: Path, config: JobConfig) -> float:
     """The depth a job ended at: its last logged increment, else its starting depth."""
     depth = config.curriculum.start_depth
