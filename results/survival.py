@@ -21,6 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
+from slimebot.results.curves import Curve, held_until
 from slimebot.results.figure_data import FigureData, Panel, Series, Skipped
 from slimebot.results.figures import Runs, fmt, millions
 from slimebot.results.jobfacts import first_eval_reaching
@@ -106,10 +107,8 @@ def step_curve(est: Estimate) -> tuple[np.ndarray, np.ndarray]:
 def held_curve(est: Estimate, last_step: float) -> tuple[np.ndarray, np.ndarray]:
     """:func:`step_curve`, holding its last level up to the last step seen (a curve that ends
     at its last event would hide the censored runs' time)."""
-    x, y = step_curve(est)
-    if x[-1] < last_step:
-        x, y = np.append(x, last_step), np.append(y, y[-1])
-    return x, y
+    held = held_until(Curve(*step_curve(est)), last_step)
+    return held.x, held.y
 
 
 def survival_figure(times: pd.DataFrame, stem: str, title: str, measure: str = "full_depth") -> FigureData:
