@@ -79,8 +79,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def bench_preset(mode: str, preset: str, min_steps: int = MIN_BENCH_STEPS, trained: Path | None = None) -> dict[str, Any]:
     """One (mode, preset) measured; with ``trained`` (a model zip), its policy plays at depth 24."""
     from slimebot.agents.job import TrainingJob
-    from slimebot.agents.learners import frozen_copy
-    from slimebot.runlog.format import RunLog
 
     job_dict: dict[str, Any] = {"name": f"bench-{mode}-{preset}", "mode": mode, "total_steps": 10**9,
                                 "ppo": {"preset": preset}}
@@ -89,19 +87,19 @@ def bench_preset(mode: str, preset: str, min_steps: int = MIN_BENCH_STEPS, train
     config = JobConfig.from_dict(job_dict)
     with tempfile.TemporaryDirectory() as tmp:
         job = TrainingJob(config, Path(tmp), "bench")
-        job.log = RunLog(Path(tmp) / "log", "bench", {"config": config.to_dict(), "versions": {}})
+        job.start()  # a fresh job in the temporary folder: its job.toml, its log
         if trained is not None:
-            load_policy(job.learners[0].policy, trained)
-        job.opponent.policies = [frozen_copy(l.policy) for l in job.learners]
-        job._rollout_and_update()  # warm-up
+            job.learners[0].load_policy(trained)
+        job.opponent.policies = [l.frozen_policy() for l in job.learners]  # the champion: the learners themselves
+        job.rollout_and_update()  # warm-up
         rollouts = max(1, -(-min_steps // config.steps_per_rollout))
         start_steps, t0, c0 = job.counters.steps_done, time.perf_counter(), time.process_time()
         for _ in range(rollouts):
-            job._rollout_and_update()
+            job.rollout_and_update()
         train_wall, train_s = time.perf_counter() - t0, time.process_time() - c0
         steps = job.counters.steps_done - start_steps
         t1, c1 = time.perf_counter(), time.process_time()
-        result = job._evaluate()
+        result = job.evaluate()
         eval_wall, eval_s = time.perf_counter() - t1, time.process_time() - c1
         job.log.abandon()
     per_eval = config.curriculum.eval_every
@@ -116,17 +114,6 @@ def bench_preset(mode: str, preset: str, min_steps: int = MIN_BENCH_STEPS, train
         "n_games": config.env.n_games,
         "steps_per_rollout": config.steps_per_rollout,
     }
-
-
-def load_policy(policy, model_zip: Path) -> None:
-    """A saved SB3 model's policy parameters into ``policy`` (of the same architecture)."""
-    import io
-    import zipfile
-
-    import torch
-
-    with zipfile.ZipFile(model_zip) as archive:
-        policy.load_state_dict(torch.load(io.BytesIO(archive.read("policy.pth")), map_location="cpu", weights_only=True))
 
 
 def figures_by_mode(figures: dict[str, Any]) -> dict[str, dict[str, Any]]:

@@ -211,7 +211,7 @@ class PPOSettings:
     preset: str = setting("thesis", choices=tuple(PRESETS))
     kwargs: dict[str, Any] = field(default_factory=dict)
     # "rollout": the learner turns SB3's per-minibatch normalization off and normalizes
-    # each rollout's advantages itself (agents.learners.Learner.train); see ADVANTAGE_SCOPES.
+    # each rollout's advantages itself (agents.learners.PPOLearner.train); see ADVANTAGE_SCOPES.
     normalize_advantage_over: str = setting("minibatch", choices=ADVANTAGE_SCOPES)
 
     @property

@@ -56,12 +56,11 @@ def evaluate_saved(job_dir: Path | str, depths, episodes: int | None = None) -> 
     whose torch was loaded without them."""
     import numpy as np
     import torch
-    from stable_baselines3 import PPO
 
     from slimebot.agents.champions import ChampionStore
     from slimebot.agents.evaluation import evaluate, evaluation_seed
     from slimebot.agents.job import package_versions
-    from slimebot.agents.learners import Learner, Opponent, _CaptureFormat
+    from slimebot.agents.learners import Opponent, load_learner
     from slimebot.agents.portable_floats import check_process, float_state
     from slimebot.agents.replay.models import final_depth
     from slimebot.envs.core import GameConfig
@@ -81,12 +80,12 @@ def evaluate_saved(job_dir: Path | str, depths, episodes: int | None = None) -> 
     check_process(config.portable_floats, config.name)
     torch.set_num_threads(config.torch_threads)   # the job's own: the thread count moves the bits, as in training
     floats = float_state()
-    models = [PPO.load(job_dir / FINAL_DIR / f"{n}.zip", device="cpu") for n in names]
-    learners = [Learner(name=n, seat=seat, ppo=ppo, capture=_CaptureFormat()) for seat, (n, ppo) in enumerate(zip(names, models))]
-    step = int(models[0].num_timesteps)
+    learners = [load_learner(job_dir / FINAL_DIR / f"{n}.zip", n, seat) for seat, n in enumerate(names)]
+    step = learners[0].steps_done
     store = ChampionStore(job_dir / CHAMPIONS_DIR)
     generation = max(store.generations(), default=0)
-    champion = [PPO.load(store.path(generation) / f"{n}.zip", device="cpu").policy for n in names] if generation else None
+    champion = ([load_learner(store.path(generation) / f"{n}.zip", n, seat).frozen_policy() for seat, n in enumerate(names)]
+                if generation else None)
     env = config.env
     game_config = GameConfig(mode=config.mode, training=env.training, reward=env.reward, regions=config.region_axis,
                              region_line=env.region_line, shaping=env.shaping)

@@ -69,7 +69,7 @@ def evaluate(learners: Sequence[Learner], opponent: Opponent, game_config: GameC
     finished = np.zeros(n_episodes, dtype=bool)
     buttons = np.empty((n_episodes, core.n_players, 5), dtype=np.int8)
     for learner in learners:
-        learner.ppo.policy.set_training_mode(False)
+        learner.start_evaluation()
 
     obs = core.reset()
     while not finished.all():

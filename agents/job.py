@@ -50,7 +50,7 @@ from slimebot.agents.champions import ChampionStore, write_models
 from slimebot.agents.checkpoint import load_latest, save_checkpoint, write_atomic
 from slimebot.agents.config import JobConfig
 from slimebot.agents.evaluation import EvalResult, evaluate, evaluation_seed
-from slimebot.agents.learners import WALL_KEYS, Learner, Opponent, frozen_copy, make_learners
+from slimebot.agents.learners import Learner, Opponent, make_learners
 from slimebot.agents.live import TENSORBOARD_DIR, TensorBoardStream
 from slimebot.agents.portable_floats import check_process, float_state
 from slimebot.agents.rollout import GameStream, collect_rollout
@@ -189,7 +189,8 @@ class TrainingJob:
 
     # --- the loop -------------------------------------------------------------------
     def run(self, on_progress=None) -> JobResult:
-        resumed_from = self._resume_or_start()
+        """Start or resume (:meth:`start`), then loop to the end (the module docstring)."""
+        resumed_from = self.start()
         try:
             return self._run(resumed_from, on_progress)
         finally:
@@ -200,7 +201,7 @@ class TrainingJob:
         self.live = TensorBoardStream(self.out_dir / TENSORBOARD_DIR, [l.name for l in self.learners],
                                       self.counters.steps_done)
         for learner in self.learners:
-            learner.ppo.logger.output_formats.append(self.live.output_format(learner.name))
+            learner.add_log_output(self.live.log_output(learner.name))
 
     def _run(self, resumed_from: int | None, on_progress) -> JobResult:
         c, config = self.counters, self.config
@@ -214,10 +215,10 @@ class TrainingJob:
             last_checkpoint = resumed_from or 0  # the step the newest checkpoint on disk holds
             while True:
                 if c.steps_done >= c.next_eval_step:
-                    self._evaluate()
+                    self.evaluate()
                 if c.steps_done >= config.total_steps or self._answered():
                     break
-                self._rollout_and_update()
+                self.rollout_and_update()
                 if self.stop_requested or c.steps_done >= next_checkpoint:
                     path = self._checkpoint()
                     last_checkpoint = c.steps_done
@@ -259,7 +260,8 @@ class TrainingJob:
             return self.learners
         return [self.learners[(self.counters.rollouts // tb.swap_every) % len(self.learners)]]
 
-    def _rollout_and_update(self) -> None:
+    def rollout_and_update(self) -> None:
+        """One rollout of every game, its episodes logged, then the update of each learner whose turn it is."""
         c, config = self.counters, self.config
         t0 = time.perf_counter()
         rollout = collect_rollout(self.games, self.learners, self.opponent, config.ppo.rollout_steps,
@@ -282,19 +284,19 @@ class TrainingJob:
         collect_s = time.perf_counter() - t0
         for learner in self._trainable():
             t1 = time.perf_counter()
+            records: dict[str, Any] = {}  # logged with the update's own values, as SB3's learn logs them
             if c.recent_lengths:
-                learner.ppo.logger.record("rollout/ep_len_mean", float(np.mean(c.recent_lengths)))
+                records["rollout/ep_len_mean"] = float(np.mean(c.recent_lengths))
                 k = self.learners.index(learner)
-                learner.ppo.logger.record("rollout/ep_rew_mean", float(np.mean([r[k] for r in c.recent_rewards])))
-            learner.ppo.logger.record("time/iterations", c.rollouts + 1)
-            values = learner.train(c.steps_done, config.total_steps)
+                records["rollout/ep_rew_mean"] = float(np.mean([r[k] for r in c.recent_rewards]))
+            records["time/iterations"] = c.rollouts + 1
+            update = learner.train(c.steps_done, config.total_steps, records)
             train_s = time.perf_counter() - t1
-            wall = {k: values.pop(k) for k in WALL_KEYS if k in values}
-            wall.update(fps=rollout.steps / (collect_s + train_s), collect_s=collect_s, train_s=train_s)
-            self.log.write(UPDATE, {"step": c.steps_done, "agent": learner.name, "values": values, "wall": wall})
+            wall = {**update.wall, "fps": rollout.steps / (collect_s + train_s), "collect_s": collect_s, "train_s": train_s}
+            self.log.write(UPDATE, {"step": c.steps_done, "agent": learner.name, "values": update.values, "wall": wall})
         c.rollouts += 1
 
-    def _evaluate(self) -> EvalResult:
+    def evaluate(self) -> EvalResult:
         """Evaluate against the champion; the result decides the champion, then the depth."""
         c, config = self.counters, self.config
         c.evaluations += 1
@@ -310,8 +312,8 @@ class TrainingJob:
                               "wall": {"seconds": time.perf_counter() - t0}})
         if result.mean_score > config.selfplay.champion_threshold:
             c.champion_generation += 1
-            self.opponent.policies = [frozen_copy(l.policy) for l in self.learners]
-            self.champions.save(c.champion_generation, [(l.name, l.ppo) for l in self.learners])
+            self.opponent.policies = [l.frozen_policy() for l in self.learners]
+            self.champions.save(c.champion_generation, self.learners)
             self.log.write(CHAMPION, {"step": c.steps_done, "generation": c.champion_generation,
                                       "score": result.mean_score})
         if self.live is not None:
@@ -324,9 +326,9 @@ class TrainingJob:
         return result
 
     def _finish(self) -> None:
-        for learner in self.learners:
-            learner.ppo.num_timesteps = self.counters.steps_done
-        write_models(self.out_dir / FINAL_DIR, [(l.name, l.ppo) for l in self.learners])
+        for learner in self.learners:  # a turn-based learner's last update may be older than the job's last step
+            learner.steps_done = self.counters.steps_done
+        write_models(self.out_dir / FINAL_DIR, self.learners)
         self.counters.finished = True
         self._checkpoint()
 
@@ -347,8 +349,10 @@ class TrainingJob:
         }
         return save_checkpoint(self.checkpoint_dir, self.counters.steps_done, state)
 
-    def _resume_or_start(self) -> int | None:
-        """Restore the newest valid checkpoint if any; open the log accordingly. Returns its step."""
+    def start(self) -> int | None:
+        """Restore the newest valid checkpoint if any; write ``job.toml``; open the log
+        accordingly. Returns the checkpoint's step (None: a fresh start). :meth:`run` calls
+        it; a caller that steps the job itself (``slimebot bench train``) calls it first."""
         loaded = load_latest(self.checkpoint_dir) if self.checkpoint_dir.is_dir() else None
         if loaded is not None:
             state, path = loaded
@@ -380,12 +384,8 @@ class TrainingJob:
         for learner, saved in zip(self.learners, state["learners"]):
             learner.set_state(saved)
         if state["champions"] is not None:
-            policies = []
-            for learner, saved in zip(self.learners, state["champions"]):
-                policy = frozen_copy(learner.policy)
-                policy.load_state_dict(saved)
-                policies.append(policy)
-            self.opponent.policies = policies
+            self.opponent.policies = [learner.frozen_policy(saved)
+                                      for learner, saved in zip(self.learners, state["champions"])]
         self.games.set_state(state["games"])
         np.random.set_state(state["rng"]["numpy_global"])
         torch.set_rng_state(state["rng"]["torch"])

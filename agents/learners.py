@@ -1,22 +1,38 @@
-"""The learning agents and their opponents: stable-baselines3 PPOs driven from the game core.
+"""The learner seam: every stable-baselines3 call the trainer makes, behind one small interface.
 
 A job has one learning agent (1v1: ``learner``) or two (2v2: ``teammate-1``,
-``teammate-2``). Each is a full stable-baselines3 PPO (policy, optimizer, rollout
-buffer, logger) whose buffer the job fills itself from the batched games
-(:mod:`slimebot.agents.rollout`), then updates with ``PPO.train()``. The PPO never owns an env:
-several learners share the same games in lockstep, which SB3's ``collect_rollouts``
-cannot do, and resuming bit for bit needs the games' state in the job's hands. The
-update is SB3's ``PPO.train`` computed by :class:`slimebot.agents.fast_ppo.FastUpdate` (the same
-loss, samples and optimizer, in a few large tensor operations) where the policy allows.
+``teammate-2``). The job (:mod:`slimebot.agents.job`), the rollout
+(:mod:`slimebot.agents.rollout`) and the evaluation (:mod:`slimebot.agents.evaluation`)
+speak to each through :class:`Learner`, a protocol of a dozen methods, and never touch
+stable-baselines3 themselves: what an algorithm is (its model, buffer, update, logger,
+saved files) stays in this module. :class:`PPOLearner` is the one implementation today.
+
+:class:`PPOLearner` wraps a full stable-baselines3 PPO (policy, optimizer, rollout
+buffer, logger) whose buffer the job fills itself from the batched games, then updates
+with ``PPO.train()``. The PPO never owns an env: several learners share the same games in
+lockstep, which SB3's ``collect_rollouts`` cannot do, and resuming bit for bit needs the
+games' state in the job's hands. The update is SB3's ``PPO.train`` computed by
+:class:`slimebot.agents.fast_ppo.FastUpdate` (the same loss, samples and optimizer, in a few
+large tensor operations) where the policy allows, and the policy's forward pass is
+:func:`slimebot.agents.fast_policy.sampler`'s: those two modules are this learner's own
+parts (SB3's update and forward pass rewritten) and nothing else imports them.
 
 The opposing seats are played by an :class:`Opponent`: random buttons before the first
-champion, then the champion's frozen policies, each one forward pass over all games.
+champion, then the champion's frozen policies (:meth:`Learner.frozen_policy`), each one
+forward pass over all games.
+
+A second algorithm (SB3's A2C, say) is a second class here that implements
+:class:`Learner`, built by :func:`make_learners` when the job's config names it
+(``docs/design.md``, "The learner seam").
 """
 
 from __future__ import annotations
 
+import io
+import zipfile
 from dataclasses import dataclass, field
-from typing import Any, Sequence
+from pathlib import Path
+from typing import Any, Callable, Mapping, NamedTuple, Protocol, Sequence
 
 import numpy as np
 import torch
@@ -38,6 +54,91 @@ torch.distributions.Distribution.set_default_validate_args(False)
 # SB3 logger keys that depend on the wall clock: logged under the payload's "wall" key.
 WALL_KEYS = ("time/fps", "time/time_elapsed")
 
+# A frozen policy: an opponent's seat (a champion), inference only. SB3's policy class is
+# what a champion's file holds; the job keeps its ``state_dict()`` in checkpoints.
+FrozenPolicy = ActorCriticPolicy
+# A log output: called with the values one update logged, the outputs each key is kept
+# from (SB3's ``exclude``, e.g. ``("tensorboard",)``) and the step (slimebot.agents.live's).
+LogOutput = Callable[[dict[str, Any], dict[str, Any], int], None]
+
+
+class Sampled(NamedTuple):
+    """One step's sampled actions for all games, with what the buffer keeps beside them."""
+
+    actions: np.ndarray  # [N, ...] as the policy returns them (to_buttons makes buttons)
+    values: torch.Tensor  # [N, 1] the critic's values
+    log_probs: torch.Tensor  # [N] the actions' log-probabilities
+
+
+@dataclass
+class Update:
+    """What one update logged: ``values`` go into ``/ppo/update``, ``wall`` under its ``"wall"`` key."""
+
+    values: dict[str, Any]
+    wall: dict[str, Any]
+
+
+class Learner(Protocol):
+    """One learning agent, as the job, the rollout and the evaluation use it.
+
+    A rollout calls :meth:`start_rollout`, then per step :meth:`act`, :meth:`bootstrap`
+    (games cut by the time limit) and :meth:`store`, then :meth:`end_rollout`; the job
+    then calls :meth:`train`. The order matters for resuming bit for bit: every random
+    draw (actions, minibatches) comes from the generators the job seeds and checkpoints.
+    """
+
+    name: str  # runlog.format.AGENT_NAMES: learner, or teammate-1 / teammate-2
+    seat: int  # the seat it plays in every game (0, and 1 in 2v2)
+
+    def start_rollout(self) -> None:
+        """Empty the rollout buffer and put the policy in inference mode."""
+
+    def act(self, obs: np.ndarray) -> Sampled:
+        """Sample actions for all games from this seat's observations [N, obs_dim]."""
+
+    def bootstrap(self, final_obs: np.ndarray) -> np.ndarray:
+        """What a time-limit cut adds to the last reward: gamma times the final observations' values."""
+
+    def store(self, obs: np.ndarray, sampled: Sampled, reward: np.ndarray, episode_starts: np.ndarray) -> None:
+        """Add one step of all games to the rollout buffer."""
+
+    def end_rollout(self, last_obs: np.ndarray, dones: np.ndarray) -> None:
+        """Compute the returns and advantages of the filled buffer (bootstrapped from ``last_obs``)."""
+
+    def train(self, steps_done: int, total_steps: int, records: Mapping[str, Any] | None = None) -> Update:
+        """One update on the filled buffer, after logging ``records`` (the job's own values)."""
+
+    def start_evaluation(self) -> None:
+        """Put the policy in inference mode (before :meth:`sample`)."""
+
+    def sample(self, obs: np.ndarray) -> np.ndarray:
+        """Sample actions for all games (the actor alone: evaluation)."""
+
+    def frozen_policy(self, state: dict[str, Any] | None = None) -> FrozenPolicy:
+        """An inference-only copy of the policy (a champion), with ``state`` loaded into it if given."""
+
+    @property
+    def steps_done(self) -> int:
+        """The environment steps the model counts (saved with it)."""
+
+    @steps_done.setter
+    def steps_done(self, steps: int) -> None: ...
+
+    def save(self, path: Path) -> None:
+        """Write the model file (a ``.zip`` that stable-baselines3 loads)."""
+
+    def load_policy(self, model_zip: Path) -> None:
+        """Load a saved model's policy parameters (of the same architecture) into this learner."""
+
+    def add_log_output(self, write: LogOutput) -> None:
+        """Also send every update's logged values to ``write``."""
+
+    def get_state(self) -> dict[str, Any]:
+        """What a checkpoint needs of this learner (picklable; the buffer is refilled each rollout)."""
+
+    def set_state(self, state: dict[str, Any]) -> None:
+        """Restore what :meth:`get_state` returned."""
+
 
 class _CaptureFormat(KVWriter):
     """An SB3 logger output that keeps the last dumped values (for ``/ppo/update``)."""
@@ -47,6 +148,19 @@ class _CaptureFormat(KVWriter):
 
     def write(self, key_values: dict[str, Any], key_excluded: dict[str, Any], step: int = 0) -> None:
         self.values = {k: _plain(v) for k, v in key_values.items()}
+
+
+class _CallOutput(KVWriter):
+    """An SB3 logger output that hands each dump to a :data:`LogOutput` function."""
+
+    def __init__(self, write: LogOutput) -> None:
+        self.write_fn = write
+
+    def write(self, key_values: dict[str, Any], key_excluded: dict[str, Any], step: int = 0) -> None:
+        self.write_fn(key_values, key_excluded, step)
+
+    def close(self) -> None:
+        """Nothing to close: the function's owner closes what it writes to (``TensorBoardStream.close``)."""
 
 
 def _plain(v: Any) -> Any:
@@ -71,13 +185,17 @@ def _policy_kwargs(raw: dict[str, Any]) -> dict[str, Any]:
 
 
 @dataclass
-class Learner:
-    """One learning agent: its name, the seat it plays, its PPO and that PPO's logger capture."""
+class PPOLearner:
+    """A :class:`Learner` on stable-baselines3's PPO: its name, its seat, the PPO and that PPO's logger capture.
+
+    ``ppo`` is SB3's own object, for tests and tools that look inside it; the rest of the
+    trainer goes through the :class:`Learner` methods.
+    """
 
     name: str
     seat: int
     ppo: PPO
-    capture: _CaptureFormat = field(repr=False)
+    capture: _CaptureFormat = field(default_factory=_CaptureFormat, repr=False)
     normalize_advantage_over_rollout: bool = False  # PPO1's normalization (ppo.normalize_advantage_over)
 
     def __post_init__(self) -> None:
@@ -89,23 +207,40 @@ class Learner:
     def policy(self) -> ActorCriticPolicy:
         return self.ppo.policy
 
-    def act(self, obs: np.ndarray) -> tuple[np.ndarray, torch.Tensor, torch.Tensor]:
-        """Sample actions for all games: (actions as stored in the buffer, values, log-probs)."""
+    # --- the rollout ----------------------------------------------------------------
+    def start_rollout(self) -> None:
+        self.ppo.policy.set_training_mode(False)
+        self.ppo.rollout_buffer.reset()
+
+    def act(self, obs: np.ndarray) -> Sampled:
         with torch.inference_mode():
             actions, values, log_probs = self.sampler.forward(torch.as_tensor(obs))
-        return actions.numpy(), values, log_probs
-
-    def sample(self, obs: np.ndarray) -> np.ndarray:
-        """Sample actions for all games (the actor alone: evaluation)."""
-        with torch.inference_mode():
-            return self.sampler.sample(torch.as_tensor(obs)).numpy()
+        return Sampled(actions.numpy(), values, log_probs)
 
     def value(self, obs: np.ndarray) -> torch.Tensor:
+        """The critic's values [N] of observations [N, obs_dim]."""
         with torch.inference_mode():
             return self.ppo.policy.predict_values(torch.as_tensor(obs)).flatten()
 
-    def train(self, steps_done: int, total_steps: int) -> dict[str, Any]:
-        """One PPO update on the filled buffer; returns the SB3 logger's values."""
+    def bootstrap(self, final_obs: np.ndarray) -> np.ndarray:
+        return self.ppo.gamma * self.value(final_obs).numpy()
+
+    def store(self, obs: np.ndarray, sampled: Sampled, reward: np.ndarray, episode_starts: np.ndarray) -> None:
+        self.ppo.rollout_buffer.add(obs, sampled.actions, reward, episode_starts, sampled.values, sampled.log_probs)
+
+    def end_rollout(self, last_obs: np.ndarray, dones: np.ndarray) -> None:
+        last_values = self.value(last_obs)
+        self.ppo.rollout_buffer.compute_returns_and_advantage(last_values=last_values, dones=dones)
+
+    # --- the update -----------------------------------------------------------------
+    def train(self, steps_done: int, total_steps: int, records: Mapping[str, Any] | None = None) -> Update:
+        """One PPO update on the filled buffer; returns what the SB3 logger dumped.
+
+        ``records`` are logged first (``rollout/ep_len_mean`` and the others the job
+        keeps), then the update sets SB3's step count and progress as ``learn`` would.
+        """
+        for key, value in (records or {}).items():
+            self.ppo.logger.record(key, value)
         self.ppo.num_timesteps = steps_done
         self.ppo._current_progress_remaining = max(0.0, 1.0 - steps_done / total_steps)
         if self.normalize_advantage_over_rollout:
@@ -119,10 +254,45 @@ class Learner:
             self.ppo.train()
         self.ppo.logger.record("time/total_timesteps", steps_done)
         self.ppo.logger.dump(step=steps_done)
-        return dict(self.capture.values)
+        values = dict(self.capture.values)
+        wall = {k: values.pop(k) for k in WALL_KEYS if k in values}
+        return Update(values=values, wall=wall)
+
+    # --- evaluation and self-play ---------------------------------------------------
+    def start_evaluation(self) -> None:
+        self.ppo.policy.set_training_mode(False)
+
+    def sample(self, obs: np.ndarray) -> np.ndarray:
+        with torch.inference_mode():
+            return self.sampler.sample(torch.as_tensor(obs)).numpy()
+
+    def frozen_policy(self, state: dict[str, Any] | None = None) -> FrozenPolicy:
+        frozen = _frozen_copy(self.ppo.policy)
+        if state is not None:
+            frozen.load_state_dict(state)
+        return frozen
+
+    # --- files and checkpoints ------------------------------------------------------
+    @property
+    def steps_done(self) -> int:
+        return int(self.ppo.num_timesteps)
+
+    @steps_done.setter
+    def steps_done(self, steps: int) -> None:
+        self.ppo.num_timesteps = steps
+
+    def save(self, path: Path) -> None:
+        self.ppo.save(path)
+
+    def load_policy(self, model_zip: Path) -> None:
+        with zipfile.ZipFile(model_zip) as archive:
+            state = torch.load(io.BytesIO(archive.read("policy.pth")), map_location="cpu", weights_only=True)
+        self.ppo.policy.load_state_dict(state)
+
+    def add_log_output(self, write: LogOutput) -> None:
+        self.ppo.logger.output_formats.append(_CallOutput(write))
 
     def get_state(self) -> dict[str, Any]:
-        """What a checkpoint needs of this learner (the rollout buffer is refilled each rollout)."""
         logger = self.ppo.logger
         return {
             "policy": self.ppo.policy.state_dict(),
@@ -144,7 +314,7 @@ class Learner:
             getattr(logger, name).update(state["logger"][name])
 
 
-def make_learners(config: JobConfig, obs_dim: int) -> list[Learner]:
+def make_learners(config: JobConfig, obs_dim: int) -> list[PPOLearner]:
     """The job's learning agents, seated 0 (and 1 in 2v2) on the right side.
 
     Call with the global torch and numpy generators seeded: each PPO's initial weights
@@ -169,12 +339,18 @@ def make_learners(config: JobConfig, obs_dim: int) -> list[Learner]:
         ppo._setup_model()
         capture = _CaptureFormat()
         ppo.set_logger(Logger(folder=None, output_formats=[capture]))
-        learners.append(Learner(name=name, seat=seat, ppo=ppo, capture=capture,
-                                normalize_advantage_over_rollout=over_rollout))
+        learners.append(PPOLearner(name=name, seat=seat, ppo=ppo, capture=capture,
+                                   normalize_advantage_over_rollout=over_rollout))
     return learners
 
 
-def frozen_copy(policy: ActorCriticPolicy) -> ActorCriticPolicy:
+def load_learner(path: Path | str, name: str, seat: int) -> PPOLearner:
+    """A saved model (a job's ``final/`` or a champion's ``.zip``) as a learner, to evaluate it
+    (``slimebot eval``: :meth:`Learner.sample`, :meth:`Learner.frozen_policy`)."""
+    return PPOLearner(name=name, seat=seat, ppo=PPO.load(path, device="cpu"))
+
+
+def _frozen_copy(policy: ActorCriticPolicy) -> ActorCriticPolicy:
     """An inference-only copy of a policy (a champion): no gradients, no optimizer.
 
     Built as SB3's ``load`` builds a policy, from its constructor parameters, under a
@@ -199,17 +375,17 @@ class Opponent:
     seat). Each policy costs one forward pass over all games per step.
     """
 
-    def __init__(self, action_space_name: str, rng: np.random.Generator, policies: Sequence[ActorCriticPolicy] | None = None):
+    def __init__(self, action_space_name: str, rng: np.random.Generator, policies: Sequence[FrozenPolicy] | None = None):
         self.action_space_name = action_space_name
         self.rng = rng
         self.policies = policies
 
     @property
-    def policies(self) -> list[ActorCriticPolicy] | None:
+    def policies(self) -> list[FrozenPolicy] | None:
         return self._policies
 
     @policies.setter
-    def policies(self, policies: Sequence[ActorCriticPolicy] | None) -> None:
+    def policies(self, policies: Sequence[FrozenPolicy] | None) -> None:
         self._policies = list(policies) if policies is not None else None
         self._samplers = [sampler(p) for p in self._policies] if policies is not None else None
 

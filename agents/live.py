@@ -18,11 +18,12 @@ optional dependency: ``pip install 'slimebot[tensorboard]'``.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
-
-from stable_baselines3.common.logger import KVWriter
+from typing import TYPE_CHECKING, Any
 
 from slimebot.runlog.errors import UserInputError
+
+if TYPE_CHECKING:
+    from slimebot.agents.learners import LogOutput
 
 TENSORBOARD_DIR = "tensorboard"
 JOB_RUN = "job"
@@ -58,9 +59,14 @@ class TensorBoardStream:
         self.writers = {name: writer(str(Path(folder) / name), purge_step=purge, flush_secs=FLUSH_S)
                         for name in [*agents, JOB_RUN]}
 
-    def output_format(self, agent: str) -> KVWriter:
-        """An SB3 logger output writing the agent's dumped values (add it to its logger)."""
-        return _LoggerOutput(self.writers[agent])
+    def log_output(self, agent: str) -> LogOutput:
+        """A function writing the agent's logged values (``Learner.add_log_output`` takes it)."""
+        writer = self.writers[agent]
+
+        def write(values: dict[str, Any], excluded: dict[str, Any], step: int) -> None:
+            _write(writer, values, excluded, step)
+
+        return write
 
     def scalars(self, values: dict[str, Any], step: int) -> None:
         """The job's own scalars (those that are numbers) at ``step``."""
@@ -69,17 +75,6 @@ class TensorBoardStream:
     def close(self) -> None:
         for writer in self.writers.values():
             writer.close()
-
-
-class _LoggerOutput(KVWriter):
-    def __init__(self, writer):
-        self.writer = writer
-
-    def write(self, key_values: dict[str, Any], key_excluded: dict[str, tuple[str, ...]], step: int = 0) -> None:
-        _write(self.writer, key_values, key_excluded, step)
-
-    def close(self) -> None:
-        self.writer.flush()
 
 
 def _write(writer, values: dict[str, Any], excluded: dict[str, tuple[str, ...]], step: int) -> None:

@@ -1,10 +1,12 @@
-"""Rollout collection: every learner's PPO buffer filled from the same batched games, in lockstep.
+"""Rollout collection: every learner's buffer filled from the same batched games, in lockstep.
 
 One step of the games serves every seat at once: each learner samples actions for its
 own seat in all N games (one forward pass), the opponent plays the other seats, the
 core steps, and each learner's buffer receives its own seat's observation, action,
 reward and episode start. After ``n_steps`` steps each buffer holds ``n_steps x N``
-samples and its returns are computed; the job then calls ``PPO.train()`` on each.
+samples and its returns are computed; the job then calls each learner's ``train``.
+It speaks to each learner through :class:`slimebot.agents.learners.Learner` (``start_rollout``,
+``act``, ``bootstrap``, ``store``, ``end_rollout``) and never touches stable-baselines3.
 
 The loop does what stable-baselines3's ``OnPolicyAlgorithm.collect_rollouts`` does for
 one agent, including the bootstrap of episodes cut by the time limit (their final
@@ -73,16 +75,15 @@ def collect_rollout(games: GameStream, learners: Sequence[Learner], opponent: Op
     buttons = np.empty((n, core.n_players, 5), dtype=np.int8)
     result = RolloutResult()
     for learner in learners:
-        learner.ppo.policy.set_training_mode(False)
-        learner.ppo.rollout_buffer.reset()
+        learner.start_rollout()
 
     for t in range(n_steps):
         obs = games.obs
         sampled = []
         for learner in learners:
-            actions, values, log_probs = learner.act(obs[:, learner.seat])
-            buttons[:, learner.seat] = learner_buttons(actions, action_space_name)
-            sampled.append((actions, values, log_probs))
+            step = learner.act(obs[:, learner.seat])
+            buttons[:, learner.seat] = learner_buttons(step.actions, action_space_name)
+            sampled.append(step)
         buttons[:, opponent_seats] = opponent.buttons(obs[:, opponent_seats])
 
         next_obs, reward, done, ended = core.step(buttons)
@@ -92,19 +93,16 @@ def collect_rollout(games: GameStream, learners: Sequence[Learner], opponent: Op
             if len(truncated):
                 cut = ended.length >= max_steps
                 for learner in learners:
-                    bootstrap = learner.value(ended.final_obs[cut, learner.seat]).numpy()
-                    reward[truncated, learner.seat] += learner.ppo.gamma * bootstrap
+                    reward[truncated, learner.seat] += learner.bootstrap(ended.final_obs[cut, learner.seat])
             result.episodes += _finished(ended, learner_seats, steps_before + (t + 1) * n)
 
-        for learner, (actions, values, log_probs) in zip(learners, sampled):
-            learner.ppo.rollout_buffer.add(obs[:, learner.seat], actions, reward[:, learner.seat],
-                                           games.episode_starts, values, log_probs)
+        for learner, step in zip(learners, sampled):
+            learner.store(obs[:, learner.seat], step, reward[:, learner.seat], games.episode_starts)
         games.obs = next_obs
         games.episode_starts = done.astype(np.float32)
 
     for learner in learners:
-        last_values = learner.value(games.obs[:, learner.seat])
-        learner.ppo.rollout_buffer.compute_returns_and_advantage(last_values=last_values, dones=games.episode_starts)
+        learner.end_rollout(games.obs[:, learner.seat], games.episode_starts)
     result.steps = n_steps * n
     return result
 

@@ -81,12 +81,12 @@ def test_turn_based_freezes_the_other_teammate(tmp_path):
         "ppo": {"preset": "parallel", "n_steps": 128, "batch_size": 128},
         "turn_based": {"enabled": True, "swap_every": 2}})
     job = TrainingJob(config, tmp_path, "turns")
-    job._resume_or_start()
+    job.start()
     snapshot = lambda: [{k: v.clone() for k, v in l.policy.state_dict().items()} for l in job.learners]
     changed = []
     for _ in range(3):  # rollouts 0, 1: teammate-1 trains; rollout 2: teammate-2
         before = snapshot()
-        job._rollout_and_update()
+        job.rollout_and_update()
         after = snapshot()
         changed.append([not all(torch.equal(b[k], a[k]) for k in b) for b, a in zip(before, after)])
     assert changed == [[True, False], [True, False], [False, True]]
