@@ -2,10 +2,12 @@
 
 A job has one learning agent (1v1: ``learner``) or two (2v2: ``teammate-1``,
 ``teammate-2``). The job (:mod:`slimebot.agents.job`), the rollout
-(:mod:`slimebot.agents.rollout`) and the evaluation (:mod:`slimebot.agents.evaluation`)
-speak to each through :class:`Learner`, a protocol of a dozen methods, and never touch
-stable-baselines3 themselves: what an algorithm is (its model, buffer, update, logger,
-saved files) stays in this module. :class:`PPOLearner` is the one implementation today.
+(:mod:`slimebot.agents.rollout`), the evaluation (:mod:`slimebot.agents.evaluation`), the
+champion store and the live view speak to each through :class:`Learner` (a protocol of
+two attributes, a property and fourteen methods) and never touch stable-baselines3
+themselves: what an algorithm is (its model, buffer, update, logger, saved files) stays in
+this module, so that a second one is written here and nowhere else in the trainer.
+:class:`PPOLearner` is the one implementation today.
 
 :class:`PPOLearner` wraps a full stable-baselines3 PPO (policy, optimizer, rollout
 buffer, logger) whose buffer the job fills itself from the batched games, then updates
@@ -15,7 +17,7 @@ games' state in the job's hands. The update is SB3's ``PPO.train`` computed by
 :class:`slimebot.agents.fast_ppo.FastUpdate` (the same loss, samples and optimizer, in a few
 large tensor operations) where the policy allows, and the policy's forward pass is
 :func:`slimebot.agents.fast_policy.sampler`'s: those two modules are this learner's own
-parts (SB3's update and forward pass rewritten) and nothing else imports them.
+parts (SB3's update and forward pass rewritten) and no other module of the package imports them.
 
 The opposing seats are played by an :class:`Opponent`: random buttons before the first
 champion, then the champion's frozen policies (:meth:`Learner.frozen_policy`), each one
