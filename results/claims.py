@@ -49,7 +49,7 @@ import pandas as pd
 from slimebot.results.curves import episode_curve, on_grid, step_grid
 from slimebot.results.experiments import INCREMENTAL, STATIONARY, TEAM_2D, TEAM_3D, flatten_config
 from slimebot.results.figures import FigureOptions, Runs, experiment_runs, fmt, millions
-from slimebot.results.jobfacts import final_depth, first_eval_reaching, late_episodes, step_reaching_depth
+from slimebot.results.jobfacts import final_depth, final_recall, first_eval_reaching, late_episodes, step_reaching_depth
 from slimebot.results.loaders import Sweep
 from slimebot.results.stats import bootstrap_interval, deciding_counts, logrank_p, permutation_p, share_interval
 from slimebot.results.survival import kaplan_meier
@@ -204,8 +204,7 @@ class Facts:
 
     def recalls(self, job: str) -> pd.DataFrame:
         """``slimebot eval``'s evaluations of the final policy (the latest run's at each depth)."""
-        return self.sweep.job_topic(RECALL, job).drop_duplicates("depth", keep="last") if RECALL in self.sweep.loaded \
-            else pd.DataFrame()
+        return final_recall(self.sweep.job_topic(RECALL, job)) if RECALL in self.sweep.loaded else pd.DataFrame()
 
     def init_depth(self, job: str) -> float:
         return float(self.flat[job].get("curriculum.init_depth", 0.0))

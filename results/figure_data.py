@@ -64,6 +64,7 @@ class Panel:
     heatmap: Heatmap | None = None
     legend: bool = True
     ylim: tuple[float, float] | None = None   # a fixed y range (None: the data's)
+    x_steps: bool = True                      # x is environment steps (ticks as 100k, 0.5M); else plain numbers
 
 
 @dataclass

@@ -27,10 +27,10 @@ from slimebot.results.curves import (DEFAULT_WINDOW, GRID_POINTS, Curve, episode
 from slimebot.results.experiments import (DELTA, ETA, EXPERIMENTS, INCREMENTAL, INIT_DEPTH, REWARD, SEED, STATIONARY, TEAM_2D,
                                  TEAM_3D, facet_keys, flatten_config)
 from slimebot.results.figure_data import FigureData, Markers, Panel, Series, Skipped
-from slimebot.results.jobfacts import dominant_teammate, final_depth, step_reaching_depth
+from slimebot.results.jobfacts import dominant_teammate, final_depth, final_recall, step_reaching_depth
 from slimebot.results.loaders import Sweep
 from slimebot.runlog.errors import UserInputError
-from slimebot.runlog.format import AGENT_NAMES, EPISODE, EVAL, INCREMENT
+from slimebot.runlog.format import AGENT_NAMES, EPISODE, EVAL, INCREMENT, RECALL
 from slimebot.runlog.game import MAX_DEPTH
 
 LENGTH_SOURCES = ("train", "eval", "both")
@@ -305,13 +305,15 @@ def field_series(runs: Runs, jobs: list[str], column: str, label: str, color: st
     return _combine(curves, runs, label, color, band=True)
 
 
-def _combine(curves: list[Curve], runs: Runs, label: str, color, band: bool, dashed: bool = False) -> Series:
-    """One curve as it is, or the mean over seeds with the band ``runs.options.band`` asks for."""
+def _combine(curves: list[Curve], runs: Runs, label: str, color, band: bool, dashed: bool = False,
+             grid: np.ndarray | None = None) -> Series:
+    """One curve as it is, or the mean over seeds with the band ``runs.options.band`` asks for,
+    at the points of ``grid`` (default: the runs' step grid)."""
     if len(curves) == 1:
         curve = thin(curves[0])
         return Series(label, curve.x, curve.y, None, color, dashed)
     kind = runs.options.band
-    stats = seed_band(curves, runs.grid, bootstrap=band and kind == "bootstrap")
+    stats = seed_band(curves, runs.grid if grid is None else grid, bootstrap=band and kind == "bootstrap")
     # a mean over seeds only where every seed has a value: where some have stopped (a job that
     # ended at stop_at_eval_length) or are still running, the rest's mean is another quantity
     keep = stats.n == len(curves)
@@ -381,7 +383,39 @@ def incremental_figures(runs: Runs) -> list[FigureData | Skipped]:
     out += _single_runs_figure(runs)
     for delta in sorted(set(deltas) | set(THESIS_DELTAS)):
         out += _delta_figures(runs, delta, etas)
+    out.append(recall_figure(runs))
     return out
+
+
+def recall_figure(runs: Runs) -> FigureData | Skipped:
+    """No forgetting, drawn: each job's final policy evaluated at every depth by ``slimebot eval``
+    (:func:`slimebot.results.jobfacts.final_recall`), mean length against the depth played, one
+    panel per (delta, eta) cell. A line that stays at its depth-24 level: nothing forgotten."""
+    stem = "fig-recall" + runs.suffix
+    recalls = {j: final_recall(runs.sweep.job_topic(RECALL, j)) for j in runs.job_ids} if RECALL in runs.sweep.loaded else {}
+    evaluated = [j for j, r in recalls.items() if len(r)]
+    if not evaluated:
+        return Skipped(stem, "", "needs the final policies evaluated at several depths: `slimebot eval JOB_DIR --depths 0 4 8 12 16 20 24`")
+    panels = []
+    for delta in runs.values(DELTA):
+        for eta in runs.values(ETA):
+            cell = [j for j in runs.where(curriculum__delta=delta, curriculum__eta=eta) if j in evaluated]
+            if not cell:
+                continue
+            curves = [Curve(recalls[j]["depth"].to_numpy(dtype=float), recalls[j]["mean_length"].to_numpy(dtype=float))
+                      for j in cell]
+            depths = np.unique(np.concatenate([c.x for c in curves]))
+            lines = [Series("each seed" if i == 0 else "", c.x, c.y, color=SEED_LINE_COLOR)
+                     for i, c in enumerate(curves)] if len(curves) > 1 else []
+            panels.append(Panel(f"delta {fmt(delta)}, eta {fmt(eta)}: {len(cell)} final polic{'y' if len(cell) == 1 else 'ies'}",
+                                "mean evaluation length", "depth the final policy plays at",
+                                series=lines + [_combine(curves, runs, "final policy", "tab:blue", True, grid=depths)],
+                                hlines=RANDOM_PLAY_LINE, ylim=LENGTH_RANGE, x_steps=False))
+    return FigureData(stem, "", f"No forgetting: each final policy evaluated at every depth{runs.facet}",
+                      "Mean episode length of 100 games against the job's last champion at each depth, by the "
+                      "final policy of each incremental job (`slimebot eval`); each seed in grey, the mean over "
+                      "seeds in blue where every seed was evaluated at that depth. The thesis (6.3) expects "
+                      "a policy trained to depth 24 to keep playing the earlier depths.", panels, evaluated, columns=1)
 
 
 def _name(runs: Runs, figure: ThesisFigure | None, experiment: str, form: str, extra_stem: str) -> tuple[str, str, str]:

@@ -44,6 +44,12 @@ def first_eval_reaching(evals: pd.DataFrame, length: float, min_depth: float | N
     return float(evals.loc[hit, "step"].iloc[0]) if hit.any() else np.nan
 
 
+def final_recall(recall: pd.DataFrame) -> pd.DataFrame:
+    """``slimebot eval``'s evaluations of a job's final policy (``/eval/recall`` rows), one per
+    depth, in depth order: where a depth was evaluated more than once, the latest run's."""
+    return recall.drop_duplicates("depth", keep="last").sort_values("depth") if len(recall) else recall
+
+
 def late_episodes(episodes: pd.DataFrame) -> pd.DataFrame:
     """The last quarter of a job's training episodes: where the claims and figures read a team's behaviour."""
     return episodes.iloc[int(len(episodes) * (1 - LATE_FRACTION)):]

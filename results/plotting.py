@@ -107,7 +107,8 @@ def _draw_curves(ax: plt.Axes, panel: Panel) -> None:
     ax.set_title(panel.title, fontsize=9.5)
     ax.set_xlabel(panel.xlabel, fontsize=9)
     ax.set_ylabel(panel.ylabel, fontsize=9)
-    ax.xaxis.set_major_formatter(_steps_formatter())
+    if panel.x_steps:
+        ax.xaxis.set_major_formatter(_steps_formatter())
     ax.tick_params(labelsize=8)
     ax.grid(alpha=0.3)
     if panel.legend and (any(s.label for s in panel.series) or panel.markers or panel.hlines):

@@ -445,10 +445,11 @@ def test_a_sweep_registers_its_claims_at_launch_and_keeps_them(tmp_path):
 # --------------------------------------------------------------------------- no forgetting (slimebot eval's logs)
 
 def recall(job_dir, lengths_by_depth):
-    """What ``slimebot eval`` writes: one /eval/recall message per depth, in recall/segment-00001.mcap."""
-    from slimebot.runlog.format import RECALL, RECALL_DIR, RunLog
+    """What ``slimebot eval`` writes: one /eval/recall message per depth, in the next segment of recall/."""
+    from slimebot.runlog.format import RECALL, RECALL_DIR, RunLog, closed_segments
 
-    log = RunLog(job_dir / RECALL_DIR, job_dir.name, {"config": {}, "versions": {}})
+    log = RunLog(job_dir / RECALL_DIR, job_dir.name, {"config": {}, "versions": {}},
+                 next_segment=len(closed_segments(job_dir / RECALL_DIR)) + 1)
     for depth, length in lengths_by_depth.items():
         log.write(RECALL, {"step": 4 * M, "depth": depth, "n_episodes": 4, "mean_length": length, "std_length": 0.0,
                            "mean_score": 0.0, "lengths": [int(length)] * 4, "trained_depth": 24.0})
@@ -466,6 +467,27 @@ def test_no_forgetting_from_the_final_policys_evaluations(tmp_path):
         recall(fails / name, {**{d: 2900.0 for d in earlier}, 4.0: 600.0, 24.0: 2600.0})   # depth 4 forgotten
     result = assert_verdicts("no-forgetting", holds, fails, missing)
     assert "slimebot eval" in result.reason
+
+
+def test_the_recall_figure_draws_each_final_policys_latest_evaluation_per_depth(tmp_path):
+    from slimebot.results.figure_data import FigureData, Skipped
+    from slimebot.results.figures import FigureOptions, Runs, recall_figure
+
+    for seed in (0, 1):
+        incremental(tmp_path, 500.0, 1.0, seed, 4 * M, [100_000 * (i + 1) for i in range(24)])
+    assert isinstance(recall_figure(Runs(load_sweep(tmp_path, workers=1), ["delta500-eta1-seed0"], FigureOptions())),
+                      Skipped)                                       # no `slimebot eval` yet: said, not drawn empty
+    recall(tmp_path / "delta500-eta1-seed0", {0.0: 2900.0, 4.0: 1000.0, 24.0: 2600.0})
+    recall(tmp_path / "delta500-eta1-seed0", {4.0: 2000.0})          # evaluated again: the latest run counts
+    recall(tmp_path / "delta500-eta1-seed1", {0.0: 2700.0, 4.0: 2400.0, 24.0: 2800.0})
+    sweep = load_sweep(tmp_path, workers=1)
+    figure = recall_figure(Runs(sweep, sorted(sweep.jobs["job_id"]), FigureOptions()))
+    assert isinstance(figure, FigureData) and len(figure.panels) == 1
+    (panel,) = figure.panels
+    mean = panel.series[-1]
+    assert not panel.x_steps and list(mean.x) == [0.0, 4.0, 24.0]
+    np.testing.assert_allclose(mean.y, [2800.0, 2200.0, 2700.0])   # seeds' means, depth 4 from the newer run
+    assert [s.label for s in panel.series[:2]] == ["each seed", ""]
 
 
 def test_the_report_states_each_2v2_jobs_regions_and_shaping_constants(tmp_path):
