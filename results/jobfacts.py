@@ -46,8 +46,13 @@ def first_eval_reaching(evals: pd.DataFrame, length: float, min_depth: float | N
 
 def final_recall(recall: pd.DataFrame) -> pd.DataFrame:
     """``slimebot eval``'s evaluations of a job's final policy (``/eval/recall`` rows), one per
-    depth, in depth order: where a depth was evaluated more than once, the latest run's."""
-    return recall.drop_duplicates("depth", keep="last").sort_values("depth") if len(recall) else recall
+    depth, in depth order: those of the newest policy evaluated (a job evaluated, then trained
+    on and evaluated again, is read at its newest policy only, never a mix of the two), and
+    where a depth was evaluated more than once, the latest run's."""
+    if not len(recall):
+        return recall
+    newest = recall[recall["step"] == recall["step"].max()]
+    return newest.drop_duplicates("depth", keep="last").sort_values("depth")
 
 
 def late_episodes(episodes: pd.DataFrame) -> pd.DataFrame:

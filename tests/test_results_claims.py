@@ -444,14 +444,14 @@ def test_a_sweep_registers_its_claims_at_launch_and_keeps_them(tmp_path):
 
 # --------------------------------------------------------------------------- no forgetting (slimebot eval's logs)
 
-def recall(job_dir, lengths_by_depth):
+def recall(job_dir, lengths_by_depth, step=4 * M):
     """What ``slimebot eval`` writes: one /eval/recall message per depth, in the next segment of recall/."""
     from slimebot.runlog.format import RECALL, RECALL_DIR, RunLog, closed_segments
 
     log = RunLog(job_dir / RECALL_DIR, job_dir.name, {"config": {}, "versions": {}},
                  next_segment=len(closed_segments(job_dir / RECALL_DIR)) + 1)
     for depth, length in lengths_by_depth.items():
-        log.write(RECALL, {"step": 4 * M, "depth": depth, "n_episodes": 4, "mean_length": length, "std_length": 0.0,
+        log.write(RECALL, {"step": step, "depth": depth, "n_episodes": 4, "mean_length": length, "std_length": 0.0,
                            "mean_score": 0.0, "lengths": [int(length)] * 4, "trained_depth": 24.0})
     log.close_segment()
 
@@ -479,6 +479,7 @@ def test_the_recall_figure_draws_each_final_policys_latest_evaluation_per_depth(
                       Skipped)                                       # no `slimebot eval` yet: said, not drawn empty
     recall(tmp_path / "delta500-eta1-seed0", {0.0: 2900.0, 4.0: 1000.0, 24.0: 2600.0})
     recall(tmp_path / "delta500-eta1-seed0", {4.0: 2000.0})          # evaluated again: the latest run counts
+    recall(tmp_path / "delta500-eta1-seed1", {0.0: 600.0, 8.0: 600.0, 24.0: 600.0}, step=2 * M)   # an older policy's
     recall(tmp_path / "delta500-eta1-seed1", {0.0: 2700.0, 4.0: 2400.0, 24.0: 2800.0})
     sweep = load_sweep(tmp_path, workers=1)
     figure = recall_figure(Runs(sweep, sorted(sweep.jobs["job_id"]), FigureOptions()))
@@ -488,6 +489,7 @@ def test_the_recall_figure_draws_each_final_policys_latest_evaluation_per_depth(
     assert not panel.x_steps and list(mean.x) == [0.0, 4.0, 24.0]
     np.testing.assert_allclose(mean.y, [2800.0, 2200.0, 2700.0])   # seeds' means, depth 4 from the newer run
     assert [s.label for s in panel.series[:2]] == ["each seed", ""]
+    assert list(panel.series[1].x) == [0.0, 4.0, 24.0]               # seed 1: its newest policy only, no depth 8
 
 
 def test_the_report_states_each_2v2_jobs_regions_and_shaping_constants(tmp_path):
