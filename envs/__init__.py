@@ -1,7 +1,7 @@
-"""The game: a batched numpy Slimebot Volleyball (1v1, 2v2) with a depth curriculum, and its adapters.
+"""The game: a batched, compiled Slimebot Volleyball (1v1, 2v2) with a depth curriculum, and its adapters.
 
 The game itself (:mod:`slimebot.envs.core`, :mod:`slimebot.envs.curriculum`,
-:mod:`slimebot.envs.actions`) needs numpy and nothing else, so importing this package imports
+:mod:`slimebot.envs.actions`) needs numpy and numba and nothing else, so importing this package imports
 no gymnasium. The gymnasium env ``SlimebotVolley-v0`` (one game, :mod:`slimebot.envs.gym_env`,
 and as its ``vector_entry_point`` N games in one batched core,
 :mod:`slimebot.envs.gym_vector_env`) is registered as soon as slimebot (which importing this

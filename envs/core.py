@@ -1,11 +1,15 @@
-"""The Slimebot Volleyball game, N games at once, in numpy.
+"""The Slimebot Volleyball game, N games at once, compiled.
 
 The physics is the hand-written one of slimevolleygym lifted to 3D, as the thesis's
 Slimebot Volleyball does (``docs/environment.md``): x is the court's length (net at
-x = 0), y is up, z is the depth, which the curriculum grows from 0 to 24. Every array
-holds all games; a step has no Python loop over games. The only loops are over the 2 or 4
-players, because the ball bounces off them one after the other, and even those touch only
-the games where a collision happens.
+x = 0), y is up, z is the depth, which the curriculum grows from 0 to 24. The state is
+numpy arrays holding all games (:class:`SlimeVolleyCore`); a step is one compiled loop
+over the games (:func:`_step_games`, numba: :mod:`slimebot.envs.jit`) that runs the
+phases below on each game in turn: move the players, separate teammates (2v2), move the
+ball, bounce it off the players, the net's stub and the walls, score, serve, observe,
+and reset a game that ended. One game (N = 1, the gymnasium env) and N games run the
+same code, and its bits are those of the numpy core it replaced (the golden trajectories
+of ``tests/test_envs_golden.py``).
 
 Seats: 1v1: seat 0 is the right player (the learner, ``dir`` = +1), seat 1 the left one.
 2v2: seats 0, 1 are the right team (teammate-1 in front at |x| = 9, teammate-2 behind at
@@ -35,7 +39,8 @@ import numpy as np
 
 from slimebot.envs.actions import BACKWARD, FORWARD, JUMP, LEFT, N_BUTTONS, RIGHT
 from slimebot.envs.curriculum import DepthCurriculum
-from slimebot.envs.rng import stream_keys, uniforms
+from slimebot.envs.jit import compiled
+from slimebot.envs.rng import stream_keys, uniform
 from slimebot.runlog.game import MAX_DEPTH, MAX_EPISODE_STEPS, MODES, OBS_DIM, PLAYERS
 
 # --- Constants of the game (docs/environment.md) ---------------------------------------
@@ -192,6 +197,10 @@ _STATE_ARRAYS = (
     "ep_reward", "ep_score", "ep_contacts", "ep_region", "touching", "points", "serves", "keys",
 )
 
+#: GameConfig's region settings as the compiled step reads them.
+_REGION_LINE_CODE = {line: code for code, line in enumerate(REGION_LINES)}
+_SHARED, _THESIS, _REFERENCE = range(len(REGION_LINES))
+
 
 class SlimeVolleyCore:
     """N games of Slimebot Volleyball stepped together.
@@ -217,19 +226,17 @@ class SlimeVolleyCore:
         self.curriculum = curriculum or DepthCurriculum()
         self.n_players = self.config.n_players
         self.obs_dim = self.config.obs_dim
-        n, p = self.n_games, self.n_players
+        n, p, c = self.n_games, self.n_players, self.config
         # dir per seat: +1 for the right team, -1 for the left team
         self.dir = np.repeat([1.0, -1.0], p // 2)
         self.team = np.repeat([0, 1], p // 2)  # 0 = right, 1 = left
-        start_x = np.array(_START_X[self.config.mode]) * self.dir
+        start_x = np.array(_START_X[c.mode]) * self.dir
         self._start_pos = np.stack([start_x, np.full(p, _START_Y), np.zeros(p)], axis=1)
-        # Contiguous arrays: numpy runs elementwise work on them several times faster than
-        # on strided views, which matters at a few microseconds per operation.
+        # the state, every game's: what get_state/set_state carry (_STATE_ARRAYS)
         self.pos = np.zeros((n, p, 3))
         self.vel = np.zeros((n, p, 3))
         self.ball_pos = np.zeros((n, 3))
         self.ball_vel = np.zeros((n, 3))
-        self._bodies = np.zeros((n, p + 1, 6))  # scratch: every body's (pos, vel), for observations
         self.ball_prev_x = np.zeros(n)
         self.delay = np.zeros(n, dtype=np.int64)
         self.lives = np.zeros((n, 2), dtype=np.int64)
@@ -242,12 +249,20 @@ class SlimeVolleyCore:
         self.points = np.zeros(n, dtype=np.int64)  # points played this episode (2v2 serve side)
         self.serves = np.zeros(n, dtype=np.uint64)  # the random stream's counter
         self.keys = stream_keys(np.arange(n) + int(seed))
-        self._serve_cache = np.zeros((n, _SERVE_BLOCK, 3))  # derived from keys and serves
-        self._cache_block = np.full(n, -1, dtype=np.int64)
-        self._all = np.arange(n)
+        # the rules as the compiled step reads them
+        self._rules = np.array([c.training, c.reward == "shaped", c.regions == "z", _REGION_LINE_CODE[c.region_line],
+                                c.max_steps, c.lives], dtype=np.int64)
+        s = c.shaping
+        self._shaping = np.array([s.own_region_bonus, s.teammate_region_penalty, s.collision_penalty,
+                                  s.landing_penalty, s.other_landing_penalty, s.point_reward])
         self._build_views()
-        self._box_depth = None  # the depth _box was computed for
-        self._reset_games(self._all)
+        # what the games that end in a step leave behind (their episode numbers before the reset)
+        self._end_t = np.zeros(n, dtype=np.int64)
+        self._end_counts = np.zeros((4, n, p))  # reward, score, contacts, region steps
+        self._end_lives = np.zeros((n, 2), dtype=np.int64)
+        self._end_obs = np.zeros((n, p, self.obs_dim), dtype=np.float32)
+        self._no_ends: EpisodeStats | None = None
+        self._reset_games(self._all_games())
 
     # --- public API -----------------------------------------------------------------
     @property
@@ -258,17 +273,16 @@ class SlimeVolleyCore:
         """Restart every game's random stream: game ``i`` gets seed ``seed + i``."""
         self.keys = stream_keys(np.arange(self.n_games) + int(seed))
         self.serves[:] = 0
-        self._cache_block[:] = -1
 
     def reset(self, seed: int | None = None) -> np.ndarray:
         """Start a new episode in every game; returns observations [N, P, obs_dim]."""
         if seed is not None:
             self.seed(seed)
-        self._reset_games(self._all)
+        self._reset_games(self._all_games())
         return self.observations()
 
     def step(self, buttons: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, EpisodeStats]:
-        """Advance every game by one frame.
+        """Advance every game by one frame (:func:`_step_games`, the phases in order).
 
         Args:
             buttons: int array [N, P, 5] of 0/1 (forward, backward, jump, right, left).
@@ -278,45 +292,44 @@ class SlimeVolleyCore:
             :class:`EpisodeStats` of the games that ended (they are already reset).
         """
         buttons = self._check_buttons(buttons)
-        depth = self.depth
-        self._move_players(buttons, depth)
-        bumped = self._separate_teammates(depth) if self.n_players == 4 else None
-        self._move_ball(depth)
-        self._bounce_off_players()
-        self._bounce_off_stub()
-        landed = self._bounce_off_walls(depth)
-        reward, score = self._rewards(landed, bumped)
-        self._serve(np.flatnonzero(landed != 0), depth)
-
-        self.t += 1
-        self.ep_reward += reward
-        self.ep_score += score
-        done = (self.t >= self.config.max_steps) | (np.minimum(self.lives[:, 0], self.lives[:, 1]) <= 0)
-        obs = self.observations()
-        ended = self._finish(np.flatnonzero(done), obs)
-        return obs, reward.astype(np.float32), done, ended
+        n, p = self.n_games, self.n_players
+        obs = np.empty((n, p, self.obs_dim), dtype=np.float32)
+        reward = np.empty((n, p), dtype=np.float32)
+        done = np.empty(n, dtype=bool)
+        depth = float(self.depth)
+        ends = _step_games(buttons, depth, self._rules, self._shaping, self.dir, self._start_pos,
+                           self._view_index, self._view_scale, self.pos, self.vel, self.ball_pos, self.ball_vel,
+                           self.ball_prev_x, self.delay, self.lives, self.t, self.ep_reward, self.ep_score,
+                           self.ep_contacts, self.ep_region, self.touching, self.points, self.serves, self.keys,
+                           obs, reward, done, self._end_t, self._end_counts, self._end_lives, self._end_obs)
+        if ends < 0:
+            raise ValueError("buttons must be 0 or 1 (forward, backward, jump, right, left)")
+        return obs, reward, done, self._ended(done, ends, depth)
 
     def observations(self, games: np.ndarray | slice = slice(None)) -> np.ndarray:
-        """Each seat's view [N, P, obs_dim]: x and vx mirrored by its side, divided by 10.
+        """Each seat's view [N, P, obs_dim] (:func:`_observe`), of every game or of ``games``."""
+        index = self._all_games() if isinstance(games, slice) else np.asarray(games, dtype=np.int64).ravel()
+        obs = np.empty((index.size, self.n_players, self.obs_dim), dtype=np.float32)
+        _observe_games(index, self._view_index, self._view_scale, self.pos, self.vel, self.ball_pos,
+                       self.ball_vel, obs)
+        return obs
 
-        1v1: self, ball, opponent (6 each). 2v2: self, teammate, ball, two opponents.
-        Opponents' x and vx are multiplied by -dir, as the reference does.
-        """
-        bodies, p = self._bodies, self.n_players
-        bodies[:, :p, :3], bodies[:, :p, 3:] = self.pos, self.vel
-        bodies[:, p, :3], bodies[:, p, 3:] = self.ball_pos, self.ball_vel
-        seen = np.take(bodies if isinstance(games, slice) else bodies[games], self._view_index, axis=1)
-        view = np.multiply(seen, self._view_scale, dtype=np.float32)  # [n, P, bodies seen, 6]
-        return view.reshape(view.shape[0], self.n_players, self.obs_dim)
+    def _all_games(self) -> np.ndarray:
+        return np.arange(self.n_games)
 
     def _build_views(self) -> None:
-        """Which body each seat sees in which order, and the mirror-and-scale of each number."""
+        """Which body each seat sees in which order, and the mirror-and-scale of each number.
+
+        1v1: self, ball, opponent (6 numbers each: position, velocity). 2v2: self, teammate,
+        ball, two opponents. x and vx are multiplied by the seat's dir, the opponents' by
+        -dir (as the reference does); everything is divided by 10.
+        """
         p, ball = self.n_players, self.n_players
         if p == 2:
             order = [[0, ball, 1], [1, ball, 0]]
         else:
             order = [[s, s ^ 1, ball, *((2, 3) if s < 2 else (0, 1))] for s in range(p)]
-        self._view_index = np.array(order)
+        self._view_index = np.array(order, dtype=np.int64)
         mirrored = np.array([1.0, 0, 0, 1.0, 0, 0])  # x and vx
         scale = np.empty((p, len(order[0]), 6))
         for seat, bodies in enumerate(order):
@@ -324,7 +337,7 @@ class SlimeVolleyCore:
                 opponent = body < p and self.team[body] != self.team[seat]
                 d = -self.dir[seat] if opponent else self.dir[seat]
                 scale[seat, k] = (1.0 - mirrored + mirrored * d) / OBS_SCALE
-        self._view_scale = scale
+        self._view_scale = scale.astype(np.float32)  # the observation is computed in float32
 
     # --- state for checkpoints ------------------------------------------------------
     def get_state(self) -> dict:
@@ -341,269 +354,404 @@ class SlimeVolleyCore:
                 raise ValueError(f"state {name!r} has shape {value.shape}, this core needs {current.shape}")
             current[...] = value
         self.curriculum.set_state(state["curriculum"])
-        self._cache_block[:] = -1
 
-    # --- one step, in order ---------------------------------------------------------
+    # --- around the compiled step ---------------------------------------------------
     def _check_buttons(self, buttons: np.ndarray) -> np.ndarray:
+        """Buttons as int8 [N, P, 5]; the compiled step checks the values are 0 or 1."""
         buttons = np.asarray(buttons)
         expected = (self.n_games, self.n_players, N_BUTTONS)
         if buttons.shape != expected:
             raise ValueError(f"buttons must have shape {expected} (games, seats, buttons), got {buttons.shape}")
+        if buttons.dtype == np.int8:
+            return buttons if buttons.flags.c_contiguous else np.ascontiguousarray(buttons)
         if buttons.dtype != bool and (buttons.max() > 1 or buttons.min() < 0 or
                                       (buttons.dtype.kind == "f" and (buttons % 1).any())):
             raise ValueError("buttons must be 0 or 1 (forward, backward, jump, right, left)")
-        return buttons.astype(np.float64)
-
-    def _player_box(self, depth: float) -> tuple[np.ndarray, np.ndarray]:
-        """Per seat, the lowest and highest (x, y, z) its centre may take [P, 3]: on or above
-        the floor, in its own half (0.5 + r <= x * dir <= 24 - r), within the depth
-        (|z| <= D/2 - r, or D/2 when D < r; never negative)."""
-        if depth != self._box_depth:
-            z = max(depth / 2 - PLAYER_RADIUS if depth >= PLAYER_RADIUS else depth / 2, 0.0)
-            inner, outer = NET_HALF_WIDTH + PLAYER_RADIUS, COURT_HALF_LENGTH - PLAYER_RADIUS
-            right = ([inner, 0.0, -z], [outer, np.inf, z])
-            left = ([-outer, 0.0, -z], [-inner, np.inf, z])
-            per_seat = (np.array([right[k] if d > 0 else left[k] for d in self.dir]) for k in (0, 1))
-            # full [N, P, 3] arrays: elementwise work without broadcasting runs faster
-            self._box = tuple(np.broadcast_to(b, self.pos.shape).copy() for b in per_seat)
-            self._box_depth = depth
-        return self._box
-
-    def _move_players(self, buttons: np.ndarray, depth: float) -> None:
-        vel, pos = self.vel, self.pos
-        # desired (vx, vy, vz) of every seat: forward (towards the net) is -x for the right
-        # side, so vx = (backward - forward) * speed * dir; right is +z for both sides
-        desired = np.dot(buttons.reshape(-1, N_BUTTONS), _BUTTON_TO_VELOCITY).reshape(vel.shape)
-        desired[..., 0] *= self.dir
-        on_floor = pos[..., 1] <= NUDGE * DT
-        vel[..., 1] += GRAVITY * DT
-        np.copyto(vel[..., 1], desired[..., 1], where=on_floor)  # a jump only from the floor
-        vel[..., 0::2] = desired[..., 0::2]
-        pos += vel * DT
-        self._clamp_players(depth)
-
-    def _clamp_players(self, depth: float) -> None:
-        """Keep every player in its box; the speed along a clamped axis becomes 0."""
-        low, high = self._player_box(depth)
-        pos, vel = self.pos, self.vel
-        vel *= (pos > low) & (pos < high)
-        np.minimum(np.maximum(pos, low, out=pos), high, out=pos)
-
-    def _separate_teammates(self, depth: float) -> np.ndarray:
-        """Push overlapping teammates apart (0.04 per NUDGE step each); returns bumped [N, P]."""
-        bumped = np.zeros((self.n_games, self.n_players), dtype=bool)
-        reach = 2 * PLAYER_RADIUS
-        for a, b in ((0, 1), (2, 3)):
-            d = self.pos[:, a] - self.pos[:, b]
-            dist2 = np.einsum("ij,ij->i", d, d)
-            games = np.flatnonzero(dist2 < reach * reach)
-            if games.size == 0:
-                continue
-            normal, dist = _unit(d[games])
-            steps = np.ceil((reach - dist) / (2 * TEAMMATE_NUDGE))
-            shift = normal * (steps * TEAMMATE_NUDGE)[:, None]
-            self.pos[games, a] += shift
-            self.pos[games, b] -= shift
-            bumped[games, a] = bumped[games, b] = True
-        if bumped.any():
-            self._clamp_players(depth)
-        return bumped
-
-    def _move_ball(self, depth: float) -> None:
-        """Gravity, speed limit and motion, for the balls not waiting to be served."""
-        waiting = self.delay > 0
-        self.delay -= waiting
-        live = (~waiting).astype(np.float64)
-        vel = self.ball_vel
-        vel[:, 1] += GRAVITY * DT * live
-        speed2 = np.einsum("ij,ij->i", vel, vel)
-        fast = (speed2 > BALL_MAX_SPEED * BALL_MAX_SPEED) & ~waiting
-        if fast.any():
-            vel *= np.where(fast, BALL_MAX_SPEED / np.sqrt(speed2), 1.0)[:, None]
-            vel[:, 2] *= np.where(fast, depth / MAX_DEPTH, 1.0)  # eq. 8.1: z speed proportional to depth
-        self.ball_prev_x = np.where(waiting, self.ball_prev_x, self.ball_pos[:, 0])
-        self.ball_pos += vel * (DT * live)[:, None]
-
-    def _bounce(self, games: np.ndarray, centre: np.ndarray, centre_vel: np.ndarray | None, reach: float) -> None:
-        """Push the ball out of a round body and reflect its velocity relative to the body."""
-        normal, dist = _unit(self.ball_pos[games] - centre)
-        steps = np.ceil((reach - dist) / NUDGE)
-        self.ball_pos[games] += normal * (steps * NUDGE)[:, None]
-        u = self.ball_vel[games] if centre_vel is None else self.ball_vel[games] - centre_vel
-        u = u - 2.0 * np.einsum("ij,ij->i", u, normal)[:, None] * normal
-        self.ball_vel[games] = u if centre_vel is None else u + centre_vel
-
-    def _bounce_off_players(self) -> None:
-        """The ball bounces off each seat in turn (a bounce moves it before the next check)."""
-        reach = BALL_RADIUS + PLAYER_RADIUS
-        d = self.ball_pos[:, None, :] - self.pos
-        near = np.flatnonzero((np.einsum("npk,npk->np", d, d) < reach * reach).any(axis=1))
-        touching = np.zeros_like(self.touching)
-        # only these games' balls can move in this phase, so checking only them is exact
-        for seat in range(self.n_players if near.size else 0):
-            d = self.ball_pos[near] - self.pos[near, seat]
-            games = near[np.einsum("ij,ij->i", d, d) < reach * reach]
-            if games.size:
-                touching[games, seat] = True
-                self._bounce(games, self.pos[games, seat], self.vel[games, seat], reach)
-        self.ep_contacts += touching & ~self.touching
-        self.touching = touching
-
-    def _bounce_off_stub(self) -> None:
-        """The round stub on top of the net, at (0, NET_HEIGHT, ball z)."""
-        reach = BALL_RADIUS + STUB_RADIUS
-        dx = self.ball_pos[:, 0]
-        dy = self.ball_pos[:, 1] - NET_HEIGHT
-        games = np.flatnonzero(dx * dx + dy * dy < reach * reach)
-        if games.size:
-            stub = np.zeros((games.size, 3))
-            stub[:, 1], stub[:, 2] = NET_HEIGHT, self.ball_pos[games, 2]
-            self._bounce(games, stub, None, reach)
-
-    def _bounce_off_walls(self, depth: float) -> np.ndarray:
-        """Side walls, ceiling, net, depth walls; returns per game the side that lost a point
-        (+1: the ball landed on the right side, -1: on the left, 0: no point)."""
-        x, y, z = self.ball_pos[:, 0], self.ball_pos[:, 1], self.ball_pos[:, 2]
-        vx, vy, vz = self.ball_vel[:, 0], self.ball_vel[:, 1], self.ball_vel[:, 2]
-        wall = COURT_HALF_LENGTH - BALL_RADIUS
-        hit = x <= -wall
-        vx[hit] *= -FRICTION
-        x[hit] = -wall + NUDGE * DT
-        hit = x >= wall
-        vx[hit] *= -FRICTION
-        x[hit] = wall - NUDGE * DT
-        ceiling = COURT_HEIGHT - BALL_RADIUS
-        hit = y >= ceiling
-        vy[hit] *= -FRICTION
-        y[hit] = ceiling - NUDGE * DT
-        # the net: a ball crossing its face from outside, low enough, is sent back
-        face = NET_HALF_WIDTH + BALL_RADIUS
-        low = y <= NET_HEIGHT
-        hit = low & (x <= face) & (self.ball_prev_x > face)
-        vx[hit] *= -FRICTION
-        x[hit] = face + NUDGE * DT
-        hit = low & (x >= -face) & (self.ball_prev_x < -face)
-        vx[hit] *= -FRICTION
-        x[hit] = -face - NUDGE * DT
-        # depth walls (eq. 8.1: a bounce keeps only D/24 of the z speed)
-        z_wall = depth / 2 - BALL_RADIUS
-        if depth <= 2 * BALL_RADIUS:
-            z[:] = 0.0
-        else:
-            for sign in (-1.0, 1.0):
-                hit = z * sign >= z_wall
-                vz[hit] *= -FRICTION * depth / MAX_DEPTH
-                z[hit] = sign * (z_wall - NUDGE * DT)
-        landed = y <= BALL_RADIUS
-        return landed * np.where(x <= 0, -1, 1)
-
-    def _rewards(self, landed: np.ndarray, bumped: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
-        """Score the points, take lives; returns (training reward, unshaped reward) [N, P]."""
-        right_point = (landed == -1).astype(np.float64) - (landed == 1)  # +1: right side won it
-        self.lives[:, 1] -= landed == -1
-        self.lives[:, 0] -= landed == 1
-        score = np.multiply.outer(right_point, self.dir)  # each seat from its side
-        self.points += landed != 0
-        if self.n_players == 2:
-            return score, score
-        in_mate_region = self._in_teammate_region(self.pos)
-        self.ep_region += in_mate_region
-        if self.config.reward == "common":
-            return score, score
-        return self._shaped(landed, score, in_mate_region, bumped), score
-
-    def _in_teammate_region(self, positions: np.ndarray, ball: bool = False) -> np.ndarray:
-        """[N, P]: whether each seat stands (or the ball, for ``ball``) in the seat's teammate's region.
-
-        Regions split a team's half along x (front: |x| < 12 belongs to the front player,
-        teammate-1) or along z (z < 0 belongs to teammate-1, z > 0 to teammate-2; z = 0 as
-        ``region_line`` says).
-        """
-        first = np.arange(self.n_players) % 2 == 0  # teammate-1 seats
-        if self.config.regions == "x":
-            return (np.abs(positions[..., 0]) < REGION_SPLIT_X) != first
-        z, line = positions[..., 2], self.config.region_line
-        in_first_region = z <= 0 if ball and line == "reference" else z < 0
-        mate = in_first_region != first
-        return mate & (z != 0) if line == "shared" else mate
-
-    def _shaped(self, landed: np.ndarray, score: np.ndarray, in_mate_region: np.ndarray,
-                bumped: np.ndarray) -> np.ndarray:
-        """Section 8.2's additive shaping on top of the points (Fig. 8.18)."""
-        s = self.config.shaping
-        reward = np.where(in_mate_region, -s.teammate_region_penalty, s.own_region_bonus)
-        reward = reward - s.collision_penalty * (bumped & in_mate_region)
-        # a point won: +point_reward to both teammates
-        reward = reward + s.point_reward * (score > 0)
-        # a point lost: only the teammate whose region the ball landed in is charged
-        ball_in_mate_region = self._in_teammate_region(self.ball_pos[:, None, :].repeat(self.n_players, 1), ball=True)
-        responsible = ~ball_in_mate_region  # the ball landed in this seat's own region
-        lost = score < 0
-        charge = np.where(responsible, s.landing_penalty, s.other_landing_penalty)
-        return reward - charge * lost
-
-    def _serve(self, games: np.ndarray, depth: float) -> None:
-        """Put the ball back at the serve position with a random velocity; it waits 30 frames."""
-        if games.size == 0:
-            return
-        u = self._serve_uniforms(games)
-        vx = u[:, 0] * 20.0 if self.config.training else u[:, 0] * 40.0 - 20.0
-        vy = 10.0 + u[:, 1] * 15.0
-        if self.n_players == 2:
-            vz = (u[:, 2] * 20.0 - 10.0) * depth / MAX_DEPTH
-        else:  # the 2v2 reference: |vz| in [0, 10), its sign alternating by point
-            sign = np.where(self.points[games] % 2 == 0, 1.0, -1.0)
-            vz = u[:, 2] * 10.0 * sign * depth / MAX_DEPTH
-        velocity = np.empty((games.size, 3))
-        velocity[:, 0], velocity[:, 1], velocity[:, 2] = vx, vy, vz
-        self.ball_pos[games] = SERVE_POSITION
-        self.ball_vel[games] = velocity
-        self.ball_prev_x[games] = SERVE_POSITION[0]
-        self.delay[games] = SERVE_DELAY_FRAMES
-
-    def _serve_uniforms(self, games: np.ndarray) -> np.ndarray:
-        """The next three uniforms of each game's stream (a cache of 32 serves per game,
-        refilled for the games that used theirs up: the draws depend only on the counter)."""
-        counter = self.serves[games]
-        self.serves[games] += np.uint64(1)
-        block = (counter // _SERVE_BLOCK).astype(np.int64)
-        stale = block != self._cache_block[games]
-        if stale.any():
-            refill = games[stale]
-            first = block[stale].astype(np.uint64)[:, None] * np.uint64(_SERVE_BLOCK)
-            counters = first + np.arange(_SERVE_BLOCK, dtype=np.uint64)
-            self._serve_cache[refill] = uniforms(self.keys[refill][:, None], counters, 3)
-            self._cache_block[refill] = block[stale]
-        return self._serve_cache[games, (counter % _SERVE_BLOCK).astype(np.int64)]
+        return buttons.astype(np.int8)
 
     def _reset_games(self, games: np.ndarray) -> None:
-        self.pos[games] = self._start_pos
-        self.vel[games] = 0.0
-        self.lives[games] = self.config.lives
-        self.t[games] = 0
-        self.points[games] = 0
-        for counter in (self.ep_reward, self.ep_score, self.ep_contacts, self.ep_region, self.touching):
-            counter[games] = 0
-        self._serve(games, self.depth)
+        _reset_games(games, float(self.depth), self._rules, self._start_pos, self.pos, self.vel, self.ball_pos,
+                     self.ball_vel, self.ball_prev_x, self.delay, self.lives, self.t, self.ep_reward, self.ep_score,
+                     self.ep_contacts, self.ep_region, self.touching, self.points, self.serves, self.keys)
 
-    def _finish(self, games: np.ndarray, obs: np.ndarray) -> EpisodeStats:
-        """Collect the ended games' episode numbers, then reset them (obs updated in place)."""
-        if games.size == 0:
-            return EpisodeStats.empty(self.n_players, self.obs_dim, self.depth)
-        stats = EpisodeStats(
-            index=games,
-            length=self.t[games].copy(),
-            reward=self.ep_reward[games].copy(),
-            score=self.ep_score[games].copy(),
-            contacts=self.ep_contacts[games].copy(),
-            region_steps=self.ep_region[games].copy(),
-            depth=self.depth,
-            final_obs=obs[games],
-            lives=self.lives[games].copy(),
-        )
-        self._reset_games(games)
-        obs[games] = self.observations(games)
-        return stats
+    def _ended(self, done: np.ndarray, ends: int, depth: float) -> EpisodeStats:
+        """The :class:`EpisodeStats` of the ``ends`` games the step ended (and reset)."""
+        if ends == 0:
+            if self._no_ends is None or self._no_ends.depth != depth:
+                self._no_ends = EpisodeStats.empty(self.n_players, self.obs_dim, depth)
+            return self._no_ends
+        games = np.flatnonzero(done)
+        counts = self._end_counts[:, games]
+        return EpisodeStats(index=games, length=self._end_t[games], reward=counts[0], score=counts[1],
+                            contacts=counts[2].astype(np.int64), region_steps=counts[3].astype(np.int64),
+                            depth=depth, final_obs=self._end_obs[games], lives=self._end_lives[games])
+
+
+# --- The step, one game at a time ------------------------------------------------------
+# Compiled (slimebot.envs.jit), one loop over the games; each phase below moves one game.
+# Shapes, for N games of P seats: pos, vel [N, P, 3]; ball_pos, ball_vel [N, 3];
+# ball_prev_x [N]; delay, t, points [N]; lives [N, 2] (right side, left side); ep_* and
+# touching [N, P]; serves, keys [N] (uint64); buttons [N, P, 5] (int8); dirs [P].
+# Every expression keeps the order of operations of the numpy core the golden fixture was
+# made from (tests/test_envs_golden.py): a multiply by a 0/1 mask stays a multiply (it sets
+# the sign of a zero), and sums of three products run (x + z) + (y + 0) as numpy's einsum did.
+
+@compiled
+def _step_games(buttons, depth, rules, shaping, dirs, start_pos, view_index, view_scale,
+                pos, vel, ball_pos, ball_vel, ball_prev_x, delay, lives, t, ep_reward, ep_score,
+                ep_contacts, ep_region, touching, points, serves, keys,
+                obs, reward, done, end_t, end_counts, end_lives, end_obs):
+    """One frame of every game; returns how many games ended (and were reset), -1 for a
+    button that is not 0 or 1. Writes obs [N, P, obs_dim], reward [N, P], done [N]; a
+    game that ended leaves its episode's numbers in end_* and its final obs in end_obs."""
+    n, p = pos.shape[0], pos.shape[1]
+    for g in range(n):
+        for s in range(p):
+            for k in range(N_BUTTONS):
+                if buttons[g, s, k] != 0 and buttons[g, s, k] != 1:
+                    return -1
+    training, shaped, regions_z, region_line, max_steps = rules[0] != 0, rules[1] != 0, rules[2] != 0, rules[3], rules[4]
+    bumped = np.zeros(p, dtype=np.bool_)
+    step_reward = np.zeros(p)
+    score = np.zeros(p)
+    ends = 0
+    for g in range(n):
+        _move_players(g, buttons, depth, dirs, pos, vel)
+        bumped[:] = False
+        if p == 4:
+            _separate_teammates(g, depth, dirs, pos, vel, bumped)
+        _move_ball(g, depth, ball_pos, ball_vel, ball_prev_x, delay)
+        _bounce_off_players(g, pos, vel, ball_pos, ball_vel, ep_contacts, touching)
+        _bounce_off_stub(g, ball_pos, ball_vel)
+        landed = _bounce_off_walls(g, depth, ball_pos, ball_vel, ball_prev_x)
+        _rewards(g, landed, bumped, shaped, regions_z, region_line, shaping, dirs, pos, ball_pos, lives, points,
+                 ep_region, step_reward, score)
+        if landed != 0:
+            _serve(g, depth, training, p, ball_pos, ball_vel, ball_prev_x, delay, points, serves, keys)
+        t[g] += 1
+        for s in range(p):
+            ep_reward[g, s] += step_reward[s]
+            ep_score[g, s] += score[s]
+            reward[g, s] = np.float32(step_reward[s])
+        done[g] = t[g] >= max_steps or min(lives[g, 0], lives[g, 1]) <= 0
+        _observe(g, g, view_index, view_scale, pos, vel, ball_pos, ball_vel, obs)
+        if done[g]:
+            ends += 1
+            end_t[g] = t[g]
+            for s in range(p):
+                end_counts[0, g, s], end_counts[1, g, s] = ep_reward[g, s], ep_score[g, s]
+                end_counts[2, g, s], end_counts[3, g, s] = ep_contacts[g, s], ep_region[g, s]
+            end_lives[g, 0], end_lives[g, 1] = lives[g, 0], lives[g, 1]
+            end_obs[g] = obs[g]
+            _reset_game(g, depth, rules, start_pos, pos, vel, ball_pos, ball_vel, ball_prev_x, delay, lives, t,
+                        ep_reward, ep_score, ep_contacts, ep_region, touching, points, serves, keys)
+            _observe(g, g, view_index, view_scale, pos, vel, ball_pos, ball_vel, obs)
+    return ends
+
+
+@compiled
+def _move_players(g, buttons, depth, dirs, pos, vel):
+    """The buttons set each player's speed: forward (towards the net) is -x for the right
+    side, so vx = (backward - forward) * speed * dir; right is +z for both sides; a jump
+    only from the floor, else gravity. Then every player moves and is clamped."""
+    for s in range(pos.shape[1]):
+        want_x = (np.float64(buttons[g, s, BACKWARD]) - np.float64(buttons[g, s, FORWARD])) * PLAYER_SPEED_X
+        want_y = np.float64(buttons[g, s, JUMP]) * PLAYER_JUMP_SPEED
+        want_z = (np.float64(buttons[g, s, RIGHT]) - np.float64(buttons[g, s, LEFT])) * PLAYER_SPEED_Z
+        on_floor = pos[g, s, 1] <= NUDGE * DT
+        vel[g, s, 1] += GRAVITY * DT
+        if on_floor:
+            vel[g, s, 1] = want_y
+        vel[g, s, 0] = want_x * dirs[s]
+        vel[g, s, 2] = want_z
+        for k in range(3):
+            pos[g, s, k] += vel[g, s, k] * DT
+        _clamp_player(g, s, depth, dirs, pos, vel)
+
+
+@compiled
+def _clamp_player(g, s, depth, dirs, pos, vel):
+    """Keep a player in its box: on or above the floor, in its own half (0.5 + r <= x * dir
+    <= 24 - r), within the depth (|z| <= D/2 - r, or D/2 when D < r; never negative); the
+    speed along a clamped axis becomes 0 (a multiply by 0: it keeps the speed's sign)."""
+    z = depth / 2 - PLAYER_RADIUS if depth >= PLAYER_RADIUS else depth / 2
+    if z < 0.0:
+        z = 0.0
+    inner, outer = NET_HALF_WIDTH + PLAYER_RADIUS, COURT_HALF_LENGTH - PLAYER_RADIUS
+    for k in range(3):
+        if k == 0:
+            low, high = (inner, outer) if dirs[s] > 0 else (-outer, -inner)
+        elif k == 1:
+            low, high = 0.0, np.inf
+        else:
+            low, high = -z, z
+        x = pos[g, s, k]
+        vel[g, s, k] *= 1.0 if x > low and x < high else 0.0
+        x = x if x > low else low  # numpy's maximum and minimum: on a tie (0 and -0) the bound
+        pos[g, s, k] = x if x < high else high
+
+
+@compiled
+def _separate_teammates(g, depth, dirs, pos, vel, bumped):
+    """Push overlapping teammates apart, 0.04 each per NUDGE step, all the steps at once
+    (:data:`TEAMMATE_NUDGE`); marks them in bumped [P]; then clamps the game's players."""
+    reach = 2 * PLAYER_RADIUS
+    for a in (0, 2):
+        b = a + 1
+        dx, dy, dz = pos[g, a, 0] - pos[g, b, 0], pos[g, a, 1] - pos[g, b, 1], pos[g, a, 2] - pos[g, b, 2]
+        if _dot3(dx, dy, dz, dx, dy, dz) < reach * reach:
+            nx, ny, nz, dist = _unit(dx, dy, dz)
+            shift = np.ceil((reach - dist) / (2 * TEAMMATE_NUDGE)) * TEAMMATE_NUDGE
+            pos[g, a, 0] += nx * shift
+            pos[g, a, 1] += ny * shift
+            pos[g, a, 2] += nz * shift
+            pos[g, b, 0] -= nx * shift
+            pos[g, b, 1] -= ny * shift
+            pos[g, b, 2] -= nz * shift
+            bumped[a] = bumped[b] = True
+    if bumped.any():
+        for s in range(pos.shape[1]):
+            _clamp_player(g, s, depth, dirs, pos, vel)
+
+
+@compiled
+def _move_ball(g, depth, ball_pos, ball_vel, ball_prev_x, delay):
+    """Gravity, speed limit and motion, for a ball not waiting to be served (a waiting one
+    counts its frames down; its moves are multiplies by 0)."""
+    waiting = delay[g] > 0
+    if waiting:
+        delay[g] -= 1
+    live = 0.0 if waiting else 1.0
+    ball_vel[g, 1] += GRAVITY * DT * live
+    vx, vy, vz = ball_vel[g, 0], ball_vel[g, 1], ball_vel[g, 2]
+    speed2 = _dot3(vx, vy, vz, vx, vy, vz)
+    if speed2 > BALL_MAX_SPEED * BALL_MAX_SPEED and not waiting:
+        slow = BALL_MAX_SPEED / np.sqrt(speed2)
+        ball_vel[g, 0] = vx * slow
+        ball_vel[g, 1] = vy * slow
+        ball_vel[g, 2] = vz * slow * (depth / MAX_DEPTH)  # eq. 8.1: z speed proportional to depth
+    if not waiting:
+        ball_prev_x[g] = ball_pos[g, 0]
+    for k in range(3):
+        ball_pos[g, k] += ball_vel[g, k] * (DT * live)
+
+
+@compiled
+def _bounce(g, cx, cy, cz, moving, cvx, cvy, cvz, reach, ball_pos, ball_vel):
+    """Push the ball out of a round body at c (moving at cv, when ``moving``) and reflect
+    its velocity relative to the body."""
+    nx, ny, nz, dist = _unit(ball_pos[g, 0] - cx, ball_pos[g, 1] - cy, ball_pos[g, 2] - cz)
+    out = np.ceil((reach - dist) / NUDGE) * NUDGE
+    ball_pos[g, 0] += nx * out
+    ball_pos[g, 1] += ny * out
+    ball_pos[g, 2] += nz * out
+    ux, uy, uz = ball_vel[g, 0], ball_vel[g, 1], ball_vel[g, 2]
+    if moving:
+        ux, uy, uz = ux - cvx, uy - cvy, uz - cvz
+    twice = 2.0 * _dot3(ux, uy, uz, nx, ny, nz)
+    ux, uy, uz = ux - twice * nx, uy - twice * ny, uz - twice * nz
+    if moving:
+        ux, uy, uz = ux + cvx, uy + cvy, uz + cvz
+    ball_vel[g, 0], ball_vel[g, 1], ball_vel[g, 2] = ux, uy, uz
+
+
+@compiled
+def _bounce_off_players(g, pos, vel, ball_pos, ball_vel, ep_contacts, touching):
+    """The ball bounces off each seat in turn (a bounce moves it before the next check);
+    a contact counts once, on the first step of a touch."""
+    reach = BALL_RADIUS + PLAYER_RADIUS
+    for s in range(pos.shape[1]):
+        dx, dy, dz = ball_pos[g, 0] - pos[g, s, 0], ball_pos[g, 1] - pos[g, s, 1], ball_pos[g, 2] - pos[g, s, 2]
+        touch = _dot3(dx, dy, dz, dx, dy, dz) < reach * reach
+        if touch:
+            _bounce(g, pos[g, s, 0], pos[g, s, 1], pos[g, s, 2], True, vel[g, s, 0], vel[g, s, 1], vel[g, s, 2], reach,
+                    ball_pos, ball_vel)
+            if not touching[g, s]:
+                ep_contacts[g, s] += 1
+        touching[g, s] = touch
+
+
+@compiled
+def _bounce_off_stub(g, ball_pos, ball_vel):
+    """The round stub on top of the net, at (0, NET_HEIGHT, ball z), standing still."""
+    reach = BALL_RADIUS + STUB_RADIUS
+    dx, dy = ball_pos[g, 0], ball_pos[g, 1] - NET_HEIGHT
+    if dx * dx + dy * dy < reach * reach:
+        _bounce(g, 0.0, NET_HEIGHT, ball_pos[g, 2], False, 0.0, 0.0, 0.0, reach, ball_pos, ball_vel)
+
+
+@compiled
+def _bounce_off_walls(g, depth, ball_pos, ball_vel, ball_prev_x):
+    """Side walls, ceiling, net, depth walls; returns the side that lost a point
+    (+1: the ball landed on the right side, -1: on the left, 0: no point)."""
+    wall = COURT_HALF_LENGTH - BALL_RADIUS
+    if ball_pos[g, 0] <= -wall:
+        ball_vel[g, 0] *= -FRICTION
+        ball_pos[g, 0] = -wall + NUDGE * DT
+    if ball_pos[g, 0] >= wall:
+        ball_vel[g, 0] *= -FRICTION
+        ball_pos[g, 0] = wall - NUDGE * DT
+    ceiling = COURT_HEIGHT - BALL_RADIUS
+    if ball_pos[g, 1] >= ceiling:
+        ball_vel[g, 1] *= -FRICTION
+        ball_pos[g, 1] = ceiling - NUDGE * DT
+    # the net: a ball crossing its face from outside, low enough, is sent back
+    face = NET_HALF_WIDTH + BALL_RADIUS
+    low = ball_pos[g, 1] <= NET_HEIGHT
+    if low and ball_pos[g, 0] <= face and ball_prev_x[g] > face:
+        ball_vel[g, 0] *= -FRICTION
+        ball_pos[g, 0] = face + NUDGE * DT
+    if low and ball_pos[g, 0] >= -face and ball_prev_x[g] < -face:
+        ball_vel[g, 0] *= -FRICTION
+        ball_pos[g, 0] = -face - NUDGE * DT
+    # depth walls (eq. 8.1: a bounce keeps only D/24 of the z speed)
+    z_wall = depth / 2 - BALL_RADIUS
+    if depth <= 2 * BALL_RADIUS:
+        ball_pos[g, 2] = 0.0
+    else:
+        for sign in (-1.0, 1.0):
+            if ball_pos[g, 2] * sign >= z_wall:
+                ball_vel[g, 2] *= -FRICTION * depth / MAX_DEPTH
+                ball_pos[g, 2] = sign * (z_wall - NUDGE * DT)
+    if ball_pos[g, 1] > BALL_RADIUS:
+        return 0
+    return -1 if ball_pos[g, 0] <= 0 else 1
+
+
+@compiled
+def _rewards(g, landed, bumped, shaped, regions_z, region_line, shaping, dirs, pos, ball_pos, lives, points,
+             ep_region, reward, score):
+    """Score the point, take a life; writes the training reward and the unshaped one [P]."""
+    right_point = (1.0 if landed == -1 else 0.0) - (1.0 if landed == 1 else 0.0)  # +1: the right side won it
+    if landed == -1:
+        lives[g, 1] -= 1
+    if landed == 1:
+        lives[g, 0] -= 1
+    if landed != 0:
+        points[g] += 1
+    p = pos.shape[1]
+    for s in range(p):
+        score[s] = right_point * dirs[s]  # each seat from its side
+        reward[s] = score[s]
+    if p == 2:
+        return
+    for s in range(p):
+        in_mate_region = _in_teammate_region(s, pos[g, s, 0], pos[g, s, 2], regions_z, region_line, False)
+        if in_mate_region:
+            ep_region[g, s] += 1
+        if shaped:
+            reward[s] = _shaped(s, score[s], in_mate_region, bumped[s], regions_z, region_line, shaping, ball_pos[g])
+
+
+@compiled
+def _in_teammate_region(s, x, z, regions_z, region_line, ball):
+    """Whether seat s stands (or the ball, for ``ball``) in the seat's teammate's region.
+
+    Regions split a team's half along x (front: |x| < 12 belongs to the front player,
+    teammate-1) or along z (z < 0 belongs to teammate-1, z > 0 to teammate-2; z = 0 as
+    ``region_line`` says)."""
+    first = s % 2 == 0  # teammate-1 seats
+    if not regions_z:
+        return (abs(x) < REGION_SPLIT_X) != first
+    in_first_region = z <= 0 if ball and region_line == _REFERENCE else z < 0
+    mate = in_first_region != first
+    return mate and z != 0 if region_line == _SHARED else mate
+
+
+@compiled
+def _shaped(s, score, in_mate_region, bumped, regions_z, region_line, shaping, ball):
+    """Section 8.2's additive shaping on top of the points (Fig. 8.18) for seat s;
+    shaping = (own region bonus, teammate region penalty, collision penalty, landing
+    penalty, other landing penalty, point reward)."""
+    reward = -shaping[1] if in_mate_region else shaping[0]
+    reward = reward - shaping[2] * (1.0 if bumped and in_mate_region else 0.0)
+    reward = reward + shaping[5] * (1.0 if score > 0 else 0.0)  # a point won: to both teammates
+    # a point lost: only the teammate whose region the ball landed in is charged
+    responsible = not _in_teammate_region(s, ball[0], ball[2], regions_z, region_line, True)
+    charge = shaping[3] if responsible else shaping[4]
+    return reward - charge * (1.0 if score < 0 else 0.0)
+
+
+@compiled
+def _serve(g, depth, training, p, ball_pos, ball_vel, ball_prev_x, delay, points, serves, keys):
+    """Put the ball back at the serve position with a random velocity (the game's next three
+    uniforms); it waits 30 frames. 2v2 (the reference): |vz| in [0, 10), its sign
+    alternating by point."""
+    draw = serves[g] * np.uint64(3)
+    serves[g] += np.uint64(1)
+    u0 = uniform(keys[g], draw)
+    u1 = uniform(keys[g], draw + np.uint64(1))
+    u2 = uniform(keys[g], draw + np.uint64(2))
+    vx = u0 * 20.0 if training else u0 * 40.0 - 20.0
+    vy = 10.0 + u1 * 15.0
+    if p == 2:
+        vz = (u2 * 20.0 - 10.0) * depth / MAX_DEPTH
+    else:
+        vz = u2 * 10.0 * (1.0 if points[g] % 2 == 0 else -1.0) * depth / MAX_DEPTH
+    ball_pos[g, 0], ball_pos[g, 1], ball_pos[g, 2] = SERVE_POSITION
+    ball_vel[g, 0], ball_vel[g, 1], ball_vel[g, 2] = vx, vy, vz
+    ball_prev_x[g] = SERVE_POSITION[0]
+    delay[g] = SERVE_DELAY_FRAMES
+
+
+@compiled
+def _reset_game(g, depth, rules, start_pos, pos, vel, ball_pos, ball_vel, ball_prev_x, delay, lives, t,
+                ep_reward, ep_score, ep_contacts, ep_region, touching, points, serves, keys):
+    """A new episode in game g: players at their start, full lives, counters at 0, a serve."""
+    for s in range(pos.shape[1]):
+        for k in range(3):
+            pos[g, s, k] = start_pos[s, k]
+            vel[g, s, k] = 0.0
+        ep_reward[g, s] = ep_score[g, s] = 0.0
+        ep_contacts[g, s] = ep_region[g, s] = 0
+        touching[g, s] = False
+    lives[g, 0] = lives[g, 1] = rules[5]
+    t[g] = points[g] = 0
+    _serve(g, depth, rules[0] != 0, pos.shape[1], ball_pos, ball_vel, ball_prev_x, delay, points, serves, keys)
+
+
+@compiled
+def _reset_games(games, depth, rules, start_pos, pos, vel, ball_pos, ball_vel, ball_prev_x, delay, lives, t,
+                 ep_reward, ep_score, ep_contacts, ep_region, touching, points, serves, keys):
+    for g in games:
+        _reset_game(g, depth, rules, start_pos, pos, vel, ball_pos, ball_vel, ball_prev_x, delay, lives, t,
+                    ep_reward, ep_score, ep_contacts, ep_region, touching, points, serves, keys)
+
+
+@compiled
+def _observe(g, row, view_index, view_scale, pos, vel, ball_pos, ball_vel, obs):
+    """Game g's observations into obs[row] [P, obs_dim]: for each seat the bodies of
+    view_index [P, bodies], position and velocity, times view_scale [P, bodies, 6] (the
+    mirror and the division by 10), in float32."""
+    p = pos.shape[1]
+    for s in range(p):
+        for k in range(view_index.shape[1]):
+            body = view_index[s, k]
+            for j in range(3):
+                at, speed = (pos[g, body, j], vel[g, body, j]) if body < p else (ball_pos[g, j], ball_vel[g, j])
+                obs[row, s, 6 * k + j] = np.float32(at) * view_scale[s, k, j]
+                obs[row, s, 6 * k + 3 + j] = np.float32(speed) * view_scale[s, k, 3 + j]
+
+
+@compiled
+def _observe_games(games, view_index, view_scale, pos, vel, ball_pos, ball_vel, obs):
+    for row in range(games.size):
+        _observe(games[row], row, view_index, view_scale, pos, vel, ball_pos, ball_vel, obs)
+
+
+@compiled
+def _dot3(ax, ay, az, bx, by, bz):
+    """a . b summed as numpy's einsum sums three products: (x + z) + (y + 0)."""
+    return (ax * bx + az * bz) + (ay * by + 0.0)
+
+
+@compiled
+def _unit(dx, dy, dz):
+    """The unit vector and length of d; a zero d points straight up (length 0)."""
+    dist = np.sqrt(_dot3(dx, dy, dz, dx, dy, dz))
+    if dist < 1e-12:
+        return 0.0, 1.0, 0.0, 0.0
+    return dx / dist, dy / dist, dz / dist, dist
 
 
 def bodies_from_observation(obs: np.ndarray, mode: str) -> tuple[np.ndarray, np.ndarray]:
@@ -620,16 +768,3 @@ def bodies_from_observation(obs: np.ndarray, mode: str) -> tuple[np.ndarray, np.
     players = np.delete(view, ball_row, axis=0)
     players[len(players) // 2:, 0] *= -1.0  # the opposing team's x, mirrored back
     return players, view[ball_row]
-
-
-def _unit(d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Unit vectors and lengths of the rows of ``d``; a zero row points straight up."""
-    dist = np.sqrt(np.einsum("ij,ij->i", d, d))
-    zero = dist < 1e-12
-    if zero.any():
-        d = d.copy()
-        d[zero] = (0.0, 1.0, 0.0)
-        dist = np.where(zero, 1.0, dist)
-        normal = d / dist[:, None]
-        return normal, np.where(zero, 0.0, dist)
-    return d / dist[:, None], dist
