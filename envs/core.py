@@ -262,6 +262,12 @@ class SlimeVolleyCore:
         self._end_lives = np.zeros((n, 2), dtype=np.int64)
         self._end_obs = np.zeros((n, p, self.obs_dim), dtype=np.float32)
         self._no_ends: EpisodeStats | None = None
+        # what _step_games reads and writes beside the buttons and its outputs (every array in place)
+        self._step_arrays = (self._rules, self._shaping, self.dir, self._start_pos, self._view_index, self._view_scale,
+                             self.pos, self.vel, self.ball_pos, self.ball_vel, self.ball_prev_x, self.delay, self.lives,
+                             self.t, self.ep_reward, self.ep_score, self.ep_contacts, self.ep_region, self.touching,
+                             self.points, self.serves, self.keys, self._end_t, self._end_counts, self._end_lives,
+                             self._end_obs)
         self._reset_games(self._all_games())
 
     # --- public API -----------------------------------------------------------------
@@ -271,7 +277,7 @@ class SlimeVolleyCore:
 
     def seed(self, seed: int) -> None:
         """Restart every game's random stream: game ``i`` gets seed ``seed + i``."""
-        self.keys = stream_keys(np.arange(self.n_games) + int(seed))
+        self.keys[:] = stream_keys(np.arange(self.n_games) + int(seed))
         self.serves[:] = 0
 
     def reset(self, seed: int | None = None) -> np.ndarray:
@@ -297,11 +303,7 @@ class SlimeVolleyCore:
         reward = np.empty((n, p), dtype=np.float32)
         done = np.empty(n, dtype=bool)
         depth = float(self.depth)
-        ends = _step_games(buttons, depth, self._rules, self._shaping, self.dir, self._start_pos,
-                           self._view_index, self._view_scale, self.pos, self.vel, self.ball_pos, self.ball_vel,
-                           self.ball_prev_x, self.delay, self.lives, self.t, self.ep_reward, self.ep_score,
-                           self.ep_contacts, self.ep_region, self.touching, self.points, self.serves, self.keys,
-                           obs, reward, done, self._end_t, self._end_counts, self._end_lives, self._end_obs)
+        ends = _step_games(buttons, depth, obs, reward, done, *self._step_arrays)
         if ends < 0:
             raise ValueError("buttons must be 0 or 1 (forward, backward, jump, right, left)")
         return obs, reward, done, self._ended(done, ends, depth)
@@ -397,10 +399,9 @@ class SlimeVolleyCore:
 # the sign of a zero), and sums of three products run (x + z) + (y + 0) as numpy's einsum did.
 
 @compiled
-def _step_games(buttons, depth, rules, shaping, dirs, start_pos, view_index, view_scale,
+def _step_games(buttons, depth, obs, reward, done, rules, shaping, dirs, start_pos, view_index, view_scale,
                 pos, vel, ball_pos, ball_vel, ball_prev_x, delay, lives, t, ep_reward, ep_score,
-                ep_contacts, ep_region, touching, points, serves, keys,
-                obs, reward, done, end_t, end_counts, end_lives, end_obs):
+                ep_contacts, ep_region, touching, points, serves, keys, end_t, end_counts, end_lives, end_obs):
     """One frame of every game; returns how many games ended (and were reset), -1 for a
     button that is not 0 or 1. Writes obs [N, P, obs_dim], reward [N, P], done [N]; a
     game that ended leaves its episode's numbers in end_* and its final obs in end_obs."""

@@ -26,7 +26,8 @@ from typing import TYPE_CHECKING, Any
 import gymnasium as gym
 import numpy as np
 
-from slimebot.envs.actions import DEFAULT_ACTION_SPACE, N_BUTTONS, check_action_space, random_buttons
+from slimebot.envs.actions import (DEFAULT_ACTION_SPACE, DISCRETE_TO_BUTTONS, N_BUTTONS, N_DISCRETE, check_action_space,
+                                   random_buttons)
 from slimebot.envs.adapter_common import DepthControl
 from slimebot.envs.adapter_common import action_space as make_action_space
 from slimebot.envs.adapter_common import OpponentPolicy, actions_to_buttons, episode_info, make_core, observation_space, opponent_buttons, truncated
@@ -120,7 +121,7 @@ class SlimebotVolleyEnv(DepthControl, gym.Env):
 
     def step(self, action) -> tuple[np.ndarray, float, bool, bool, dict]:
         buttons = np.empty((1, 2, N_BUTTONS), dtype=np.int8)
-        buttons[0, 0] = actions_to_buttons(np.asarray(action)[None], self.encoding, 1, what="action")[0]
+        buttons[0, 0] = self._agent_buttons(action)
         if self.opponent is None:
             buttons[0, 1] = random_buttons(self.np_random, ())
         else:
@@ -136,6 +137,19 @@ class SlimebotVolleyEnv(DepthControl, gym.Env):
             return obs[0, 0].copy(), float(reward[0, 0]), False, False, {}
         cut = bool(truncated(ended)[0])
         return ended.final_obs[0, 0].copy(), float(reward[0, 0]), not cut, cut, episode_info(ended, 0, 0)
+
+    def _agent_buttons(self, action) -> np.ndarray:
+        """The agent's buttons [5]. What the action spaces' ``sample()`` gives (int8 buttons of
+        0 and 1, a Discrete integer) goes straight through: one game's step is a few
+        microseconds, and the general check costs as much again."""
+        if self.encoding == "multibinary":
+            # an int8 array whose bytes are all 0 or 1 (strip leaves nothing)
+            if type(action) is np.ndarray and action.dtype == np.int8 and action.shape == (N_BUTTONS,) \
+                    and not action.tobytes().strip(b"\x00\x01"):
+                return action
+        elif type(action) in (int, np.int64) and 0 <= action < N_DISCRETE:
+            return DISCRETE_TO_BUTTONS[action]
+        return actions_to_buttons(np.asarray(action)[None], self.encoding, 1, what="action")[0]
 
     def render(self) -> np.ndarray | None:
         """The current state's picture ("rgb_array"), or show it in a window ("human": returns None)."""
