@@ -232,42 +232,24 @@ class SlimeVolleyCore:
         self.team = np.repeat([0, 1], p // 2)  # 0 = right, 1 = left
         start_x = np.array(_START_X[c.mode]) * self.dir
         self._start_pos = np.stack([start_x, np.full(p, _START_Y), np.zeros(p)], axis=1)
-        # the state, every game's: what get_state/set_state carry (_STATE_ARRAYS)
-        self.pos = np.zeros((n, p, 3))
-        self.vel = np.zeros((n, p, 3))
-        self.ball_pos = np.zeros((n, 3))
-        self.ball_vel = np.zeros((n, 3))
-        self.ball_prev_x = np.zeros(n)
-        self.delay = np.zeros(n, dtype=np.int64)
-        self.lives = np.zeros((n, 2), dtype=np.int64)
-        self.t = np.zeros(n, dtype=np.int64)
-        self.ep_reward = np.zeros((n, p))
-        self.ep_score = np.zeros((n, p))
-        self.ep_contacts = np.zeros((n, p), dtype=np.int64)
-        self.ep_region = np.zeros((n, p), dtype=np.int64)
+        # The state, every game's (what get_state/set_state carry, _STATE_ARRAYS), and what a
+        # game that ends in a step leaves behind (its episode's numbers before the reset): views
+        # of one buffer per dtype, carved by _float_state and _int_state. The compiled step
+        # takes the buffers, a few arguments (passing one costs about as much as stepping a
+        # game). The arrays are updated in place: write into them, never rebind them.
+        self._floats = _sized_buffer(_float_state, n, p, np.float64)
+        (self.pos, self.vel, self.ball_pos, self.ball_vel, self.ball_prev_x, self.ep_reward, self.ep_score,
+         self._end_counts) = _float_state(self._floats, n, p)[0]  # _end_counts [N, 4, P]: reward, score, contacts, region
+        self._ints = _sized_buffer(_int_state, n, p, np.int64)
+        (self.delay, self.lives, self.t, self.ep_contacts, self.ep_region, self.points, self._end_t,
+         self._end_lives) = _int_state(self._ints, n, p)[0]  # points: played this episode (2v2 serve side)
+        self._words = np.zeros((2, n), dtype=np.uint64)
+        self.serves, self.keys = self._words  # the random stream's counter and key
+        self.keys[:] = stream_keys(np.arange(n) + int(seed))
         self.touching = np.zeros((n, p), dtype=bool)
-        self.points = np.zeros(n, dtype=np.int64)  # points played this episode (2v2 serve side)
-        self.serves = np.zeros(n, dtype=np.uint64)  # the random stream's counter
-        self.keys = stream_keys(np.arange(n) + int(seed))
-        # the rules as the compiled step reads them
-        self._rules = np.array([c.training, c.reward == "shaped", c.regions == "z", _REGION_LINE_CODE[c.region_line],
-                                c.max_steps, c.lives], dtype=np.int64)
-        s = c.shaping
-        self._shaping = np.array([s.own_region_bonus, s.teammate_region_penalty, s.collision_penalty,
-                                  s.landing_penalty, s.other_landing_penalty, s.point_reward])
-        self._build_views()
-        # what the games that end in a step leave behind (their episode numbers before the reset)
-        self._end_t = np.zeros(n, dtype=np.int64)
-        self._end_counts = np.zeros((4, n, p))  # reward, score, contacts, region steps
-        self._end_lives = np.zeros((n, 2), dtype=np.int64)
         self._end_obs = np.zeros((n, p, self.obs_dim), dtype=np.float32)
         self._no_ends: EpisodeStats | None = None
-        # what _step_games reads and writes beside the buttons and its outputs (every array in place)
-        self._step_arrays = (self._rules, self._shaping, self.dir, self._start_pos, self._view_index, self._view_scale,
-                             self.pos, self.vel, self.ball_pos, self.ball_vel, self.ball_prev_x, self.delay, self.lives,
-                             self.t, self.ep_reward, self.ep_score, self.ep_contacts, self.ep_region, self.touching,
-                             self.points, self.serves, self.keys, self._end_t, self._end_counts, self._end_lives,
-                             self._end_obs)
+        self._build_constants()
         self._reset_games(self._all_games())
 
     # --- public API -----------------------------------------------------------------
@@ -303,7 +285,8 @@ class SlimeVolleyCore:
         reward = np.empty((n, p), dtype=np.float32)
         done = np.empty(n, dtype=bool)
         depth = float(self.depth)
-        ends = _step_games(buttons, depth, obs, reward, done, *self._step_arrays)
+        ends = _step_games(buttons, depth, obs, reward, done, self._floats, self._ints, self._words, self.touching,
+                           self._end_obs, self._constant_floats, self._constant_ints)
         if ends < 0:
             raise ValueError("buttons must be 0 or 1 (forward, backward, jump, right, left)")
         return obs, reward, done, self._ended(done, ends, depth)
@@ -312,26 +295,26 @@ class SlimeVolleyCore:
         """Each seat's view [N, P, obs_dim] (:func:`_observe`), of every game or of ``games``."""
         index = self._all_games() if isinstance(games, slice) else np.asarray(games, dtype=np.int64).ravel()
         obs = np.empty((index.size, self.n_players, self.obs_dim), dtype=np.float32)
-        _observe_games(index, self._view_index, self._view_scale, self.pos, self.vel, self.ball_pos,
-                       self.ball_vel, obs)
+        _observe_games(index, self._floats, self.touching, self._constant_floats, self._constant_ints, obs)
         return obs
 
     def _all_games(self) -> np.ndarray:
         return np.arange(self.n_games)
 
-    def _build_views(self) -> None:
-        """Which body each seat sees in which order, and the mirror-and-scale of each number.
+    def _build_constants(self) -> None:
+        """The rules as the compiled step reads them (:func:`_constants`): the shaping, each
+        seat's dir, start and view, and GameConfig's switches.
 
-        1v1: self, ball, opponent (6 numbers each: position, velocity). 2v2: self, teammate,
-        ball, two opponents. x and vx are multiplied by the seat's dir, the opponents' by
-        -dir (as the reference does); everything is divided by 10.
+        A seat's view: which body it sees in which order, and the mirror-and-scale of each
+        number. 1v1: self, ball, opponent (6 numbers each: position, velocity). 2v2: self,
+        teammate, ball, two opponents. x and vx are multiplied by the seat's dir, the
+        opponents' by -dir (as the reference does); everything is divided by 10.
         """
-        p, ball = self.n_players, self.n_players
+        c, p, ball = self.config, self.n_players, self.n_players
         if p == 2:
             order = [[0, ball, 1], [1, ball, 0]]
         else:
             order = [[s, s ^ 1, ball, *((2, 3) if s < 2 else (0, 1))] for s in range(p)]
-        self._view_index = np.array(order, dtype=np.int64)
         mirrored = np.array([1.0, 0, 0, 1.0, 0, 0])  # x and vx
         scale = np.empty((p, len(order[0]), 6))
         for seat, bodies in enumerate(order):
@@ -339,7 +322,15 @@ class SlimeVolleyCore:
                 opponent = body < p and self.team[body] != self.team[seat]
                 d = -self.dir[seat] if opponent else self.dir[seat]
                 scale[seat, k] = (1.0 - mirrored + mirrored * d) / OBS_SCALE
-        self._view_scale = scale.astype(np.float32)  # the observation is computed in float32
+        self._constant_floats = _sized_buffer(_float_constants, 1, p, np.float64)
+        self._constant_ints = _sized_buffer(_int_constants, 1, p, np.int64)
+        shaping, dirs, start_pos, view_scale, rules, view_index = _constants(self._constant_floats, self._constant_ints, p)
+        s = c.shaping
+        shaping[:] = (s.own_region_bonus, s.teammate_region_penalty, s.collision_penalty, s.landing_penalty,
+                      s.other_landing_penalty, s.point_reward)
+        dirs[:], start_pos[:], view_scale[:], view_index[:] = self.dir, self._start_pos, scale, order
+        rules[:] = (c.training, c.reward == "shaped", c.regions == "z", _REGION_LINE_CODE[c.region_line], c.max_steps,
+                    c.lives)
 
     # --- state for checkpoints ------------------------------------------------------
     def get_state(self) -> dict:
@@ -372,9 +363,8 @@ class SlimeVolleyCore:
         return buttons.astype(np.int8)
 
     def _reset_games(self, games: np.ndarray) -> None:
-        _reset_games(games, float(self.depth), self._rules, self._start_pos, self.pos, self.vel, self.ball_pos,
-                     self.ball_vel, self.ball_prev_x, self.delay, self.lives, self.t, self.ep_reward, self.ep_score,
-                     self.ep_contacts, self.ep_region, self.touching, self.points, self.serves, self.keys)
+        _reset_games(games, float(self.depth), self._floats, self._ints, self._words, self.touching,
+                     self._constant_floats, self._constant_ints)
 
     def _ended(self, done: np.ndarray, ends: int, depth: float) -> EpisodeStats:
         """The :class:`EpisodeStats` of the ``ends`` games the step ended (and reset)."""
@@ -383,10 +373,84 @@ class SlimeVolleyCore:
                 self._no_ends = EpisodeStats.empty(self.n_players, self.obs_dim, depth)
             return self._no_ends
         games = np.flatnonzero(done)
-        counts = self._end_counts[:, games]
-        return EpisodeStats(index=games, length=self._end_t[games], reward=counts[0], score=counts[1],
-                            contacts=counts[2].astype(np.int64), region_steps=counts[3].astype(np.int64),
+        counts = self._end_counts[games]
+        return EpisodeStats(index=games, length=self._end_t[games], reward=counts[:, 0], score=counts[:, 1],
+                            contacts=counts[:, 2].astype(np.int64), region_steps=counts[:, 3].astype(np.int64),
                             depth=depth, final_obs=self._end_obs[games], lives=self._end_lives[games])
+
+
+def _sized_buffer(carve, n: int, p: int, dtype) -> np.ndarray:
+    """A zeroed buffer of the length that ``carve`` (a function below) cuts its arrays from,
+    for n games of p seats: carve says how much it used of a scratch buffer long enough."""
+    return np.zeros(carve(np.zeros(n * (64 * p + 64), dtype), n, p)[1], dtype)
+
+
+# --- The arrays of the state and of the rules, cut from one buffer per dtype -------------
+
+@compiled
+def _cut(buffer, at, shape):
+    """The C-contiguous view of ``shape`` at ``buffer[at:]``, and where the next one starts."""
+    size = 1
+    for length in shape:
+        size *= length
+    return buffer[at:at + size].reshape(shape), at + size
+
+
+@compiled
+def _float_state(buffer, n, p):
+    """pos, vel [N, P, 3]; ball_pos, ball_vel [N, 3]; ball_prev_x [N]; ep_reward, ep_score
+    [N, P]; end_counts [N, 4, P] (a game that ended: its reward, score, contacts, region
+    steps); and the length they use."""
+    pos, at = _cut(buffer, 0, (n, p, 3))
+    vel, at = _cut(buffer, at, (n, p, 3))
+    ball_pos, at = _cut(buffer, at, (n, 3))
+    ball_vel, at = _cut(buffer, at, (n, 3))
+    ball_prev_x, at = _cut(buffer, at, (n,))
+    ep_reward, at = _cut(buffer, at, (n, p))
+    ep_score, at = _cut(buffer, at, (n, p))
+    end_counts, at = _cut(buffer, at, (n, 4, p))
+    return (pos, vel, ball_pos, ball_vel, ball_prev_x, ep_reward, ep_score, end_counts), at
+
+
+@compiled
+def _int_state(buffer, n, p):
+    """delay [N]; lives [N, 2] (right side, left side); t [N]; ep_contacts, ep_region [N, P];
+    points [N]; end_t [N], end_lives [N, 2] (a game that ended); and the length they use."""
+    delay, at = _cut(buffer, 0, (n,))
+    lives, at = _cut(buffer, at, (n, 2))
+    t, at = _cut(buffer, at, (n,))
+    ep_contacts, at = _cut(buffer, at, (n, p))
+    ep_region, at = _cut(buffer, at, (n, p))
+    points, at = _cut(buffer, at, (n,))
+    end_t, at = _cut(buffer, at, (n,))
+    end_lives, at = _cut(buffer, at, (n, 2))
+    return (delay, lives, t, ep_contacts, ep_region, points, end_t, end_lives), at
+
+
+@compiled
+def _float_constants(buffer, n, p):
+    """shaping [6] (:func:`_shaped`); dirs [P]; start_pos [P, 3]; view_scale [P, P + 1, 6]."""
+    shaping, at = _cut(buffer, 0, (6,))
+    dirs, at = _cut(buffer, at, (p,))
+    start_pos, at = _cut(buffer, at, (p, 3))
+    view_scale, at = _cut(buffer, at, (p, p + 1, 6))
+    return (shaping, dirs, start_pos, view_scale), at
+
+
+@compiled
+def _int_constants(buffer, n, p):
+    """rules [6]: training, shaped, regions along z, the region line (:data:`REGION_LINES`'s
+    index), max_steps, lives; view_index [P, P + 1] (the bodies each seat sees, in order)."""
+    rules, at = _cut(buffer, 0, (6,))
+    view_index, at = _cut(buffer, at, (p, p + 1))
+    return (rules, view_index), at
+
+
+@compiled
+def _constants(floats, ints, p):
+    (shaping, dirs, start_pos, view_scale), _ = _float_constants(floats, 1, p)
+    (rules, view_index), _ = _int_constants(ints, 1, p)
+    return shaping, dirs, start_pos, view_scale, rules, view_index
 
 
 # --- The step, one game at a time ------------------------------------------------------
@@ -399,13 +463,16 @@ class SlimeVolleyCore:
 # the sign of a zero), and sums of three products run (x + z) + (y + 0) as numpy's einsum did.
 
 @compiled
-def _step_games(buttons, depth, obs, reward, done, rules, shaping, dirs, start_pos, view_index, view_scale,
-                pos, vel, ball_pos, ball_vel, ball_prev_x, delay, lives, t, ep_reward, ep_score,
-                ep_contacts, ep_region, touching, points, serves, keys, end_t, end_counts, end_lives, end_obs):
+def _step_games(buttons, depth, obs, reward, done, floats, ints, words, touching, end_obs, constant_floats,
+                constant_ints):
     """One frame of every game; returns how many games ended (and were reset), -1 for a
     button that is not 0 or 1. Writes obs [N, P, obs_dim], reward [N, P], done [N]; a
     game that ended leaves its episode's numbers in end_* and its final obs in end_obs."""
-    n, p = pos.shape[0], pos.shape[1]
+    n, p = touching.shape[0], touching.shape[1]
+    (pos, vel, ball_pos, ball_vel, ball_prev_x, ep_reward, ep_score, end_counts), _ = _float_state(floats, n, p)
+    (delay, lives, t, ep_contacts, ep_region, points, end_t, end_lives), _ = _int_state(ints, n, p)
+    serves, keys = words[0], words[1]
+    shaping, dirs, start_pos, view_scale, rules, view_index = _constants(constant_floats, constant_ints, p)
     for g in range(n):
         for s in range(p):
             for k in range(N_BUTTONS):
@@ -440,8 +507,8 @@ def _step_games(buttons, depth, obs, reward, done, rules, shaping, dirs, start_p
             ends += 1
             end_t[g] = t[g]
             for s in range(p):
-                end_counts[0, g, s], end_counts[1, g, s] = ep_reward[g, s], ep_score[g, s]
-                end_counts[2, g, s], end_counts[3, g, s] = ep_contacts[g, s], ep_region[g, s]
+                end_counts[g, 0, s], end_counts[g, 1, s] = ep_reward[g, s], ep_score[g, s]
+                end_counts[g, 2, s], end_counts[g, 3, s] = ep_contacts[g, s], ep_region[g, s]
             end_lives[g, 0], end_lives[g, 1] = lives[g, 0], lives[g, 1]
             end_obs[g] = obs[g]
             _reset_game(g, depth, rules, start_pos, pos, vel, ball_pos, ball_vel, ball_prev_x, delay, lives, t,
@@ -712,8 +779,12 @@ def _reset_game(g, depth, rules, start_pos, pos, vel, ball_pos, ball_vel, ball_p
 
 
 @compiled
-def _reset_games(games, depth, rules, start_pos, pos, vel, ball_pos, ball_vel, ball_prev_x, delay, lives, t,
-                 ep_reward, ep_score, ep_contacts, ep_region, touching, points, serves, keys):
+def _reset_games(games, depth, floats, ints, words, touching, constant_floats, constant_ints):
+    n, p = touching.shape[0], touching.shape[1]
+    (pos, vel, ball_pos, ball_vel, ball_prev_x, ep_reward, ep_score, _), _ = _float_state(floats, n, p)
+    (delay, lives, t, ep_contacts, ep_region, points, _, _), _ = _int_state(ints, n, p)
+    serves, keys = words[0], words[1]
+    _, _, start_pos, _, rules, _ = _constants(constant_floats, constant_ints, p)
     for g in games:
         _reset_game(g, depth, rules, start_pos, pos, vel, ball_pos, ball_vel, ball_prev_x, delay, lives, t,
                     ep_reward, ep_score, ep_contacts, ep_region, touching, points, serves, keys)
@@ -723,19 +794,22 @@ def _reset_games(games, depth, rules, start_pos, pos, vel, ball_pos, ball_vel, b
 def _observe(g, row, view_index, view_scale, pos, vel, ball_pos, ball_vel, obs):
     """Game g's observations into obs[row] [P, obs_dim]: for each seat the bodies of
     view_index [P, bodies], position and velocity, times view_scale [P, bodies, 6] (the
-    mirror and the division by 10), in float32."""
+    mirror and the division by 10), in float32 (as numpy multiplied them)."""
     p = pos.shape[1]
     for s in range(p):
         for k in range(view_index.shape[1]):
             body = view_index[s, k]
             for j in range(3):
                 at, speed = (pos[g, body, j], vel[g, body, j]) if body < p else (ball_pos[g, j], ball_vel[g, j])
-                obs[row, s, 6 * k + j] = np.float32(at) * view_scale[s, k, j]
-                obs[row, s, 6 * k + 3 + j] = np.float32(speed) * view_scale[s, k, 3 + j]
+                obs[row, s, 6 * k + j] = np.float32(at) * np.float32(view_scale[s, k, j])
+                obs[row, s, 6 * k + 3 + j] = np.float32(speed) * np.float32(view_scale[s, k, 3 + j])
 
 
 @compiled
-def _observe_games(games, view_index, view_scale, pos, vel, ball_pos, ball_vel, obs):
+def _observe_games(games, floats, touching, constant_floats, constant_ints, obs):
+    n, p = touching.shape[0], touching.shape[1]
+    (pos, vel, ball_pos, ball_vel, _, _, _, _), _ = _float_state(floats, n, p)
+    _, _, _, view_scale, _, view_index = _constants(constant_floats, constant_ints, p)
     for row in range(games.size):
         _observe(games[row], row, view_index, view_scale, pos, vel, ball_pos, ball_vel, obs)
 
