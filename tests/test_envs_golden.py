@@ -6,6 +6,9 @@ from __future__ import annotations
 
 import importlib.util
 import json
+import os
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -27,3 +30,17 @@ def test_the_core_reproduces_the_golden_trajectory(name):
     first = next((i for i, (a, b) in enumerate(zip(got, want)) if a != b), None)
     assert first is None, f"{name}: the bits part between steps {first * golden.EVERY + 1} and {(first + 1) * golden.EVERY}"
     assert len(got) == len(want)
+
+
+def test_the_same_functions_run_as_plain_python_play_the_same_bits():
+    """NUMBA_DISABLE_JIT=1 runs the phases as the Python they are written in: the compiled
+    step adds nothing of its own (no contraction into FMA, no reordering)."""
+    code = ("import importlib.util, json, sys\n"
+            f"spec = importlib.util.spec_from_file_location('golden', {str(TOOL)!r})\n"
+            "golden = importlib.util.module_from_spec(spec); spec.loader.exec_module(golden)\n"
+            "want = json.loads(golden.FIXTURE.read_text())['cases']\n"
+            "sys.exit(any(golden.play(name) != want[name] for name in ('1v1-d7.3-n1', '2v2-d24-n1')))\n")
+    env = dict(os.environ, NUMBA_DISABLE_JIT="1")
+    done = subprocess.run([sys.executable, "-W", "ignore", "-c", code], env=env, capture_output=True, text=True,
+                          timeout=120)
+    assert done.returncode == 0, done.stderr[-2000:]
