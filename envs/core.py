@@ -292,7 +292,11 @@ class SlimeVolleyCore:
 
     def observations(self, games: np.ndarray | slice = slice(None)) -> np.ndarray:
         """Each seat's view [N, P, obs_dim] (:func:`_observe`), of every game or of ``games``."""
-        index = self._all_games() if isinstance(games, slice) else np.asarray(games, dtype=np.int64).ravel()
+        if isinstance(games, slice):
+            index = self._all_games()
+        else:
+            games = np.asarray(games)
+            index = np.flatnonzero(games) if games.dtype == bool else games.astype(np.int64).ravel()
         obs = np.empty((index.size, self.n_players, self.obs_dim), dtype=np.float32)
         _observe_games(index, self._floats, self.touching, self._constant_floats, self._constant_ints, obs)
         return obs
