@@ -396,6 +396,8 @@ def _cut(buffer, at, shape):
     size = 1
     for length in shape:
         size *= length
+    if len(shape) == 1:  # a reshape costs about as much as a game's phase: only where it shapes
+        return buffer[at:at + size], at + size
     return buffer[at:at + size].reshape(shape), at + size
 
 
