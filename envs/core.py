@@ -233,9 +233,11 @@ class SlimeVolleyCore:
         self._start_pos = np.stack([start_x, np.full(p, _START_Y), np.zeros(p)], axis=1)
         # The state, every game's (what get_state/set_state carry, _STATE_ARRAYS), and what a
         # game that ends in a step leaves behind (its episode's numbers before the reset): views
-        # of one buffer per dtype, carved by _float_state and _int_state. The compiled step
-        # takes the buffers, a few arguments (passing one costs about as much as stepping a
-        # game). The arrays are updated in place: write into them, never rebind them.
+        # of one buffer per dtype, cut by _float_state and _int_state (the one layout). The
+        # compiled functions take the buffers, not 30 arrays: at one game a step's call costs
+        # more than its game, and the two ways measured about the same (passing an array or
+        # cutting a view, some 50 ns each). The arrays are updated in place: write into them,
+        # never rebind them.
         self._floats = _sized_buffer(_float_state, n, p, np.float64)
         (self.pos, self.vel, self.ball_pos, self.ball_vel, self.ball_prev_x, self.ep_reward, self.ep_score,
          self._end_counts) = _float_state(self._floats, n, p)[0]  # _end_counts [N, 4, P]: reward, score, contacts, region
