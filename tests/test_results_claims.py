@@ -65,9 +65,14 @@ def incremental(sweep, delta, eta, seed, budget, depths_at=(), final_length=2800
         evals=evals, increments=increments)
 
 
+CLAIM = {c.id: c for c in CLAIMS}
+
+
 def verdict(sweep, claim_id):
-    results = {r.id: r for r in check_claims(load_sweep(sweep, workers=1))}
-    return results[claim_id]
+    """The claim's verdict as check_claims decides it, the other claims left out (each decides
+    from the sweep's facts alone; test_every_claim_has_a_verdict decides them all at once)."""
+    (result,) = check_claims(load_sweep(sweep, workers=1), (CLAIM[claim_id],))
+    return result
 
 
 def depth0_control(sweep, budget=4 * M):
