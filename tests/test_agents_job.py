@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import shutil
 import subprocess
 import sys
 from collections import Counter
@@ -76,9 +77,9 @@ def test_smoke_1v1_end_to_end(tmp_path):
 
 def test_corrupt_checkpoint_falls_back_and_ends_the_same(tmp_path, capsys):
     config = small_job()
-    a, b = tmp_path / "a", tmp_path / "b"
+    a, b = tmp_path / "a" / "small", tmp_path / "b" / "small"   # one job id: b starts as a copy of a's folder
     run_job(config, a)
-    run_job(config, b)
+    shutil.copytree(a, b)   # what a second run would write: the job is deterministic (test_agents_resume)
     newest = list_checkpoints(b / "checkpoints")[-1]
     data = bytearray(newest.read_bytes())
     data[-100] ^= 0xFF
