@@ -90,17 +90,23 @@ def test_sigkill_then_resume_equals_uninterrupted(tmp_path, job):
     job_file = tmp_path / "job.toml"
     job_file.write_text(tomli_w.dumps(job))
 
+    # The uninterrupted run goes on beside the interrupted one (the second core is free:
+    # the jobs run one torch thread each, and their bits do not depend on the timing).
     straight = tmp_path / "straight"
-    subprocess.run(train_command(job_file, straight), check=True)
-
-    killed = tmp_path / "killed"
-    kill_after_checkpoints(job_file, killed, n_checkpoints=1, extra_delay_s=0.3)
-    # SIGTERM: the job checkpoints at the end of its rollout and exits with 143
-    newest = list_checkpoints(killed / "checkpoints")[-1].name
-    assert kill_after_checkpoints(job_file, killed, n_checkpoints=1, extra_delay_s=0.1, sig=signal.SIGTERM) == 143
-    assert list_checkpoints(killed / "checkpoints")[-1].name > newest
-    kill_after_checkpoints(job_file, killed, n_checkpoints=1, extra_delay_s=0.0)
-    subprocess.run(train_command(job_file, killed), check=True)
+    straight_run = subprocess.Popen(train_command(job_file, straight))
+    try:
+        killed = tmp_path / "killed"
+        kill_after_checkpoints(job_file, killed, n_checkpoints=1, extra_delay_s=0.3)
+        # SIGTERM: the job checkpoints at the end of its rollout and exits with 143
+        newest = list_checkpoints(killed / "checkpoints")[-1].name
+        assert kill_after_checkpoints(job_file, killed, n_checkpoints=1, extra_delay_s=0.1, sig=signal.SIGTERM) == 143
+        assert list_checkpoints(killed / "checkpoints")[-1].name > newest
+        kill_after_checkpoints(job_file, killed, n_checkpoints=1, extra_delay_s=0.0)
+        subprocess.run(train_command(job_file, killed), check=True)
+        assert straight_run.wait(timeout=120) == 0
+    finally:
+        straight_run.kill()  # only still running if the test failed before its wait
+        straight_run.wait()
 
     assert_same_run(straight, killed, names)
     assert payloads(straight)["/selfplay/champion"], "the run should have made champions"

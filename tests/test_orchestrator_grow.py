@@ -16,7 +16,7 @@ from slimebot.orchestrator.queue import JobQueue
 from slimebot.results.experiments import facet_keys, grid_keys
 from slimebot.results.loaders import load_sweep
 from slimebot.runlog.format import read_log_dir
-from test_orchestrator_run import ROOT, run_sweep, slimebot, status, tiny_sweep
+from test_orchestrator_run import ROOT, run_sweep, slimebot, start_sweep, status, tiny_sweep
 
 import subprocess
 
@@ -37,15 +37,22 @@ def logged(job_dir: Path) -> list[tuple[str, dict]]:
 
 def test_a_raised_total_steps_continues_each_job_bit_for_bit(tmp_path):
     grown, fresh = tmp_path / "grown", tmp_path / "fresh"
-    assert run_sweep(tiny_sweep(tmp_path, [0], total_steps=4_096), grown, "--workers", "1").returncode == 0
-    (job_id,) = status(grown)
     longer = tiny_sweep(tmp_path, [0], total_steps=8_192, name="longer.toml")
-    continued = run_sweep(longer, grown, "--workers", "1")  # no --allow-changes: the same job, further
-    assert continued.returncode == 0, continued.stderr
-    assert "1 continued to a raised total_steps" in continued.stdout
-    jobs = status(grown)
-    assert list(jobs) == [job_id] and jobs[job_id]["state"] == "done" and jobs[job_id]["steps_done"] == 8_192
-    assert run_sweep(longer, fresh, "--workers", "1").returncode == 0
+    # The job run to the longer budget from the start, on the second core meanwhile
+    from_the_start = start_sweep(longer, fresh, "--quiet", "--workers", "1")
+    try:
+        assert run_sweep(tiny_sweep(tmp_path, [0], total_steps=4_096), grown, "--workers", "1").returncode == 0
+        (job_id,) = status(grown)
+        continued = run_sweep(longer, grown, "--workers", "1")  # no --allow-changes: the same job, further
+        assert continued.returncode == 0, continued.stderr
+        assert "1 continued to a raised total_steps" in continued.stdout
+        jobs = status(grown)
+        assert list(jobs) == [job_id] and jobs[job_id]["state"] == "done" and jobs[job_id]["steps_done"] == 8_192
+        _, err = from_the_start.communicate(timeout=240)
+        assert from_the_start.returncode == 0, err
+    finally:
+        from_the_start.kill()  # only still running if the test failed before it ended
+        from_the_start.wait()
     a, b = policy_tensors(grown / "tiny" / job_id), policy_tensors(fresh / "tiny" / job_id)
     assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
     assert logged(grown / "tiny" / job_id) == logged(fresh / "tiny" / job_id)
