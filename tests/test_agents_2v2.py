@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 from collections import Counter
-from pathlib import Path
 
 import numpy as np
 import torch
@@ -13,15 +12,11 @@ from slimebot.agents.config import JobConfig
 from slimebot.agents.job import TrainingJob
 from slimebot.agents.rollout import collect_rollout
 from slimebot.runlog.format import AFTER_TRAINING, TOPIC_FIELDS, read_log_dir
-from test_agents_job import PEAK_MEMORY_LIMIT_KB, train_measuring_memory
-
-REPO = Path(__file__).resolve().parents[1]
-SMOKE_2V2 = REPO / "sweeps" / "jobs" / "smoke-2v2.toml"
+from test_agents_job import PEAK_MEMORY_LIMIT_KB
 
 
-def test_smoke_2v2_end_to_end(tmp_path):
-    out = tmp_path / "smoke"
-    proc, peak_kb = train_measuring_memory(SMOKE_2V2, out, "--quiet")
+def test_smoke_2v2_end_to_end(smoke_jobs):
+    out, proc, peak_kb = smoke_jobs["2v2"]   # slimebot train sweeps/jobs/smoke-2v2.toml --quiet, measured
     assert proc.returncode == 0, proc.stderr
     assert 0 < peak_kb < PEAK_MEMORY_LIMIT_KB
     records = list(read_log_dir(out / "log"))

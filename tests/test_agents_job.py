@@ -17,10 +17,11 @@ from slimebot.agents.checkpoint import CorruptCheckpointError, list_checkpoints,
 from slimebot.agents.config import JobConfig
 from slimebot.agents.job import run_job
 from slimebot.runlog.format import AFTER_TRAINING, TOPIC_FIELDS, read_log_dir
+from conftest import SMOKE_JOB_FILES
 
 REPO = Path(__file__).resolve().parents[1]
 PEAK_MEMORY_LIMIT_KB = 1024 * 1024  # a job's peak resident memory stays under 1 GB
-SMOKE_1V1 = REPO / "sweeps" / "jobs" / "smoke-1v1.toml"
+SMOKE_1V1 = SMOKE_JOB_FILES["1v1"]
 
 
 def small_job(**changes) -> JobConfig:
@@ -30,11 +31,12 @@ def small_job(**changes) -> JobConfig:
     return JobConfig.from_dict(d).with_overrides(changes)
 
 
-def test_smoke_1v1_end_to_end(tmp_path):
-    out = tmp_path / "smoke"
-    proc, peak_kb = train_measuring_memory(SMOKE_1V1, out)
+def test_smoke_1v1_end_to_end(smoke_jobs, tmp_path):
+    trained, proc, peak_kb = smoke_jobs["1v1"]   # slimebot train sweeps/jobs/smoke-1v1.toml, measured
     assert proc.returncode == 0, proc.stderr
     assert 0 < peak_kb < PEAK_MEMORY_LIMIT_KB
+    out = tmp_path / "smoke"
+    shutil.copytree(trained, out)   # the resume below runs on a copy: the replay tests read the trained folder
     assert "steps 24,576/24,576 (100.0%)" in proc.stderr  # the progress line
     records = list(read_log_dir(out / "log"))
     topics = Counter(r.topic for r in records)
@@ -129,16 +131,6 @@ def test_resume_with_another_config_is_refused(tmp_path):
     # a longer budget is a resumable change: the job goes on from where it stopped
     result = run_job(small_job(total_steps=4_096), out)
     assert result.resumed_from_step == 2_048 and result.steps_done == 4_096
-
-
-def train_measuring_memory(job_file: Path, out: Path, *extra: str) -> tuple[subprocess.CompletedProcess, int]:
-    """``slimebot train`` in a child process; returns it and its peak resident memory (kB)."""
-    code = ("import resource, sys; from slimebot.orchestrator.cli import main; rc = main(sys.argv[1:]); "
-            "print('peak-rss-kb', resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, file=sys.stderr); sys.exit(rc)")
-    proc = subprocess.run([sys.executable, "-c", code, "train", str(job_file), "--out", str(out), *extra],
-                          capture_output=True, text=True, timeout=120)
-    peak = [int(line.split()[1]) for line in proc.stderr.splitlines() if line.startswith("peak-rss-kb")]
-    return proc, peak[0] if peak else -1
 
 
 def test_stop_asked_during_the_last_rollout_reaches_the_caller(tmp_path):

@@ -17,25 +17,20 @@ import pytest
 from mcap.reader import make_reader
 from mcap_protobuf.decoder import DecoderFactory
 
-from slimebot.agents.config import JobConfig
-from slimebot.agents.job import run_job
 from slimebot.agents.replay import replay
 from slimebot.envs.drawing import count_frames, ffmpeg_executable
 from slimebot.orchestrator.cli import main as slimebot
 
-REPO = Path(__file__).resolve().parents[1]
-SMOKE_1V1 = REPO / "sweeps" / "jobs" / "smoke-1v1.toml"
-SMOKE_2V2 = REPO / "sweeps" / "jobs" / "smoke-2v2.toml"
 VIDEO = ".mp4" if ffmpeg_executable() else ".gif"
 
 
 @pytest.fixture(scope="module")
-def jobs(tmp_path_factory) -> dict[str, Path]:
-    """The two smoke jobs (1v1 and 2v2, a few seconds each), trained for real."""
-    root = tmp_path_factory.mktemp("sweep")
-    run_job(JobConfig.load(SMOKE_1V1), root / "smoke-1v1")
-    run_job(JobConfig.load(SMOKE_2V2), root / "smoke-2v2")
-    return {"1v1": root / "smoke-1v1", "2v2": root / "smoke-2v2", "sweep": root}
+def jobs(smoke_jobs) -> dict[str, Path]:
+    """The two smoke jobs (1v1 and 2v2, a few seconds each), trained for real (conftest.smoke_jobs)."""
+    for mode, (_, proc, _) in smoke_jobs.items():
+        assert proc.returncode == 0, f"the {mode} smoke job failed: {proc.stderr[-3000:]}"
+    folders = {mode: folder for mode, (folder, _, _) in smoke_jobs.items()}
+    return {**folders, "sweep": folders["1v1"].parent}
 
 
 def decoded_scene(path: Path) -> tuple[dict, list]:

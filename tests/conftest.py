@@ -1,0 +1,43 @@
+"""What several test files share: the two smoke jobs, trained once for the session."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+SMOKE_JOB_FILES = {"1v1": REPO / "sweeps" / "jobs" / "smoke-1v1.toml", "2v2": REPO / "sweeps" / "jobs" / "smoke-2v2.toml"}
+_MEASURED = ("import resource, sys; from slimebot.orchestrator.cli import main; rc = main(sys.argv[1:]); "
+             "print('peak-rss-kb', resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, file=sys.stderr); sys.exit(rc)")
+
+
+def start_measuring_memory(job_file: Path, out: Path, *extra: str) -> subprocess.Popen:
+    """``slimebot train`` in a child process that prints its peak resident memory last."""
+    return subprocess.Popen([sys.executable, "-c", _MEASURED, "train", str(job_file), "--out", str(out), *extra],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def measured(process: subprocess.Popen, timeout: float = 120) -> tuple[subprocess.CompletedProcess, int]:
+    """The finished process and its peak resident memory (kB; -1 if it printed none)."""
+    try:
+        out, err = process.communicate(timeout=timeout)
+    finally:
+        process.kill()  # only still running if it timed out
+    proc = subprocess.CompletedProcess(process.args, process.returncode, out, err)
+    peak = [int(line.split()[1]) for line in err.splitlines() if line.startswith("peak-rss-kb")]
+    return proc, peak[0] if peak else -1
+
+
+@pytest.fixture(scope="session")
+def smoke_jobs(tmp_path_factory) -> dict[str, tuple[Path, subprocess.CompletedProcess, int]]:
+    """The 1v1 and 2v2 smoke jobs, trained for real by ``slimebot train``, side by side (one
+    torch thread each): by mode, (the job folder, its finished process, its peak memory in
+    kB). Their end-to-end tests check the runs; the replay tests play their models. The
+    folders are only read (one sweep folder, ``.parent``, holds both)."""
+    root = tmp_path_factory.mktemp("smoke")
+    started = {mode: start_measuring_memory(job_file, root / job_file.stem, *(["--quiet"] if mode == "2v2" else []))
+               for mode, job_file in SMOKE_JOB_FILES.items()}
+    return {mode: (root / SMOKE_JOB_FILES[mode].stem, *measured(process)) for mode, process in started.items()}
