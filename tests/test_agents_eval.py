@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import shutil
 import subprocess
 import sys
 
@@ -18,9 +19,17 @@ from slimebot.runlog.format import JOB_TOML, RECALL, RECALL_DIR, read_log_dir
 from tests.test_agents_job import small_job
 
 
-def test_eval_logs_the_final_policy_at_each_depth_and_the_loaders_read_it(tmp_path):
-    job = tmp_path / "small"
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    """A finished small job (one rollout), trained once; each test evaluates a copy of it."""
+    job = tmp_path_factory.mktemp("trained") / "small"
     run_job(small_job(total_steps=2_048), job)
+    return job
+
+
+def test_eval_logs_the_final_policy_at_each_depth_and_the_loaders_read_it(trained, tmp_path):
+    job = tmp_path / "small"
+    shutil.copytree(trained, job)
     first = evaluate_saved(job, [0.0, 24.0], episodes=3)
     assert [p["depth"] for p in first] == [0.0, 24.0] and all(p["n_episodes"] == 3 for p in first)
     assert all(p["step"] == 2_048 for p in first)
@@ -39,11 +48,11 @@ def test_eval_refuses_an_unfinished_job_and_bad_depths(tmp_path):
     assert proc.returncode == 0 and "--depths" in proc.stdout
 
 
-def test_eval_of_a_portable_job_runs_with_portable_floats(tmp_path):
+def test_eval_of_a_portable_job_runs_with_portable_floats(trained, tmp_path):
     """Its recall numbers are then the same on any x86-64 CPU with AVX2; a process whose
     torch loaded without the settings is refused, naming them."""
     job = tmp_path / "small"
-    run_job(small_job(total_steps=2_048), job)
+    shutil.copytree(trained, job)
     toml = job / JOB_TOML
     toml.write_text(toml.read_text().replace("portable_floats = false", "portable_floats = true"))
     assert JobConfig.of_job(job).portable_floats
