@@ -62,6 +62,7 @@ SERVE_POSITION = (0.0, 10.5, 0.0)
 SERVE_DELAY_FRAMES = 30
 TEAMMATE_NUDGE = 0.04
 OBS_SCALE = 10.0
+BUTTON_VALUES_ERROR = "buttons must be 0 or 1 (forward, backward, jump, right, left)"  # checked in Python for other dtypes, in the compiled step for int8
 REWARDS = ("common", "shaped")
 REGION_AXES = ("x", "z")
 #: Who owns z = 0 when the regions split along z (docs/environment.md): on a court with no
@@ -289,7 +290,7 @@ class SlimeVolleyCore:
         ends = _step_games(buttons, depth, obs, reward, done, self._floats, self._ints, self._words, self.touching,
                            self._end_obs, self._constant_floats, self._constant_ints)
         if ends < 0:
-            raise ValueError("buttons must be 0 or 1 (forward, backward, jump, right, left)")
+            raise ValueError(BUTTON_VALUES_ERROR)
         return obs, reward, done, self._ended(done, ends, depth)
 
     def observations(self, games: np.ndarray | slice = slice(None)) -> np.ndarray:
@@ -364,7 +365,7 @@ class SlimeVolleyCore:
             return buttons if buttons.flags.c_contiguous else np.ascontiguousarray(buttons)
         if buttons.dtype != bool and (buttons.max() > 1 or buttons.min() < 0 or
                                       (buttons.dtype.kind == "f" and (buttons % 1).any())):
-            raise ValueError("buttons must be 0 or 1 (forward, backward, jump, right, left)")
+            raise ValueError(BUTTON_VALUES_ERROR)
         return buttons.astype(np.int8)
 
     def _reset_games(self, games: np.ndarray) -> None:

@@ -203,7 +203,7 @@ class Facts:
         return self.sweep.job_topic(INCREMENT, job)
 
     def recalls(self, job: str) -> pd.DataFrame:
-        """``slimebot eval``'s evaluations of the final policy (the latest run's at each depth)."""
+        """``slimebot eval``'s evaluations of the final policy (:func:`~slimebot.results.jobfacts.final_recall`)."""
         return final_recall(self.sweep.job_topic(RECALL, job)) if RECALL in self.sweep.loaded else pd.DataFrame()
 
     def init_depth(self, job: str) -> float:

@@ -295,7 +295,11 @@ def seed_lines(runs: Runs, jobs: list[str]) -> list[Series]:
     where seeds differ as much as at depth 0, the mean alone hides who learned."""
     if len(jobs) < 2:
         return []
-    curves = [thin(runs.length_curves(job)[0][1]) for job in jobs]
+    return grey_lines([thin(runs.length_curves(job)[0][1]) for job in jobs])
+
+
+def grey_lines(curves: list[Curve]) -> list[Series]:
+    """Each curve in light grey, one legend entry ("each seed") for all."""
     return [Series("each seed" if i == 0 else "", c.x, c.y, color=SEED_LINE_COLOR) for i, c in enumerate(curves)]
 
 
@@ -405,8 +409,7 @@ def recall_figure(runs: Runs) -> FigureData | Skipped:
             curves = [Curve(recalls[j]["depth"].to_numpy(dtype=float), recalls[j]["mean_length"].to_numpy(dtype=float))
                       for j in cell]
             depths = np.unique(np.concatenate([c.x for c in curves]))
-            lines = [Series("each seed" if i == 0 else "", c.x, c.y, color=SEED_LINE_COLOR)
-                     for i, c in enumerate(curves)] if len(curves) > 1 else []
+            lines = grey_lines(curves) if len(curves) > 1 else []
             panels.append(Panel(f"delta {fmt(delta)}, eta {fmt(eta)}: {len(cell)} final polic{'y' if len(cell) == 1 else 'ies'}",
                                 "mean evaluation length", "depth the final policy plays at",
                                 series=lines + [_combine(curves, runs, "final policy", "tab:blue", True, grid=depths)],
