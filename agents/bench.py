@@ -21,7 +21,11 @@ the start of training. ``--trained`` adds the case late in training, under the k
 ``"trained"``: the ``fast`` preset in 1v1 at depth
 24 from :data:`TRAINED_POLICY` (a policy trained incrementally to depth 24 whose episodes
 last thousands of steps), against itself as the champion, so that the rollouts' episodes
-and the evaluation are as long as a run's late ones.
+and the evaluation are as long as a run's late ones. It alternates ``--rounds`` rounds with
+the same preset at depth 0 in the same process (:func:`bench_late_training`) and reports
+the median over the rounds of the late rate with evaluation as a share of depth 0's
+(``share_of_depth0_with_eval``): a shared host's speed drifts by tens of percent within a
+minute, and two measurements seconds apart drift together.
 
 When both modes of a preset are measured, a last line projects the thesis's program
 (``sweeps/thesis-*.toml``, 129 jobs, 2.98 billion steps) onto the development machine's 2
@@ -61,6 +65,7 @@ MIN_BENCH_STEPS = 16_384  # game steps timed per preset (whole rollouts, at leas
 # A 1v1 `fast` policy trained to depth 24 (tests/fixtures/trained-1v1-depth24/README.md: how it was made).
 TRAINED_POLICY = Path(__file__).resolve().parents[1] / "tests" / "fixtures" / "trained-1v1-depth24" / "learner.zip"
 TRAINED = "trained"  # the key of --trained's figures, beside the modes'
+LATE_ROUNDS = 5  # --trained: alternate rounds of the late and the start case (--rounds)
 SOURCE_ROOT = Path(__file__).resolve().parents[1]  # this tree, as --baseline-source names the other
 
 
@@ -74,24 +79,46 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="also measure the fast preset late in training: a trained policy at depth 24, long episodes")
     parser.add_argument("--repeats", type=int, default=2, metavar="N",
                         help="with --baseline-source: runs of each tree per (mode, preset) (default 2)")
+    parser.add_argument("--rounds", type=int, default=LATE_ROUNDS, metavar="N",
+                        help=f"with --trained: alternate rounds of late training and depth 0 (default {LATE_ROUNDS})")
 
 
-def bench_preset(mode: str, preset: str, min_steps: int = MIN_BENCH_STEPS, trained: Path | None = None) -> dict[str, Any]:
-    """One (mode, preset) measured; with ``trained`` (a model zip), its policy plays at depth 24."""
-    from slimebot.agents.job import TrainingJob
+class BenchJob:
+    """One (mode, preset) job in a temporary folder, timed a round at a time (:meth:`measure`).
 
-    job_dict: dict[str, Any] = {"name": f"bench-{mode}-{preset}", "mode": mode, "total_steps": 10**9,
-                                "ppo": {"preset": preset}}
-    if trained is not None:
-        job_dict["curriculum"] = {"init_depth": 24.0, "stuck": True, "delta": 3000.0}
-    config = JobConfig.from_dict(job_dict)
-    with tempfile.TemporaryDirectory() as tmp:
-        job = TrainingJob(config, Path(tmp), "bench")
-        job.start()  # a fresh job in the temporary folder: its job.toml, its log
+    A real job (:class:`slimebot.agents.job.TrainingJob`, its log included) whose champion is
+    the learners themselves (a frozen copy: the opponent costs its forward pass as in a real
+    run); with ``trained`` (a model zip), its policy plays at depth 24, the depth kept. One
+    warm-up rollout before the first round. Use it as a context manager.
+    """
+
+    def __init__(self, mode: str, preset: str, trained: Path | None = None):
+        from slimebot.agents.job import TrainingJob
+
+        job_dict: dict[str, Any] = {"name": f"bench-{mode}-{preset}", "mode": mode, "total_steps": 10**9,
+                                    "ppo": {"preset": preset}}
         if trained is not None:
-            job.learners[0].load_policy(trained)
-        job.opponent.policies = [l.frozen_policy() for l in job.learners]  # the champion: the learners themselves
-        job.rollout_and_update()  # warm-up
+            job_dict["curriculum"] = {"init_depth": 24.0, "stuck": True, "delta": 3000.0}
+        self.config = JobConfig.from_dict(job_dict)
+        self._folder = tempfile.TemporaryDirectory()
+        self.job = TrainingJob(self.config, Path(self._folder.name), "bench")
+        self.job.start()  # a fresh job in the temporary folder: its job.toml, its log
+        if trained is not None:
+            self.job.learners[0].load_policy(trained)
+        self.job.opponent.policies = [learner.frozen_policy() for learner in self.job.learners]
+        self.job.rollout_and_update()  # warm-up
+
+    def __enter__(self) -> "BenchJob":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.job.log.abandon()
+        self._folder.cleanup()
+
+    def measure(self, min_steps: int = MIN_BENCH_STEPS) -> dict[str, Any]:
+        """Whole rollouts (with their updates) of at least ``min_steps`` steps, then one
+        evaluation; the figures of the module's docstring."""
+        job, config = self.job, self.config
         rollouts = max(1, -(-min_steps // config.steps_per_rollout))
         start_steps, t0, c0 = job.counters.steps_done, time.perf_counter(), time.process_time()
         for _ in range(rollouts):
@@ -101,19 +128,45 @@ def bench_preset(mode: str, preset: str, min_steps: int = MIN_BENCH_STEPS, train
         t1, c1 = time.perf_counter(), time.process_time()
         result = job.evaluate()
         eval_wall, eval_s = time.perf_counter() - t1, time.process_time() - c1
-        job.log.abandon()
-    per_eval = config.curriculum.eval_every
-    return {
-        "steps_per_s": steps / train_s,
-        "steps_per_s_with_eval": per_eval / (per_eval * train_s / steps + eval_s),
-        "eval_s": eval_s,
-        "wall_steps_per_s": steps / train_wall,
-        "wall_steps_per_s_with_eval": per_eval / (per_eval * train_wall / steps + eval_wall),
-        "eval_episodes": config.curriculum.eval_episodes,
-        "eval_mean_length": result.mean_length,
-        "n_games": config.env.n_games,
-        "steps_per_rollout": config.steps_per_rollout,
-    }
+        per_eval = config.curriculum.eval_every
+        return {
+            "steps_per_s": steps / train_s,
+            "steps_per_s_with_eval": per_eval / (per_eval * train_s / steps + eval_s),
+            "eval_s": eval_s,
+            "wall_steps_per_s": steps / train_wall,
+            "wall_steps_per_s_with_eval": per_eval / (per_eval * train_wall / steps + eval_wall),
+            "eval_episodes": config.curriculum.eval_episodes,
+            "eval_mean_length": result.mean_length,
+            "n_games": config.env.n_games,
+            "steps_per_rollout": config.steps_per_rollout,
+        }
+
+
+def bench_preset(mode: str, preset: str, min_steps: int = MIN_BENCH_STEPS, trained: Path | None = None) -> dict[str, Any]:
+    """One (mode, preset) measured once (:class:`BenchJob`)."""
+    with BenchJob(mode, preset, trained) as bench_job:
+        return bench_job.measure(min_steps)
+
+
+def bench_late_training(rounds: int = LATE_ROUNDS, min_steps: int = MIN_BENCH_STEPS) -> dict[str, Any]:
+    """The ``fast`` preset in 1v1 late in training (:data:`TRAINED_POLICY` at depth 24) and at
+    the start (untrained, depth 0), measured in alternate rounds in one process.
+
+    Returns the late case's figures (medians over the rounds) with ``"depth0"``, the start's,
+    and ``"share_of_depth0_with_eval"``: the median over the rounds of each round's late rate
+    with evaluation over the start's. A round's two measurements are seconds apart, so a
+    machine that slows down or speeds up between rounds (a shared host) moves both.
+    """
+    with BenchJob("1v1", "fast") as start, BenchJob("1v1", "fast", trained=TRAINED_POLICY) as late:
+        pairs = [(start.measure(min_steps), late.measure(min_steps)) for _ in range(rounds)]
+    shares = [late_round["steps_per_s_with_eval"] / start_round["steps_per_s_with_eval"] for start_round, late_round in pairs]
+    return {**_medians([late_round for _, late_round in pairs]), "depth0": _medians([start_round for start_round, _ in pairs]),
+            "share_of_depth0_with_eval": statistics.median(shares), "shares": shares}
+
+
+def _medians(rounds: list[dict[str, Any]]) -> dict[str, Any]:
+    """Each figure's median over the rounds (the counts are the same in every round)."""
+    return {key: statistics.median(r[key] for r in rounds) for key in rounds[0]}
 
 
 def figures_by_mode(figures: dict[str, Any]) -> dict[str, dict[str, Any]]:
@@ -214,11 +267,15 @@ def main(args: argparse.Namespace) -> int:
                       f"{result['steps_per_s_with_eval']:>9,.0f} with evaluation "
                       f"({result['eval_episodes']} episodes in {result['eval_s']:.2f} s per {100_000:,} steps)", flush=True)
     if args.trained:
-        result = figures[TRAINED] = bench_preset("1v1", "fast", trained=TRAINED_POLICY)
+        result = figures[TRAINED] = bench_late_training(args.rounds)
         if not args.json:
-            print(f"1v1 fast, trained at depth 24: {result['steps_per_s']:>9,.0f} steps/s training, "
-                  f"{result['steps_per_s_with_eval']:>9,.0f} with evaluation (mean evaluation length "
-                  f"{result['eval_mean_length']:,.0f}; {result['eval_s']:.2f} s per {100_000:,} steps)", flush=True)
+            start = result["depth0"]
+            print(f"1v1 fast, trained at depth 24 (medians of {args.rounds} rounds alternating with depth 0): "
+                  f"{result['steps_per_s']:>9,.0f} steps/s training, {result['steps_per_s_with_eval']:>9,.0f} with "
+                  f"evaluation (mean evaluation length {result['eval_mean_length']:,.0f}; {result['eval_s']:.2f} s per "
+                  f"{100_000:,} steps); at depth 0 {start['steps_per_s']:,.0f} and {start['steps_per_s_with_eval']:,.0f} "
+                  f"({start['eval_s']:.2f} s); late with evaluation {result['share_of_depth0_with_eval']:.0%} of depth 0 "
+                  f"(rounds: {', '.join(f'{x:.0%}' for x in result['shares'])})", flush=True)
     if args.json:  # the figures alone: `slimebot bench sweep --project --train-figures` reads them
         print(json.dumps(figures, indent=2))
     else:

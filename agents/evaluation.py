@@ -16,7 +16,8 @@ from typing import Sequence
 
 import numpy as np
 
-from slimebot.agents.learners import Learner, Opponent, learner_buttons
+from slimebot.agents.learners import Learner, Opponent, inference
+from slimebot.envs.actions import write_buttons
 from slimebot.envs.core import GameConfig, SlimeVolleyCore
 from slimebot.envs.curriculum import DepthCurriculum
 
@@ -72,15 +73,20 @@ def evaluate(learners: Sequence[Learner], opponent: Opponent, game_config: GameC
         learner.start_evaluation()
 
     obs = core.reset()
-    while not finished.all():
-        for learner in learners:
-            buttons[:, learner.seat] = learner_buttons(learner.sample(obs[:, learner.seat]), action_space_name)
-        buttons[:, opponent_seats] = opponent.buttons(obs[:, opponent_seats])
-        obs, _, _, ended = core.step(buttons)
-        first = ~finished[ended.index]
-        games = ended.index[first]
-        lengths[games] = ended.length[first]
-        scores[games] = ended.score[first, seats[0]]
-        contacts[games] = ended.contacts[first][:, seats]
-        finished[games] = True
+    playing = n_episodes  # games whose first episode goes on
+    with inference():
+        while playing:
+            for learner in learners:
+                write_buttons(learner.sample(obs[:, learner.seat]), action_space_name, buttons[:, learner.seat])
+            opponent.play(obs, opponent_seats, buttons)
+            obs, _, _, ended = core.step(buttons)
+            if not len(ended):
+                continue
+            first = ~finished[ended.index]
+            games = ended.index[first]
+            lengths[games] = ended.length[first]
+            scores[games] = ended.score[first, seats[0]]
+            contacts[games] = ended.contacts[first][:, seats]
+            finished[games] = True
+            playing -= len(games)
     return EvalResult(depth=float(depth), lengths=lengths, scores=scores, contacts=contacts)

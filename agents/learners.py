@@ -34,7 +34,7 @@ import io
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Mapping, NamedTuple, Protocol, Sequence
+from typing import Any, Callable, ContextManager, Mapping, NamedTuple, Protocol, Sequence
 
 import numpy as np
 import torch
@@ -45,7 +45,7 @@ from stable_baselines3.common.policies import ActorCriticPolicy
 from slimebot.agents import fast_ppo
 from slimebot.agents.config import ACTIVATIONS, JobConfig
 from slimebot.agents.fast_policy import sampler
-from slimebot.envs.actions import N_BUTTONS, random_buttons, to_buttons
+from slimebot.envs.actions import random_buttons, write_buttons
 from slimebot.envs.adapter_common import action_space, observation_space
 from slimebot.runlog.format import AGENT_NAMES
 
@@ -65,9 +65,12 @@ LogOutput = Callable[[dict[str, Any], dict[str, Any], int], None]
 
 
 class Sampled(NamedTuple):
-    """One step's sampled actions for all games, with what the buffer keeps beside them."""
+    """One step's sampled actions for all games, with what the buffer keeps beside them.
 
-    actions: np.ndarray  # [N, ...] as the policy returns them (to_buttons makes buttons)
+    The arrays may be the sampler's own (:mod:`slimebot.agents.fast_policy`): the learner's
+    next :meth:`Learner.act` overwrites them, so :meth:`Learner.store` copies them."""
+
+    actions: np.ndarray  # [N, ...] as the policy returns them (write_buttons makes buttons)
     values: torch.Tensor  # [N, 1] the critic's values
     log_probs: torch.Tensor  # [N] the actions' log-probabilities
 
@@ -114,7 +117,7 @@ class Learner(Protocol):
         """Put the policy in inference mode (before :meth:`sample`)."""
 
     def sample(self, obs: np.ndarray) -> np.ndarray:
-        """Sample actions for all games (the actor alone: evaluation)."""
+        """Sample actions for all games (the actor alone: evaluation); the next call may overwrite them."""
 
     def frozen_policy(self, state: dict[str, Any] | None = None) -> FrozenPolicy:
         """An inference-only copy of the policy (a champion), with ``state`` loaded into it if given."""
@@ -215,8 +218,7 @@ class PPOLearner:
         self.ppo.rollout_buffer.reset()
 
     def act(self, obs: np.ndarray) -> Sampled:
-        with torch.inference_mode():
-            actions, values, log_probs = self.sampler.forward(torch.as_tensor(obs))
+        actions, values, log_probs = self.sampler.forward(torch.from_numpy(obs))
         return Sampled(actions.numpy(), values, log_probs)
 
     def value(self, obs: np.ndarray) -> torch.Tensor:
@@ -265,8 +267,7 @@ class PPOLearner:
         self.ppo.policy.set_training_mode(False)
 
     def sample(self, obs: np.ndarray) -> np.ndarray:
-        with torch.inference_mode():
-            return self.sampler.sample(torch.as_tensor(obs)).numpy()
+        return self.sampler.sample(torch.from_numpy(obs)).numpy()
 
     def frozen_policy(self, state: dict[str, Any] | None = None) -> FrozenPolicy:
         frozen = _frozen_copy(self.ppo.policy)
@@ -369,6 +370,13 @@ def _frozen_copy(policy: ActorCriticPolicy) -> ActorCriticPolicy:
     return frozen
 
 
+def inference() -> ContextManager[None]:
+    """The context a rollout's or an evaluation's loop runs in: torch's inference mode, entered
+    once for the loop instead of in each forward pass (a few microseconds each, two or more
+    a step). The learners' and the opponent's calls run in it either way."""
+    return torch.inference_mode()
+
+
 class Opponent:
     """Plays the opposing seats of every game: random buttons, or the champion's policies.
 
@@ -391,18 +399,11 @@ class Opponent:
         self._policies = list(policies) if policies is not None else None
         self._samplers = [sampler(p) for p in self._policies] if policies is not None else None
 
-    def buttons(self, obs: np.ndarray) -> np.ndarray:
-        """Buttons [N, seats, 5] from the opposing seats' observations [N, seats, obs_dim]."""
+    def play(self, obs: np.ndarray, seats: Sequence[int], buttons: np.ndarray) -> None:
+        """Write the buttons [N, seat, 5] of ``seats`` (the opposing seats, in order) into
+        ``buttons`` [N, P, 5], from the games' observations [N, P, obs_dim]."""
         if self._samplers is None:
-            return random_buttons(self.rng, obs.shape[:2])
-        out = np.empty((*obs.shape[:2], N_BUTTONS), dtype=np.int8)
-        with torch.inference_mode():
-            for k, policy in enumerate(self._samplers):
-                actions = policy.sample(torch.as_tensor(obs[:, k]))
-                out[:, k] = to_buttons(actions.numpy().astype(np.int64), self.action_space_name)
-        return out
-
-
-def learner_buttons(actions: np.ndarray, action_space_name: str) -> np.ndarray:
-    """Buttons [N, 5] from one learner's sampled actions (as the policy returns them)."""
-    return to_buttons(np.asarray(actions).astype(np.int64), action_space_name)
+            buttons[:, seats] = random_buttons(self.rng, (obs.shape[0], len(seats)))
+            return
+        for policy, seat in zip(self._samplers, seats):
+            write_buttons(policy.sample(torch.from_numpy(obs[:, seat])).numpy(), self.action_space_name, buttons[:, seat])

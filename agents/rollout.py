@@ -20,7 +20,8 @@ from typing import Sequence
 
 import numpy as np
 
-from slimebot.agents.learners import Learner, Opponent, learner_buttons
+from slimebot.agents.learners import Learner, Opponent, inference
+from slimebot.envs.actions import write_buttons
 from slimebot.envs.core import EpisodeStats, SlimeVolleyCore
 
 
@@ -77,29 +78,30 @@ def collect_rollout(games: GameStream, learners: Sequence[Learner], opponent: Op
     for learner in learners:
         learner.start_rollout()
 
-    for t in range(n_steps):
-        obs = games.obs
-        sampled = []
-        for learner in learners:
-            step = learner.act(obs[:, learner.seat])
-            buttons[:, learner.seat] = learner_buttons(step.actions, action_space_name)
-            sampled.append(step)
-        buttons[:, opponent_seats] = opponent.buttons(obs[:, opponent_seats])
+    with inference():
+        for t in range(n_steps):
+            obs = games.obs
+            sampled = []
+            for learner in learners:
+                step = learner.act(obs[:, learner.seat])
+                write_buttons(step.actions, action_space_name, buttons[:, learner.seat])
+                sampled.append(step)
+            opponent.play(obs, opponent_seats, buttons)
 
-        next_obs, reward, done, ended = core.step(buttons)
-        reward = reward.astype(np.float32)
-        if len(ended):
-            truncated = ended.index[ended.length >= max_steps]
-            if len(truncated):
-                cut = ended.length >= max_steps
-                for learner in learners:
-                    reward[truncated, learner.seat] += learner.bootstrap(ended.final_obs[cut, learner.seat])
-            result.episodes += _finished(ended, learner_seats, steps_before + (t + 1) * n)
+            next_obs, reward, done, ended = core.step(buttons)
+            reward = reward.astype(np.float32)
+            if len(ended):
+                truncated = ended.index[ended.length >= max_steps]
+                if len(truncated):
+                    cut = ended.length >= max_steps
+                    for learner in learners:
+                        reward[truncated, learner.seat] += learner.bootstrap(ended.final_obs[cut, learner.seat])
+                result.episodes += _finished(ended, learner_seats, steps_before + (t + 1) * n)
 
-        for learner, step in zip(learners, sampled):
-            learner.store(obs[:, learner.seat], step, reward[:, learner.seat], games.episode_starts)
-        games.obs = next_obs
-        games.episode_starts = done.astype(np.float32)
+            for learner, step in zip(learners, sampled):
+                learner.store(obs[:, learner.seat], step, reward[:, learner.seat], games.episode_starts)
+            games.obs = next_obs
+            games.episode_starts = done.astype(np.float32)
 
     for learner in learners:
         learner.end_rollout(games.obs[:, learner.seat], games.episode_starts)

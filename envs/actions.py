@@ -55,3 +55,13 @@ def to_buttons(actions: np.ndarray, action_space: str) -> np.ndarray:
     if action_space == "discrete":
         return discrete_to_buttons(actions)
     return np.asarray(actions)
+
+
+def write_buttons(actions: np.ndarray, action_space: str, out: np.ndarray) -> None:
+    """:func:`to_buttons` written into ``out`` [..., 5] (a trainer's buttons for one seat), with
+    no new array: the trainer's own samplers make ``actions``, so the one check left is
+    ``np.take``'s (an ``IndexError`` for a discrete action at or above 18)."""
+    if action_space == "discrete":
+        np.take(DISCRETE_TO_BUTTONS, actions, axis=0, out=out)
+    else:
+        out[...] = actions

@@ -72,8 +72,11 @@ def test_projection_packs_the_thesis_program_onto_two_cores():
 
 
 def test_the_trained_case_plays_the_committed_policy_at_depth_24_with_long_episodes():
-    from slimebot.agents.bench import TRAINED_POLICY, bench_preset
+    from slimebot.agents.bench import bench_late_training
 
-    result = bench_preset("1v1", "fast", min_steps=8_192, trained=TRAINED_POLICY)
+    result = bench_late_training(rounds=1, min_steps=8_192)
     # the policy plays about 2,900-step rallies against itself; untrained play lasts about 400
     assert result["eval_mean_length"] > 1_500 and result["steps_per_s_with_eval"] > 0
+    assert result["depth0"]["eval_mean_length"] < 1_000
+    share = result["steps_per_s_with_eval"] / result["depth0"]["steps_per_s_with_eval"]
+    assert result["shares"] == [share] and result["share_of_depth0_with_eval"] == share

@@ -94,3 +94,26 @@ def test_other_policies_fall_back_to_sb3():
         torch.manual_seed(3)
         got = sampler(policy).forward(torch.zeros(2, 30))
     assert all(torch.equal(e, g) for e, g in zip(expected, got))
+
+
+@pytest.mark.parametrize("space", [spaces.Discrete(18), spaces.MultiBinary(5)])
+def test_reused_outputs_give_the_bits_of_a_fresh_sampler(space):
+    """A sampler that has served other batch sizes and both methods gives, call for call, what
+    a new one gives (whose first call allocates); a result is overwritten only by the same
+    method's next call with as many rows."""
+    policy = ActorCriticPolicy(OBS, space, lambda _: 3e-4)
+    used, obs = FastSampler(policy), torch.randn(64, 30) * 3
+    torch.manual_seed(1)
+    for n in (64, 7, 100, 64):
+        used.forward(obs[:n] if n <= 64 else torch.randn(n, 30))
+        used.sample(obs[:n] if n <= 64 else torch.randn(n, 30))
+    torch.manual_seed(2)
+    got_forward = [t.clone() for t in used.forward(obs)]
+    sampled = used.sample(obs)
+    got_sample = sampled.clone()
+    used.forward(obs[:7])  # another batch size and the other method leave it alone
+    assert torch.equal(sampled, got_sample)
+    torch.manual_seed(2)
+    fresh = FastSampler(policy)
+    assert all(torch.equal(g, e) for g, e in zip(got_forward, fresh.forward(obs)))
+    assert torch.equal(got_sample, FastSampler(policy).sample(obs))

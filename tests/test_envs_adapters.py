@@ -239,3 +239,17 @@ def test_bad_actions_raise_value_errors_naming_the_allowed_values():
         pz.step({"right_1": np.zeros(5, dtype=np.int8)})
     with pytest.raises(ValueError, match="0 or 1"):
         pz.step({a: np.full(5, 3) for a in AGENTS})
+
+
+def test_write_buttons_is_to_buttons_into_a_seat():
+    from slimebot.envs.actions import N_DISCRETE, to_buttons, write_buttons
+
+    actions = np.arange(N_DISCRETE)
+    buttons = np.zeros((N_DISCRETE, 2, 5), dtype=np.int8)
+    write_buttons(actions, "discrete", buttons[:, 1])
+    assert np.array_equal(buttons[:, 1], to_buttons(actions, "discrete")) and not buttons[:, 0].any()
+    pressed = np.random.default_rng(0).integers(0, 2, (N_DISCRETE, 5)).astype(np.float32)  # a MultiBinary sample
+    write_buttons(pressed, "multibinary", buttons[:, 0])
+    assert np.array_equal(buttons[:, 0], pressed)
+    with pytest.raises(IndexError):
+        write_buttons(np.array([N_DISCRETE]), "discrete", buttons[:1, 0])
