@@ -66,15 +66,32 @@ def bootstrap_interval(samples: np.ndarray | Mapping[object, np.ndarray],
         if statistic is None:      # the mean of one sample: all resamples at once
             draws = values[rng.integers(0, len(values), (resamples, len(values)))].mean(axis=1)
         else:
-            draws = np.array([statistic(values[rng.integers(0, len(values), len(values))]) for _ in range(resamples)])
+            draws = np.array([statistic(drawn[None]) for drawn in _resampled({None: values}, rng, resamples)])
     else:
         strata = {key: np.asarray(v, dtype=float) for key, v in samples.items()}
         if any(len(v) == 0 for v in strata.values()) or statistic is None:
             return np.nan, np.nan
-        draws = np.array([statistic({key: v[rng.integers(0, len(v), len(v))] for key, v in strata.items()})
-                          for _ in range(resamples)])
+        draws = np.array([statistic(drawn) for drawn in _resampled(strata, rng, resamples)])
     low, high = np.percentile(draws, [100 * (1 - CONFIDENCE) / 2, 100 * (1 + CONFIDENCE) / 2])
     return float(low), float(high)
+
+
+def _resampled(strata: dict[object, np.ndarray], rng: np.random.Generator, resamples: int, chunk: int = 1000):
+    """The ``resamples`` resamples of ``strata``, one after the other: each a mapping stratum ->
+    its seeds drawn with replacement (keeping its size), the indices drawn a chunk at a time.
+
+    The draws are exactly those of drawing each resample's strata in turn, one
+    ``rng.integers(0, len(v), len(v))`` per stratum: ``Generator.integers`` draws every index on
+    its own from the same stream whether the bound is one number or one per index, so one call
+    with each column's bound (the strata side by side) takes the same numbers in the same order."""
+    sizes = [len(v) for v in strata.values()]
+    bounds = np.repeat(np.asarray(sizes, dtype=np.int64), sizes)
+    edges = np.cumsum([0, *sizes])
+    for start in range(0, resamples, chunk):
+        index = rng.integers(0, np.broadcast_to(bounds, (min(chunk, resamples - start), len(bounds))))
+        drawn = {key: v[index[:, a:b]] for (key, v), a, b in zip(strata.items(), edges[:-1], edges[1:])}
+        for i in range(len(index)):
+            yield {key: d[i] for key, d in drawn.items()}
 
 
 def _column_means_interval(values: np.ndarray, rng: np.random.Generator, resamples: int,
