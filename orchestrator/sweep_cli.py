@@ -34,14 +34,16 @@ import shutil
 import sys
 import time
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from slimebot.orchestrator.backend import DEFAULT_LEASE_S, DEFAULT_MAX_ATTEMPTS, Backend, make_backend
 from slimebot.orchestrator.queue import QUEUE_FILENAME, JobQueue, SyncResult
 from slimebot.orchestrator.status import find_sweeps, format_table, job_status, totals
-from slimebot.orchestrator.sweep import SweepFile, read_sweep_file
 from slimebot.runlog.config_keys import MOVED_KEYS, moved_keys_in
 from slimebot.runlog.errors import UserInputError
+
+if TYPE_CHECKING:
+    from slimebot.orchestrator.sweep import SweepFile
 
 REMOVED_DIR = "removed"  # a sweep folder's removed jobs, kept aside
 EXIT_INTERRUPTED = 130
@@ -131,6 +133,10 @@ def run_sweep(sweep_path: Path | str, results: Path | str, client: Any = None, *
 
 def _open_sweep(sweep_file: Path, results: Path, allow_changes: bool, backend: Backend) -> tuple[SweepFile, Path, Path]:
     """Read and check the sweep file, make or check its folder and queue, and say so."""
+    # Only here: reading a sweep file validates its jobs (JobConfig, which imports the compiled
+    # game and numba); sweep status, cancel, retry and remove read only the queue, and start faster.
+    from slimebot.orchestrator.sweep import read_sweep_file
+
     sweep = read_sweep_file(sweep_file)  # every job validated before anything is written
     _check_extras(sweep, backend)
     sweep_dir = results.resolve() / sweep.name  # absolute: Dask workers elsewhere see the same path
