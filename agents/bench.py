@@ -39,8 +39,9 @@ the queue's and Dask's small overheads left out:
 each tree in turn, ``--repeats`` times each, alternating (baseline, this tree, baseline,
 ...), so that both see the same machine; the line shows both figures of each run and the
 ratio of their medians. The machine's load changes from one run to the next: read the
-ratios, not the absolute rates. Set ``ATEN_CPU_CAPABILITY`` or ``MKL_CBWR`` in the
-environment and both trees' runs inherit them.
+ratios, not the absolute rates. With ``--trained`` the late-training case is compared
+too, last, with each run's share of depth 0 (an older tree's from its one round). Set
+``ATEN_CPU_CAPABILITY`` or ``MKL_CBWR`` in the environment and both trees' runs inherit them.
 """
 
 from __future__ import annotations
@@ -199,48 +200,71 @@ def _projection_text(preset: str, projection: dict[str, float]) -> str:
             f"{projection['core_hours']:,.1f} core-hours, {projection['wall_hours']:,.1f} h on {projection['cores']} cores")
 
 
-def run_in_source(source: Path, mode: str, preset: str) -> dict[str, Any]:
-    """One (mode, preset) of ``slimebot bench train`` run by the source tree ``source``, in a fresh process."""
+def run_in_source(source: Path, mode: str, preset: str, trained: bool = False) -> dict[str, Any]:
+    """One (mode, preset) of ``slimebot bench train`` run by the source tree ``source``, in a
+    fresh process; with ``trained``, its ``--trained`` figures instead (``mode`` and
+    ``preset`` 1v1 ``fast``), with their share of depth 0's: a tree from before 0.6.0 measures
+    one round, and the share is that round's, from the same run's 1v1 ``fast`` figures."""
     # a tree from before the packages moved under slimebot.* (0.3.0) has a top-level orchestrator
     pyproject = source / "pyproject.toml"
     moved = pyproject.is_file() and '"slimebot.orchestrator"' in pyproject.read_text()
     code = f"import sys; from {'slimebot.' if moved else ''}orchestrator.cli import main; sys.exit(main())"
     command = [sys.executable, "-c", code, "bench", "train", "--json", "--presets", preset, "--modes", mode]
     env = {**os.environ, "PYTHONPATH": str(source)}
-    done = subprocess.run(command, cwd=source, env=env, capture_output=True, text=True)
+    done = subprocess.run(command + (["--trained"] if trained else []), cwd=source, env=env, capture_output=True, text=True)
     if done.returncode:
         raise RuntimeError(f"bench train in {source} failed:\n{done.stderr}")
-    return figures_by_mode(json.loads(done.stdout))[mode][preset]
+    figures = json.loads(done.stdout)
+    if not trained:
+        return figures_by_mode(figures)[mode][preset]
+    late = figures[TRAINED]
+    if "share_of_depth0_with_eval" not in late:
+        late["share_of_depth0_with_eval"] = late["steps_per_s_with_eval"] / figures[mode][preset]["steps_per_s_with_eval"]
+    return late
 
 
 def compare(args: argparse.Namespace) -> int:
-    """Each (mode, preset) in the baseline tree and in this one, alternately, ``--repeats`` times each."""
+    """Each (mode, preset) in the baseline tree and in this one, alternately, ``--repeats`` times
+    each; with ``--trained``, the late-training case (1v1 ``fast``) too, last."""
     baseline = args.baseline_source.resolve()
     if not (baseline / "agents" / "bench.py").is_file():
         raise UserInputError(f"--baseline-source {baseline} is not a slimebot source tree (no agents/bench.py)")
     keys = ("steps_per_s", "steps_per_s_with_eval")
     out: dict[str, Any] = {"baseline_source": str(baseline), "source": str(SOURCE_ROOT), "cases": {}}
     medians: dict[str, dict[str, Any]] = {"baseline": {}, "new": {}}
+
+    def side_by_side(label: str, run, case_keys: tuple[str, ...]) -> dict[str, Any]:
+        runs: dict[str, list[dict[str, Any]]] = {"baseline": [], "new": []}
+        for _ in range(args.repeats):
+            runs["baseline"].append(run(baseline))
+            runs["new"].append(run(SOURCE_ROOT))
+        case = {side: {key: [r[key] for r in side_runs] for key in case_keys} for side, side_runs in runs.items()}
+        case["ratio"] = {key: statistics.median(case["new"][key]) / statistics.median(case["baseline"][key])
+                         for key in case_keys}
+        out["cases"][label] = case
+        if not args.json:
+            def runs_text(side: str, key: str) -> str:
+                return " ".join(f"{x:,.0f}" for x in case[side][key])
+            print(f"{label:<13} training: {runs_text('baseline', 'steps_per_s')} -> {runs_text('new', 'steps_per_s')} "
+                  f"steps/s ({case['ratio']['steps_per_s']:.2f}x); with evaluation: "
+                  f"{runs_text('baseline', 'steps_per_s_with_eval')} -> {runs_text('new', 'steps_per_s_with_eval')} "
+                  f"({case['ratio']['steps_per_s_with_eval']:.2f}x)", flush=True)
+        return case
+
     for mode in args.modes:
         for preset in args.presets:
-            runs: dict[str, list[dict[str, Any]]] = {"baseline": [], "new": []}
-            for _ in range(args.repeats):
-                runs["baseline"].append(run_in_source(baseline, mode, preset))
-                runs["new"].append(run_in_source(SOURCE_ROOT, mode, preset))
-            case = {side: {key: [r[key] for r in side_runs] for key in keys} for side, side_runs in runs.items()}
-            case["ratio"] = {key: statistics.median(case["new"][key]) / statistics.median(case["baseline"][key])
-                             for key in keys}
-            out["cases"][f"{mode} {preset}"] = case
+            case = side_by_side(f"{mode} {preset}", lambda source: run_in_source(source, mode, preset), keys)
             for side in ("baseline", "new"):
-                med = {key: statistics.median(case[side][key]) for key in keys}
-                medians[side].setdefault(mode, {})[preset] = med
-            if not args.json:
-                def runs_text(side: str, key: str) -> str:
-                    return " ".join(f"{x:,.0f}" for x in case[side][key])
-                print(f"{mode} {preset:<9} training: {runs_text('baseline', 'steps_per_s')} -> {runs_text('new', 'steps_per_s')} "
-                      f"steps/s ({case['ratio']['steps_per_s']:.2f}x); with evaluation: "
-                      f"{runs_text('baseline', 'steps_per_s_with_eval')} -> {runs_text('new', 'steps_per_s_with_eval')} "
-                      f"({case['ratio']['steps_per_s_with_eval']:.2f}x)", flush=True)
+                medians[side].setdefault(mode, {})[preset] = {key: statistics.median(case[side][key]) for key in keys}
+    if args.trained:
+        share = "share_of_depth0_with_eval"
+        case = side_by_side("1v1 fast trained", lambda source: run_in_source(source, "1v1", "fast", trained=True),
+                            (*keys, "eval_s", share))
+        if not args.json:
+            def both(key: str, form: str) -> str:
+                return " -> ".join(" ".join(format(x, form) for x in case[side][key]) for side in ("baseline", "new"))
+            print(f"  evaluation s per 100,000 steps: {both('eval_s', '.2f')}; "
+                  f"late with evaluation as a share of depth 0: {both(share, '.0%')}", flush=True)
     out["projection"] = {side: _projection_lines(medians[side]) for side in medians}
     if args.json:
         print(json.dumps(out, indent=2))

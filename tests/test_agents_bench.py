@@ -54,6 +54,29 @@ def test_baseline_comparison_alternates_the_trees_and_reports_median_ratios(caps
     assert old["core_hours"] / 2 <= old["wall_hours"] < old["core_hours"]
 
 
+def test_baseline_comparison_with_trained_compares_the_late_case_last(capsys, monkeypatch, tmp_path):
+    (tmp_path / "agents").mkdir()
+    (tmp_path / "agents" / "bench.py").write_text("")
+    calls = []
+
+    def fake_run(source, mode, preset, trained=False):
+        side = "baseline" if source == tmp_path.resolve() else "new"
+        calls.append((side, mode, preset, trained))
+        rate = {"baseline": 10.0, "new": 15.0}[side] * (0.5 if trained else 1.0)
+        return {"steps_per_s": rate, "steps_per_s_with_eval": rate, "eval_s": 1.0, "share_of_depth0_with_eval": 0.5}
+
+    monkeypatch.setattr(bench, "run_in_source", fake_run)
+    parser = argparse.ArgumentParser()
+    bench.add_arguments(parser)
+    args = parser.parse_args(["--json", "--presets", "fast", "--modes", "1v1", "--trained", "--baseline-source", str(tmp_path)])
+    assert bench.main(args) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert calls == [("baseline", "1v1", "fast", False), ("new", "1v1", "fast", False)] * 2 + \
+        [("baseline", "1v1", "fast", True), ("new", "1v1", "fast", True)] * 2
+    late = out["cases"]["1v1 fast trained"]
+    assert late["ratio"]["steps_per_s_with_eval"] == 1.5 and late["new"]["share_of_depth0_with_eval"] == [0.5, 0.5]
+
+
 def test_figures_of_the_older_shape_read_by_mode_then_preset():
     """A saved file or an older --baseline-source tree: 1v1 presets at the top, 2v2 under "2v2"."""
     fast, slow = {"steps_per_s": 2.0}, {"steps_per_s": 1.0}
