@@ -24,7 +24,7 @@ allocation costs as much as the arithmetic. The operations are the ones ``F.line
 the activations call (``addmm``, ``tanh_``, ``_softmax``), so the bits are the same as
 allocating (``tests/test_agents_fast_policy.py``). The price is a contract: **what a call
 returns is overwritten by the next call of the same method with as many rows**; copy it
-first to keep it (the rollout buffer and ``to_buttons`` copy).
+first to keep it (the rollout buffer and ``write_buttons`` copy).
 
 Any other policy shape (gSDE, custom extractors, other action spaces) uses SB3's own calls.
 """
