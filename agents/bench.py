@@ -219,7 +219,8 @@ def run_in_source(source: Path, mode: str, preset: str, trained: bool = False) -
         return figures_by_mode(figures)[mode][preset]
     late = figures[TRAINED]
     if "share_of_depth0_with_eval" not in late:
-        late["share_of_depth0_with_eval"] = late["steps_per_s_with_eval"] / figures[mode][preset]["steps_per_s_with_eval"]
+        start = figures_by_mode(figures)[mode][preset]
+        late["share_of_depth0_with_eval"] = late["steps_per_s_with_eval"] / start["steps_per_s_with_eval"]
     return late
 
 

@@ -70,17 +70,14 @@ class _MLP:
     ``name`` names its outputs in an :class:`_Outputs` (``actor0``, ``actor2``, ...)."""
 
     def __init__(self, seq: nn.Sequential, head: nn.Linear, name: str):
-        self.steps = [_Linear(m) if isinstance(m, nn.Linear) else m for m in seq] + [_Linear(head)]
+        # each step a _Linear, or an activation as a function of h (in place where it can be)
+        self.steps = [_Linear(m) if isinstance(m, nn.Linear) else _IN_PLACE.get(type(m), m.forward)
+                      for m in [*seq, head]]
         self.names = [f"{name}{k}" for k in range(len(self.steps))]
 
     def __call__(self, h: torch.Tensor, outputs: "_Outputs") -> torch.Tensor:
         for step, name in zip(self.steps, self.names):
-            if isinstance(step, _Linear):
-                h = step(h, outputs.get(name, (h.shape[0], step.width)))
-            elif type(step) in _IN_PLACE:
-                h = _IN_PLACE[type(step)](h)
-            else:
-                h = step.forward(h)
+            h = step(h, outputs.get(name, (h.shape[0], step.width))) if isinstance(step, _Linear) else step(h)
         return h
 
 

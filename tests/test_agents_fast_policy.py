@@ -111,7 +111,8 @@ def test_reused_outputs_give_the_bits_of_a_fresh_sampler(space):
     got_forward = [t.clone() for t in used.forward(obs)]
     sampled = used.sample(obs)
     got_sample = sampled.clone()
-    used.forward(obs[:7])  # another batch size and the other method leave it alone
+    used.forward(obs)  # the other method with as many rows, and the same method with
+    used.sample(obs[:7])  # other rows, leave it alone
     assert torch.equal(sampled, got_sample)
     torch.manual_seed(2)
     fresh = FastSampler(policy)
