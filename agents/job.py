@@ -78,6 +78,13 @@ class JobInterrupted(Exception):
 
 
 @dataclass
+class StopRequest:
+    """The signal (``"SIGTERM"`` or ``"SIGINT"``) that asked the job to checkpoint and stop, if any."""
+
+    signal_name: str | None = None
+
+
+@dataclass
 class JobResult:
     out_dir: Path
     job_id: str
@@ -109,33 +116,36 @@ def run_job(config: JobConfig, out_dir: Path | str, job_id: str | None = None,
             on_progress: Callable[[dict[str, Any]], None] | None = None) -> JobResult:
     """Run the job in ``out_dir``, resuming from its newest valid checkpoint if it has one."""
     out_dir = Path(out_dir)
-    job = TrainingJob(config, out_dir, job_id or out_dir.name)
-    with _stop_on_signals(job):
-        return job.run(on_progress)
+    # The handlers go in before the job is built: building it (the learners, their
+    # optimizers) takes seconds, and a stop asked for meanwhile is the job's to obey.
+    with _stop_on_signals() as stop:
+        return TrainingJob(config, out_dir, job_id or out_dir.name, stop).run(on_progress)
 
 
 @contextlib.contextmanager
-def _stop_on_signals(job: "TrainingJob"):
-    """SIGTERM / SIGINT ask the job to checkpoint and stop (a second SIGINT stops at once)."""
+def _stop_on_signals():
+    """SIGTERM / SIGINT ask the job to checkpoint and stop (a second SIGINT stops at once).
+    Yields the :class:`StopRequest` the handlers fill in."""
+    stop = StopRequest()
     if threading.current_thread() is not threading.main_thread():
-        yield  # signals are only delivered to the main thread; the caller handles them
+        yield stop  # signals are only delivered to the main thread; the caller handles them
         return
 
     def handler(signum, frame):
-        if job.stop_requested is not None and signum == signal.SIGINT:
+        if stop.signal_name is not None and signum == signal.SIGINT:
             raise KeyboardInterrupt
-        job.stop_requested = signal.Signals(signum).name
+        stop.signal_name = signal.Signals(signum).name
 
     previous = {s: signal.signal(s, handler) for s in (signal.SIGTERM, signal.SIGINT)}
     try:
-        yield
+        yield stop
     finally:
         for s, h in previous.items():
             signal.signal(s, h)
     # The job finished although a stop was asked for (the signal came during its last
     # rollout): the request is for the caller too (a worker must not claim another job).
-    if job.stop_requested is not None:
-        signal.raise_signal(signal.Signals[job.stop_requested])
+    if stop.signal_name is not None:
+        signal.raise_signal(signal.Signals[stop.signal_name])
 
 
 def package_versions() -> dict[str, str]:
@@ -151,11 +161,11 @@ def package_versions() -> dict[str, str]:
 class TrainingJob:
     """The state of one job and the steps of its loop (see the module docstring)."""
 
-    def __init__(self, config: JobConfig, out_dir: Path, job_id: str):
+    def __init__(self, config: JobConfig, out_dir: Path, job_id: str, stop: StopRequest | None = None):
         self.config = config
         self.out_dir = out_dir
         self.job_id = job_id
-        self.stop_requested: str | None = None
+        self.stop = stop if stop is not None else StopRequest()
         self.checkpoint_dir = out_dir / CHECKPOINTS_DIR
         self.champions = ChampionStore(out_dir / CHAMPIONS_DIR)
         self.counters = Counters(next_eval_step=config.curriculum.eval_every)
@@ -182,6 +192,11 @@ class TrainingJob:
         self.live: TensorBoardStream | None = None  # config.tensorboard: live scalars (slimebot.agents.live)
         self._started = time.monotonic()
         self._start_step = 0
+
+    @property
+    def stop_requested(self) -> str | None:
+        """The signal that asked the job to stop, if one did: it checkpoints after this rollout."""
+        return self.stop.signal_name
 
     @property
     def curriculum(self) -> DepthCurriculum:

@@ -1,12 +1,15 @@
 """What the whole session shares: the game's step compiled once (or loaded from numba's
 cache) before any test starts worker processes, so that they all load the cached machine
 code rather than each compiling it on a fresh checkout (slimebot.envs.jit); and the two
-smoke jobs, trained once for the session."""
+smoke jobs, trained once for the session; and ``hold``, which holds the jobs of the
+processes a test starts at chosen steps (``tests/hold/sitecustomize.py``)."""
 
 from __future__ import annotations
 
+import importlib.util
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -55,3 +58,48 @@ def smoke_jobs(tmp_path_factory) -> dict[str, tuple[Path, subprocess.CompletedPr
     started = {mode: start_measuring_memory(job_file, root / job_file.stem, *(["--quiet"] if mode == "2v2" else []))
                for mode, job_file in SMOKE_JOB_FILES.items()}
     return {mode: (root / SMOKE_JOB_FILES[mode].stem, *measured(process)) for mode, process in started.items()}
+
+
+def _hold_module():
+    spec = importlib.util.spec_from_file_location("slimebot_test_hold", REPO / "tests" / "hold" / "sitecustomize.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)  # in this process it only defines the functions (no hold variables here)
+    return module
+
+
+class Hold:
+    """Jobs held at chosen steps, in the processes started with :meth:`environment`."""
+
+    def __init__(self, folder: Path):
+        self.folder = folder
+        self._module = _hold_module()
+
+    def environment(self, *steps: int) -> dict[str, str]:
+        return self._module.environment(self.folder, *steps)
+
+    def held(self, sweep_dir: Path, step: int) -> list[str]:
+        return self._module.held(self.folder, sweep_dir, step)
+
+    def wait(self, sweep_dir: Path, step: int, timeout: float = 180) -> list[str]:
+        """The ids of the jobs of ``sweep_dir`` held at ``step``, once there is one."""
+        deadline = time.monotonic() + timeout
+        while not (jobs := self.held(sweep_dir, step)):
+            assert time.monotonic() < deadline, f"no job of {sweep_dir} held at step {step:,} in {timeout} s"
+            time.sleep(0.05)
+        return jobs
+
+    def release(self, sweep_dir: Path) -> None:
+        self._module.release(self.folder, sweep_dir)
+
+
+@pytest.fixture
+def hold(tmp_path) -> Hold:
+    folder = tmp_path / "holds"
+    folder.mkdir()
+    return Hold(folder)
+
+
+@pytest.fixture(scope="module")
+def module_hold(tmp_path_factory) -> Hold:
+    """One hold folder for a module's long-lived processes (a Dask cluster's workers)."""
+    return Hold(tmp_path_factory.mktemp("holds"))

@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
+import os
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
@@ -66,21 +66,55 @@ def train_command(job_file: Path, out: Path) -> list[str]:
     return [sys.executable, "-m", "slimebot.orchestrator.cli", "train", str(job_file), "--out", str(out), "--quiet"]
 
 
-def kill_after_checkpoints(job_file: Path, out: Path, n_checkpoints: int, extra_delay_s: float,
-                           sig: signal.Signals = signal.SIGKILL) -> int:
-    """Start (or resume) the job; send ``sig`` once it has written ``n_checkpoints`` new
-    checkpoints, plus a delay (so mid-rollout). Returns the exit code."""
-    folder = out / "checkpoints"
-    before = list_checkpoints(folder)[-1].name if folder.is_dir() and list_checkpoints(folder) else ""
-    proc = subprocess.Popen(train_command(job_file, out), stderr=subprocess.PIPE)
-    deadline = time.monotonic() + 120
-    while len([p for p in list_checkpoints(folder) if p.name > before]) < n_checkpoints if folder.is_dir() else True:
-        assert proc.poll() is None, f"job ended before it was killed: {proc.stderr.read().decode()}"
-        assert time.monotonic() < deadline
-        time.sleep(0.01)
-    time.sleep(extra_delay_s)
+# The job's own CLI, in a process that stops itself (SIGSTOP) at argv[1]: once the rollout
+# that reaches that step is collected, before its update, or with "build", once the job's
+# learners are built (before its first step). The test then signals it from outside. The
+# job is signalled at a count of steps, not after a delay, so the test is the same on a fast
+# machine and a loaded one (with a delay, a fast job could end before its signal came).
+PAUSING_TRAIN = """
+import os, runpy, signal, sys
+from slimebot.agents import job
+where = sys.argv.pop(1)
+def pause():
+    os.kill(os.getpid(), signal.SIGSTOP)
+if where == "build":
+    make_learners = job.make_learners
+    def make_learners_then_pause(config, obs_dim):
+        learners = make_learners(config, obs_dim)
+        pause()
+        return learners
+    job.make_learners = make_learners_then_pause
+else:
+    pause_at, collect = int(where), job.collect_rollout
+    def collect_then_pause(games, learners, opponent, n_steps, action_space_name, steps_before):
+        rollout = collect(games, learners, opponent, n_steps, action_space_name, steps_before)
+        if steps_before < pause_at <= steps_before + rollout.steps:
+            pause()
+        return rollout
+    job.collect_rollout = collect_then_pause
+runpy.run_module("slimebot.orchestrator.cli", run_name="__main__")
+"""
+
+
+def signal_at_step(job_file: Path, out: Path, step: int | str, sig: signal.Signals) -> int:
+    """Start (or resume) the job, stop it once it has collected the rollout reaching ``step``
+    (mid-iteration: the rollout is in memory, its update not done) or, with ``"build"``, while
+    it is built; send ``sig`` and let it go on. Returns the exit code (negative: the signal
+    that ended it)."""
+    command = [sys.executable, "-c", PAUSING_TRAIN, str(step), *train_command(job_file, out)[3:]]
+    proc = subprocess.Popen(command)
+    _, status = os.waitpid(proc.pid, os.WUNTRACED)  # returns when the job stops itself (or ends)
+    if not os.WIFSTOPPED(status):
+        proc.returncode = os.waitstatus_to_exitcode(status)
+        where = f"step {step:,}" if isinstance(step, int) else step
+        pytest.fail(f"the job ended (exit {proc.returncode}) before it was stopped at {where} (its stderr is above)")
     proc.send_signal(sig)
-    return proc.wait(timeout=60)
+    proc.send_signal(signal.SIGCONT)
+    return proc.wait(timeout=120)
+
+
+def newest_checkpoint_step(out: Path) -> int:
+    return int(list_checkpoints(out / "checkpoints")[-1].stem.removeprefix("ckpt-"))
 
 
 @pytest.mark.parametrize("job", [JOB_1V1, JOB_2V2], ids=["1v1", "2v2"])
@@ -90,18 +124,23 @@ def test_sigkill_then_resume_equals_uninterrupted(tmp_path, job):
     job_file = tmp_path / "job.toml"
     job_file.write_text(tomli_w.dumps(job))
 
-    # The uninterrupted run goes on beside the interrupted one (the second core is free:
-    # the jobs run one torch thread each, and their bits do not depend on the timing).
+    # The uninterrupted run goes on beside the interrupted one (the jobs run one torch
+    # thread each, and their bits do not depend on the timing).
     straight = tmp_path / "straight"
     straight_run = subprocess.Popen(train_command(job_file, straight))
+    rollout, every = config.steps_per_rollout, config.checkpoint_every
+    assert every % rollout == 0 and 3 * every + rollout < config.total_steps  # the stages below fit
     try:
         killed = tmp_path / "killed"
-        kill_after_checkpoints(job_file, killed, n_checkpoints=1, extra_delay_s=0.3)
-        # SIGTERM: the job checkpoints at the end of its rollout and exits with 143
-        newest = list_checkpoints(killed / "checkpoints")[-1].name
-        assert kill_after_checkpoints(job_file, killed, n_checkpoints=1, extra_delay_s=0.1, sig=signal.SIGTERM) == 143
-        assert list_checkpoints(killed / "checkpoints")[-1].name > newest
-        kill_after_checkpoints(job_file, killed, n_checkpoints=1, extra_delay_s=0.0)
+        # SIGKILL a rollout past the first checkpoint: that rollout and its update are lost
+        assert signal_at_step(job_file, killed, every + rollout, signal.SIGKILL) == -signal.SIGKILL
+        assert newest_checkpoint_step(killed) == every
+        # SIGTERM: the job updates, checkpoints there (off the checkpoint_every grid), exits 143
+        assert signal_at_step(job_file, killed, 2 * every + rollout, signal.SIGTERM) == 143
+        assert newest_checkpoint_step(killed) == 2 * every + rollout
+        # SIGKILL again: the job resumed from that checkpoint and wrote the next one on the grid
+        assert signal_at_step(job_file, killed, 3 * every + rollout, signal.SIGKILL) == -signal.SIGKILL
+        assert newest_checkpoint_step(killed) == 3 * every
         subprocess.run(train_command(job_file, killed), check=True)
         assert straight_run.wait(timeout=120) == 0
     finally:
@@ -110,3 +149,13 @@ def test_sigkill_then_resume_equals_uninterrupted(tmp_path, job):
 
     assert_same_run(straight, killed, names)
     assert payloads(straight)["/selfplay/champion"], "the run should have made champions"
+
+
+def test_a_stop_asked_for_while_the_job_is_built_stops_it_after_its_first_rollout(tmp_path):
+    """Building a job (its learners and their optimizers) takes seconds; a SIGTERM then is
+    the job's to obey: it checkpoints after its first rollout and exits 143."""
+    config = JobConfig.from_dict(JOB_1V1)
+    job_file = tmp_path / "job.toml"
+    job_file.write_text(tomli_w.dumps(JOB_1V1))
+    assert signal_at_step(job_file, tmp_path / "out", "build", signal.SIGTERM) == 143
+    assert newest_checkpoint_step(tmp_path / "out") == config.steps_per_rollout

@@ -45,9 +45,11 @@ seed = {seeds}
 """
 
 
-# Jobs that a test stops on purpose run this long: the stop takes a second or two to reach
-# a job (a lease renewal, a Dask control record), in which a 16k-step job can finish.
-STOPPED_JOB_STEPS = 49_152
+# A test that stops, kills or cancels a running job holds it first (the conftest's ``hold``):
+# three rollouts in, past the first checkpoint (4,096) and before the second. The job waits
+# there until it is stopped, killed or released, so the test acts on a running job at a
+# known step however fast the machine is.
+HELD_AT = 6_144
 
 
 def tiny_sweep(tmp_path: Path, seeds: list[int], total_steps: int = 12_288, name: str = "tiny.toml") -> Path:
@@ -60,9 +62,10 @@ def slimebot(*args: str) -> list[str]:
     return [sys.executable, "-m", "slimebot.orchestrator.cli", *args]
 
 
-def run_sweep(sweep_file: Path, results: Path, *options: str, timeout: float = 240) -> subprocess.CompletedProcess:
+def run_sweep(sweep_file: Path, results: Path, *options: str, timeout: float = 240,
+              env: dict[str, str] | None = None) -> subprocess.CompletedProcess:
     return subprocess.run(slimebot("sweep", "run", str(sweep_file), "--results", str(results), "--quiet", *options),
-                          capture_output=True, text=True, timeout=timeout, cwd=ROOT)
+                          capture_output=True, text=True, timeout=timeout, cwd=ROOT, env=env)
 
 
 def start_sweep(sweep_file: Path, results: Path, *options: str, **popen) -> subprocess.Popen:
@@ -119,18 +122,10 @@ def wait_for(condition, timeout: float = 120, what: str = "condition"):
     raise AssertionError(f"timed out waiting for {what}")
 
 
-def running_job(db: Path, min_steps: int) -> tuple[str, str] | None:
-    """(job id, lease owner) of a job running past ``min_steps``, if any."""
-    if not db.exists():
-        return None
+def owner_pid(db: Path, job_id: str) -> int:
+    """The process id of the worker that holds ``job_id``'s lease."""
     with JobQueue(db) as queue:
-        for row in queue.jobs():
-            if row.state == "running" and (row.steps_done or 0) >= min_steps:
-                return row.id, row.lease_owner
-    return None
-
-
-def owner_pid(owner: str) -> int:
+        owner = queue.job(job_id).lease_owner
     return int(owner.split(":")[1])
 
 
@@ -152,16 +147,17 @@ def test_smoke_sweep_end_to_end_with_two_workers_then_figures(tmp_path):
     assert list((results / "figures").glob("*.png"))
 
 
-def test_a_sigkilled_worker_s_job_resumes_from_its_checkpoint(tmp_path):
+def test_a_sigkilled_worker_s_job_resumes_from_its_checkpoint(tmp_path, hold):
     results = tmp_path / "runs"
-    sweep = tiny_sweep(tmp_path, [0, 1], total_steps=20_480)
-    launcher = start_sweep(sweep, results, "--workers", "2", "--lease-seconds", "5")
-    job_id, owner = wait_for(lambda: running_job(results / "tiny" / "queue.sqlite", 6_000), what="a job past 6k steps")
-    os.kill(owner_pid(owner), signal.SIGKILL)
+    sweep = tiny_sweep(tmp_path, [0, 1])
+    launcher = start_sweep(sweep, results, "--workers", "2", "--lease-seconds", "5", env=hold.environment(HELD_AT))
+    job_id = hold.wait(results / "tiny", HELD_AT)[0]
+    os.kill(owner_pid(results / "tiny" / "queue.sqlite", job_id), signal.SIGKILL)
+    hold.release(results / "tiny")  # the other job goes on
     out, err = launcher.communicate(timeout=240)
     assert launcher.returncode == 0, err
     jobs = assert_all_done_once(results)
-    assert jobs[job_id]["attempts"] == 2 and jobs[job_id]["tries"] == 2 and jobs[job_id]["resumed_from"] >= 4_096
+    assert jobs[job_id]["attempts"] == 2 and jobs[job_id]["tries"] == 2 and jobs[job_id]["resumed_from"] == 4_096
     # the restart is visible: a line in the live view, the tries and the step in the table
     assert f"{job_id}: running again (restart: try 2, resumed from step {jobs[job_id]['resumed_from']:,})" in out
     row = next(line for line in out.splitlines() if line.startswith(job_id))
@@ -170,12 +166,14 @@ def test_a_sigkilled_worker_s_job_resumes_from_its_checkpoint(tmp_path):
         assert "killed by SIGKILL" in queue.job(job_id).error
 
 
-def test_a_sigkilled_launcher_or_a_crash_then_a_rerun_completes(tmp_path):
+def test_a_sigkilled_launcher_or_a_crash_then_a_rerun_completes(tmp_path, hold):
     results = tmp_path / "runs"
     sweep = tiny_sweep(tmp_path, [0, 1], total_steps=16_384)
     db = results / "tiny" / "queue.sqlite"
-    launcher = start_sweep(sweep, results, "--quiet", "--workers", "2", stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    _, owner = wait_for(lambda: running_job(db, 6_000), what="a job past 6k steps")
+    holding = hold.environment(HELD_AT, HELD_AT + 4_096)
+    launcher = start_sweep(sweep, results, "--quiet", "--workers", "2", stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                           env=holding)
+    hold.wait(results / "tiny", HELD_AT)
     workers = psutil.Process(launcher.pid).children()
     launcher.kill()
     launcher.wait()
@@ -188,8 +186,8 @@ def test_a_sigkilled_launcher_or_a_crash_then_a_rerun_completes(tmp_path):
     # Again, and this time the whole machine "crashes": launcher and workers SIGKILLed at
     # once, leaving leases nobody renews. The next run takes the jobs back when they run out.
     launcher = start_sweep(sweep, results, "--quiet", "--workers", "2", "--lease-seconds", "3",
-                           stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    _, owner = wait_for(lambda: running_job(db, 10_000), what="a job past 10k steps")
+                           stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=holding)
+    hold.wait(results / "tiny", HELD_AT + 4_096)  # a job resumed, and held again further on
     everyone = [psutil.Process(launcher.pid), *psutil.Process(launcher.pid).children()]
     for process in everyone:
         process.kill()
@@ -267,15 +265,16 @@ def free_port() -> int:
 
 
 @pytest.fixture(scope="module")
-def dask_cluster(tmp_path_factory):
-    """A scheduler and two single-thread workers (each with its nanny), shared by the tests."""
+def dask_cluster(tmp_path_factory, module_hold):
+    """A scheduler and two single-thread workers (each with its nanny), shared by the tests;
+    their jobs hold at ``HELD_AT`` (``module_hold``)."""
     port = free_port()
     address = f"tcp://127.0.0.1:{port}"
     logs = open(tmp_path_factory.mktemp("dask") / "dask.log", "w")
     scheduler = subprocess.Popen(["dask", "scheduler", "--host", "127.0.0.1", "--port", str(port),
                                   "--no-dashboard"], stdout=logs, stderr=logs, cwd=ROOT)
     workers = subprocess.Popen(["dask", "worker", address, "--host", "127.0.0.1", "--nworkers", "2", "--nthreads", "1",
-                                "--no-dashboard"], stdout=logs, stderr=logs, cwd=ROOT)
+                                "--no-dashboard"], stdout=logs, stderr=logs, cwd=ROOT, env=module_hold.environment(HELD_AT))
     from distributed import Client
 
     with Client(address, timeout="60s") as client:
@@ -310,17 +309,18 @@ def job_process_of(job_id: str) -> psutil.Process | None:
     return None
 
 
-def test_dask_backend_survives_a_lost_worker(tmp_path, dask_cluster):
+def test_dask_backend_survives_a_lost_worker(tmp_path, dask_cluster, module_hold):
     results = tmp_path / "runs"
-    sweep = tiny_sweep(tmp_path, [0, 1], total_steps=20_480)
+    sweep = tiny_sweep(tmp_path, [0, 1])
     launcher = start_sweep(sweep, results, "--dask", dask_cluster)
-    job_id, _ = wait_for(lambda: running_job(results / "tiny" / "queue.sqlite", 6_000), what="a job past 6k steps")
+    job_id = module_hold.wait(results / "tiny", HELD_AT)[0]
     # that job's process (the one whose open log segment is in its folder), not the other job's
     victims = [wait_for(lambda: job_process_of(job_id), what=f"the job process of {job_id}")]
     dask_worker = victims[0].parent()
     dask_worker.kill()  # the Dask worker process (its nanny restarts it); its job process dies with it
     psutil.wait_procs([victims[0]], timeout=10)
     assert not victims[0].is_running() or victims[0].status() == psutil.STATUS_ZOMBIE
+    module_hold.release(results / "tiny")  # the other job goes on
     out, err = launcher.communicate(timeout=300)
     assert launcher.returncode == 0, err
     jobs = assert_all_done_once(results)
@@ -337,12 +337,13 @@ def default_sigint() -> None:
 
 
 @pytest.mark.parametrize("backend", [["--workers", "2"], ["--dask", "local"]], ids=["local", "dask-local"])
-def test_ctrl_c_checkpoints_running_jobs_and_a_rerun_resumes(tmp_path, backend):
+def test_ctrl_c_checkpoints_running_jobs_and_a_rerun_resumes(tmp_path, backend, hold):
     results = tmp_path / "runs"
-    sweep = tiny_sweep(tmp_path, [0, 1], total_steps=STOPPED_JOB_STEPS)
+    sweep = tiny_sweep(tmp_path, [0, 1])
     db = results / "tiny" / "queue.sqlite"
-    launcher = start_sweep(sweep, results, "--quiet", *backend, start_new_session=True, preexec_fn=default_sigint)
-    wait_for(lambda: running_job(db, 6_000), what="a job past 6k steps")
+    launcher = start_sweep(sweep, results, "--quiet", *backend, start_new_session=True, preexec_fn=default_sigint,
+                           env=hold.environment(HELD_AT))
+    hold.wait(results / "tiny", HELD_AT)
     os.killpg(launcher.pid, signal.SIGINT)  # what Ctrl-C in a terminal does: SIGINT to the whole process group
     out, err = launcher.communicate(timeout=120)
     assert launcher.returncode == 130 and "run the same command again to resume" in err
@@ -357,15 +358,19 @@ def test_ctrl_c_checkpoints_running_jobs_and_a_rerun_resumes(tmp_path, backend):
     assert_all_done_once(results, attempts=1)
 
 
-def test_cancel_stops_a_running_job_and_retry_finishes_it(tmp_path):
+def test_cancel_stops_a_running_job_and_retry_finishes_it(tmp_path, hold):
     results = tmp_path / "runs"
-    sweep = tiny_sweep(tmp_path, [0, 1], total_steps=STOPPED_JOB_STEPS)
-    db = results / "tiny" / "queue.sqlite"
-    launcher = start_sweep(sweep, results, "--quiet", "--workers", "1", "--lease-seconds", "4")
-    job_id, _ = wait_for(lambda: running_job(db, 4_000), what="a job past 4k steps")
+    sweep = tiny_sweep(tmp_path, [0, 1])
+    launcher = start_sweep(sweep, results, "--quiet", "--workers", "1", "--lease-seconds", "4",
+                           env=hold.environment(HELD_AT))
+    job_id = hold.wait(results / "tiny", HELD_AT)[0]
     cancel = subprocess.run(slimebot("sweep", "cancel", "--results", str(results), job_id),
                             capture_output=True, text=True, cwd=ROOT)
     assert cancel.returncode == 0 and job_id in cancel.stdout
+    # its worker sees the cancel at a heartbeat and stops the job, which checkpoints where it held
+    wait_for(lambda: list((results / "tiny" / job_id / "checkpoints").glob(f"*{HELD_AT:012d}*")),
+             what="the cancelled job's checkpoint")
+    hold.release(results / "tiny")  # the other job goes on
     out, err = launcher.communicate(timeout=180)
     assert launcher.returncode == 0, err  # the other job ran; the cancelled one stopped
     jobs = status(results)
@@ -377,12 +382,11 @@ def test_cancel_stops_a_running_job_and_retry_finishes_it(tmp_path):
     assert_all_done_once(results)
 
 
-def test_dask_tasks_stop_when_their_launcher_is_lost_and_a_new_launcher_resumes(tmp_path, dask_cluster):
+def test_dask_tasks_stop_when_their_launcher_is_lost_and_a_new_launcher_resumes(tmp_path, dask_cluster, module_hold):
     results = tmp_path / "runs"
-    sweep = tiny_sweep(tmp_path, [0], total_steps=20_480)
-    db = results / "tiny" / "queue.sqlite"
+    sweep = tiny_sweep(tmp_path, [0])
     launcher = start_sweep(sweep, results, "--quiet", "--dask", dask_cluster, "--lease-seconds", "4")
-    wait_for(lambda: running_job(db, 4_000), what="a job past 4k steps")
+    module_hold.wait(results / "tiny", HELD_AT)
     job = wait_for(lambda: [p for p in job_processes() if p.is_running()], what="the job's process")[0]
     launcher.kill()  # the task keeps running on the cluster, but hears nothing from its launcher
     launcher.communicate()
