@@ -39,7 +39,7 @@ def main() -> int:
     if stop.set:
         outcome = "interrupted"
     else:
-        reporter = ProgressReporter(lambda progress: send({"progress": progress}))
+        reporter = ProgressReporter(lambda progress: send({"progress": progress}), stop)
         outcome = function(spec["config"], Path(spec["out_dir"]), spec["job_id"], reporter)
         reporter.flush()
     send({"outcome": outcome})

@@ -104,15 +104,25 @@ class _Heartbeat(threading.Thread):
 
 class ProgressReporter:
     """The ``on_progress`` callback: keeps the latest report, writes it to the queue at
-    most once a second (and at once when a checkpoint was taken)."""
+    most once a second (and at once when a checkpoint was taken).
 
-    def __init__(self, write: Callable[[dict], Any]):
+    With ``stop``, the process's :class:`StopFlag`: a stop signal that the flag caught while
+    a job was starting, before the job's own handlers were in place, is the job's. It is
+    sent again (SIGTERM to this process) at the job's first report, and the job then
+    checkpoints and stops after its next rollout."""
+
+    def __init__(self, write: Callable[[dict], Any], stop: StopFlag | None = None):
         self._write = write
+        self._stop = stop
+        self._stop_passed_on = False
         self._last_time = 0.0
         self._last_checkpoint = None
         self.latest: dict[str, Any] | None = None
 
     def __call__(self, progress: dict[str, Any]) -> None:
+        if self._stop is not None and self._stop.set and not self._stop_passed_on:
+            self._stop_passed_on = True
+            os.kill(os.getpid(), signal.SIGTERM)
         self.latest = dict(progress)
         now = time.monotonic()
         checkpoint = progress.get("checkpoint_step")
@@ -126,8 +136,10 @@ class ProgressReporter:
 
 
 def run_claimed_job(queue: JobQueue, job: JobRow, sweep_dir: Path, owner: str, lease_s: float,
-                    max_attempts: int, job_function: JobFunction, parent_pid: int | None = None) -> str:
-    """Run a job this worker has claimed, keeping its lease and progress up to date.
+                    max_attempts: int, job_function: JobFunction, parent_pid: int | None = None,
+                    stop: StopFlag | None = None) -> str:
+    """Run a job this worker has claimed, keeping its lease and progress up to date
+    (``stop``: the worker's flag, see :class:`ProgressReporter`).
 
     Returns the outcome: ``"done"``, ``"interrupted"`` (released, to resume later),
     ``"cancelled"`` or ``"lost"`` (taken from us), ``"pending"`` (failed, will be retried)
@@ -135,7 +147,7 @@ def run_claimed_job(queue: JobQueue, job: JobRow, sweep_dir: Path, owner: str, l
     """
     heartbeat = _Heartbeat(queue.path, job.id, owner, lease_s, parent_pid)
     heartbeat.start()
-    reporter = ProgressReporter(lambda progress: queue.report_progress(job.id, owner, progress))
+    reporter = ProgressReporter(lambda progress: queue.report_progress(job.id, owner, progress), stop)
     try:
         outcome = job_function(job.config, sweep_dir / job.id, job.id, reporter)
     except Exception:
@@ -154,7 +166,8 @@ def run_claimed_job(queue: JobQueue, job: JobRow, sweep_dir: Path, owner: str, l
 
 
 class StopFlag:
-    """Set by SIGTERM/SIGINT between jobs (during a job, the job function handles them)."""
+    """Set by SIGTERM/SIGINT between jobs (during a job, the job function handles them; one
+    that comes as a job starts, before its handlers, :class:`ProgressReporter` passes on)."""
 
     def __init__(self):
         self.set = False
@@ -187,7 +200,8 @@ def worker_loop(db_path: str, sweep_dir: str, token: str, lease_s: float, max_at
             if stop.set:  # told to stop while claiming
                 queue.release(job.id, owner)
                 return
-            outcome = run_claimed_job(queue, job, Path(sweep_dir), owner, lease_s, max_attempts, function, parent_pid)
+            outcome = run_claimed_job(queue, job, Path(sweep_dir), owner, lease_s, max_attempts, function, parent_pid,
+                                      stop)
             if outcome == "interrupted":
                 return  # we were told to stop; the job waits, checkpointed, for the next run
     finally:

@@ -153,6 +153,34 @@ def test_a_sigkilled_worker_s_job_resumes_and_logs_every_step_once(tmp_path):
         assert logged_steps(tmp_path / job_id) == list(range(1, 201))
 
 
+def test_a_stop_that_comes_before_the_job_s_own_handlers_reaches_the_job(tmp_path):
+    """SIGTERM to a worker whose job has started but not yet installed its handlers (a
+    training job being built) is caught by the worker's flag: the worker passes it on at
+    the job's first progress report, and the job stops there instead of running to its end."""
+    import psutil
+    import threading
+
+    db = make_queue(tmp_path, step_configs(1, 100, pause_on_first_start=True))
+
+    def stop_the_paused_worker() -> None:
+        while True:
+            for child in psutil.Process().children():
+                if child.status() == psutil.STATUS_STOPPED:
+                    child.send_signal(signal.SIGTERM)
+                    child.send_signal(signal.SIGCONT)
+                    return
+            time.sleep(0.02)
+
+    stopper = threading.Thread(target=stop_the_paused_worker)
+    stopper.start()
+    assert LocalBackend(workers=1, lease_s=5, max_attempts=3, job_function=STEP_JOB).run(db, tmp_path) is False
+    stopper.join()
+    row = JobQueue(db).job("job0")
+    # stopped after its first step, then run again by a new worker: every step logged once
+    assert (row.state, row.tries, row.attempts) == ("done", 2, 1)
+    assert logged_steps(tmp_path / "job0") == list(range(1, 101))
+
+
 def test_every_registered_backend_offers_the_backend_interface():
     from slimebot.orchestrator.backend import BACKENDS, Backend, make_backend
     from slimebot.orchestrator.dask_backend import DaskBackend

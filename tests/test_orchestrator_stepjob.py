@@ -5,6 +5,8 @@ step at a time, logs every step to an open log segment, and at each checkpoint c
 segment (rename) and saves its state (atomic replace), so that a crash loses only the
 open segment and a resume continues from the checkpoint. SIGTERM/SIGINT: checkpoint,
 return "interrupted". ``fail_on_attempt``: raise on the given attempts (an error path).
+``pause_on_first_start``: on its first start, stop the process (SIGSTOP) before its own
+signal handlers are in place, as a job is while it is being built.
 
 The tests in this file check the job function itself; the queue tests use it.
 """
@@ -43,6 +45,8 @@ def step_job(config: dict, out_dir: Path, job_id: str, on_progress) -> str:
     state = json.loads(checkpoint.read_text()) if checkpoint.exists() else {"step": 0, "value": config["seed"], "segments": 0}
     for stale in (out_dir / "log").glob("*.part"):
         stale.unlink()
+    if attempt == 1 and config.get("pause_on_first_start"):
+        os.kill(os.getpid(), signal.SIGSTOP)
     stop = []
     previous = {s: signal.signal(s, lambda signum, frame: stop.append(signum)) for s in (signal.SIGTERM, signal.SIGINT)}
     try:
