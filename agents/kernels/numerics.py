@@ -1,0 +1,164 @@
+"""The transcendental functions of the compiled learner, written out so that every CPU gives their bits.
+
+torch's ``tanh``, ``exp`` and ``log`` come from MKL, SLEEF or the C library, chosen by the
+CPU's instruction set and the library's version, and their last bits differ between them.
+These are built from ``+ - * /`` and ``sqrt`` only (each an IEEE-754 operation, correctly
+rounded on every CPU), evaluated in float64 in the written order (:mod:`slimebot.envs.jit`'s
+rules: no fast-math, so no reassociation and no FMA contraction), with no table and no
+branch in the hot ones, so that a loop over them vectorizes without changing a bit.
+
+Accuracy: each is within about 5e-14 relative of the true value (float64), so rounded to
+float32, as the learner stores everything, it is the correctly rounded float32 except in
+about one case in a million, where it is one unit in the last place off: as close to
+torch's float32 results as torch's own libraries are to each other
+(``tests/test_agents_kernels_numerics.py`` measures it against ``math``).
+
+- :func:`exp_neg` is the core: e^-y for 0 <= y <= 128 as (e^-(y/256))^256, the inner
+  value a degree-14 Taylor polynomial (|y/256| <= 1/2, remainder below 1e-16 relative),
+  then eight squarings (each doubles the relative error: at most 5.2e-14 in all, measured
+  over [0, 128]). y is clamped at 128: e^-128 is below float32's smallest number, so
+  nothing stored as float32 moves.
+- :func:`tanh` and :func:`sigmoid` take e^-|x| from it (tanh near 0 from
+  :func:`expm1_neg_small`, where 1 - e^-2|x| would cancel); :func:`exp` takes 1/e^-x for x > 0.
+- :func:`log` (x in (0, 2^126]): x scaled by powers of two (exact) into [sqrt(1/2), sqrt(2)),
+  then log(m) = 2 atanh((m - 1)/(m + 1)) as an odd series; :func:`log1p` as Kahan's
+  log(1 + t) * t / ((1 + t) - 1), exact to rounding for small t.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from slimebot.envs.jit import compiled
+
+_LN2 = 0.6931471805599453
+_SQRT2 = 1.4142135623730951
+# 1/k! for k = 0..15: the Taylor coefficients of e^z, Horner from the highest.
+_INV_FACTORIAL = tuple(1.0 / float(np.prod(np.arange(1, k + 1, dtype=np.float64))) for k in range(16))
+(_F0, _F1, _F2, _F3, _F4, _F5, _F6, _F7, _F8, _F9, _F10, _F11, _F12, _F13, _F14, _F15) = _INV_FACTORIAL
+_EXP_NEG_MAX = 128.0
+
+
+@compiled
+def exp_neg(y):
+    """e^-y for y >= 0 (float64); y above 128 gives e^-128 (below any float32)."""
+    y = min(y, _EXP_NEG_MAX)
+    z = y * (-1.0 / 256.0)  # exact: a power of two
+    p = _F14
+    p = p * z + _F13
+    p = p * z + _F12
+    p = p * z + _F11
+    p = p * z + _F10
+    p = p * z + _F9
+    p = p * z + _F8
+    p = p * z + _F7
+    p = p * z + _F6
+    p = p * z + _F5
+    p = p * z + _F4
+    p = p * z + _F3
+    p = p * z + _F2
+    p = p * z + _F1
+    p = p * z + _F0
+    p = p * p  # ^2
+    p = p * p  # ^4
+    p = p * p  # ^8
+    p = p * p  # ^16
+    p = p * p  # ^32
+    p = p * p  # ^64
+    p = p * p  # ^128
+    return p * p  # ^256
+
+
+@compiled
+def exp(x):
+    """e^x (float64) for x <= 128; x < -128 gives e^-128."""
+    if x > 0.0:
+        return 1.0 / exp_neg(x)
+    return exp_neg(-x)
+
+
+@compiled
+def expm1_neg_small(y):
+    """e^-y - 1 for 0 <= y <= 1/2 (float64), as -y times its Taylor series (no cancellation)."""
+    z = -y
+    p = _F15
+    p = p * z + _F14
+    p = p * z + _F13
+    p = p * z + _F12
+    p = p * z + _F11
+    p = p * z + _F10
+    p = p * z + _F9
+    p = p * z + _F8
+    p = p * z + _F7
+    p = p * z + _F6
+    p = p * z + _F5
+    p = p * z + _F4
+    p = p * z + _F3
+    p = p * z + _F2
+    p = p * z + _F1
+    return p * z
+
+
+@compiled
+def tanh(x):
+    """tanh(x) (float64), its sign x's: (1 - e) / (1 + e) with e = e^-2|x|, or for |x| < 1/4,
+    where 1 - e would cancel, -m / (2 + m) with m = e - 1 from its own series."""
+    a = abs(x)
+    if a < 0.25:
+        m = expm1_neg_small(2.0 * a)
+        t = -m / (2.0 + m)
+    else:
+        e = exp_neg(2.0 * a)
+        t = (1.0 - e) / (1.0 + e)
+    return t if x >= 0.0 else -t
+
+
+@compiled
+def sigmoid(x):
+    """1 / (1 + e^-x) (float64), from e^-|x| on both sides so that nothing overflows."""
+    e = exp_neg(abs(x))
+    return 1.0 / (1.0 + e) if x >= 0.0 else e / (1.0 + e)
+
+
+@compiled
+def log(x):
+    """The natural logarithm (float64) of 0 < x <= 2^126 (a float32's range)."""
+    k = 0.0
+    m = x
+    while m >= _SQRT2:
+        m *= 0.5
+        k += 1.0
+    while m < _SQRT2 * 0.5:
+        m *= 2.0
+        k -= 1.0
+    z = (m - 1.0) / (m + 1.0)  # |z| <= 0.1716
+    z2 = z * z
+    # 2 atanh(z) = 2 (z + z^3/3 + ... + z^23/23): the next term is below 2e-19 relative
+    s = 1.0 / 23.0
+    s = s * z2 + 1.0 / 21.0
+    s = s * z2 + 1.0 / 19.0
+    s = s * z2 + 1.0 / 17.0
+    s = s * z2 + 1.0 / 15.0
+    s = s * z2 + 1.0 / 13.0
+    s = s * z2 + 1.0 / 11.0
+    s = s * z2 + 1.0 / 9.0
+    s = s * z2 + 1.0 / 7.0
+    s = s * z2 + 1.0 / 5.0
+    s = s * z2 + 1.0 / 3.0
+    s = s * z2 + 1.0
+    return k * _LN2 + 2.0 * z * s
+
+
+@compiled
+def log1p(t):
+    """log(1 + t) (float64) for t >= 0, accurate for small t (Kahan's correction)."""
+    u = 1.0 + t
+    if u == 1.0:
+        return t
+    return log(u) * t / (u - 1.0)
+
+
+@compiled
+def softplus(x):
+    """log(1 + e^x) (float64), as max(x, 0) + log1p(e^-|x|)."""
+    return max(x, 0.0) + log1p(exp_neg(abs(x)))
