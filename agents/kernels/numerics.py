@@ -18,8 +18,10 @@ torch's float32 results as torch's own libraries are to each other
   then eight squarings (each doubles the relative error: at most 5.2e-14 in all, measured
   over [0, 128]). y is clamped at 128: e^-128 is below float32's smallest number, so
   nothing stored as float32 moves.
-- :func:`tanh` and :func:`sigmoid` take e^-|x| from it (tanh near 0 from
-  :func:`expm1_neg_small`, where 1 - e^-2|x| would cancel); :func:`exp` takes 1/e^-x for x > 0.
+- :func:`expm1_neg` is e^-y - 1 the same way, doubling the argument as e^2z - 1 = m (m + 2),
+  so that :func:`tanh` = -m / (2 + m) does not cancel near 0; :func:`sigmoid` takes e^-|x|
+  from :func:`exp_neg` and :func:`exp` takes 1/e^-x for x > 0. Neither branches (the
+  clamps and the sign are selects), so a loop of them vectorizes.
 - :func:`log` (x in (0, 2^126]): x scaled by powers of two (exact) into [sqrt(1/2), sqrt(2)),
   then log(m) = 2 atanh((m - 1)/(m + 1)) as an odd series; :func:`log1p` as Kahan's
   log(1 + t) * t / ((1 + t) - 1), exact to rounding for small t.
@@ -78,9 +80,11 @@ def exp(x):
 
 
 @compiled
-def expm1_neg_small(y):
-    """e^-y - 1 for 0 <= y <= 1/2 (float64), as -y times its Taylor series (no cancellation)."""
-    z = -y
+def expm1_neg(y):
+    """e^-y - 1 for y >= 0 (float64), clamped as :func:`exp_neg`: m = e^z - 1 for z = -y/256
+    from its Taylor series (no cancellation near 0), then eight doublings of the argument,
+    e^2z - 1 = m (m + 2), which keep the relative error near m's."""
+    z = min(y, _EXP_NEG_MAX) * (-1.0 / 256.0)
     p = _F15
     p = p * z + _F14
     p = p * z + _F13
@@ -96,20 +100,23 @@ def expm1_neg_small(y):
     p = p * z + _F3
     p = p * z + _F2
     p = p * z + _F1
-    return p * z
+    m = p * z
+    m = m * (m + 2.0)
+    m = m * (m + 2.0)
+    m = m * (m + 2.0)
+    m = m * (m + 2.0)
+    m = m * (m + 2.0)
+    m = m * (m + 2.0)
+    m = m * (m + 2.0)
+    return m * (m + 2.0)
 
 
 @compiled
 def tanh(x):
-    """tanh(x) (float64), its sign x's: (1 - e) / (1 + e) with e = e^-2|x|, or for |x| < 1/4,
-    where 1 - e would cancel, -m / (2 + m) with m = e - 1 from its own series."""
-    a = abs(x)
-    if a < 0.25:
-        m = expm1_neg_small(2.0 * a)
-        t = -m / (2.0 + m)
-    else:
-        e = exp_neg(2.0 * a)
-        t = (1.0 - e) / (1.0 + e)
+    """tanh(x) (float64), its sign x's: -m / (2 + m) with m = e^-2|x| - 1 (:func:`expm1_neg`),
+    which does not cancel near 0 as (1 - e) / (1 + e) would. No branch: it vectorizes."""
+    m = expm1_neg(2.0 * abs(x))
+    t = -m / (2.0 + m)
     return t if x >= 0.0 else -t
 
 
