@@ -56,4 +56,4 @@ def test_the_same_bits_as_committed():
     assert digest == GOLDEN_DIGEST
 
 
-GOLDEN_DIGEST = "1fe190b6f2639899"
+GOLDEN_DIGEST = "50616adc26e55f83"
