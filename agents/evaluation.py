@@ -16,7 +16,9 @@ from typing import Sequence
 
 import numpy as np
 
-from slimebot.agents.learners import Learner, Opponent, inference
+from slimebot.agents.kernels import play
+from slimebot.agents.learners import Learner, Opponent, inference, sampling_stream
+from slimebot.agents.rollout import compiled, kernel_networks
 from slimebot.envs.actions import write_buttons
 from slimebot.envs.core import GameConfig, SlimeVolleyCore
 from slimebot.envs.curriculum import DepthCurriculum
@@ -62,6 +64,8 @@ def evaluate(learners: Sequence[Learner], opponent: Opponent, game_config: GameC
                           regions=game_config.regions, region_line=game_config.region_line, max_steps=game_config.max_steps,
                           lives=game_config.lives)
     core = SlimeVolleyCore(n_episodes, unshaped, DepthCurriculum(init_depth=depth, stuck=True), seed=seed)
+    if compiled(learners, opponent):
+        return _evaluate_compiled(core, learners, opponent, seed)
     seats = [learner.seat for learner in learners]
     opponent_seats = [s for s in range(core.n_players) if s not in seats]
     lengths = np.zeros(n_episodes, dtype=np.int64)
@@ -90,3 +94,18 @@ def evaluate(learners: Sequence[Learner], opponent: Opponent, game_config: GameC
             finished[games] = True
             playing -= len(games)
     return EvalResult(depth=float(depth), lengths=lengths, scores=scores, contacts=contacts)
+
+
+def _evaluate_compiled(core: SlimeVolleyCore, learners: Sequence[Learner], opponent: Opponent, seed: int) -> EvalResult:
+    """:func:`evaluate` in one compiled call; its draws from streams of the evaluation's seed
+    (so an evaluation is a pure function of the job's state, as the games' seeds make it)."""
+    n = core.n_games
+    nets = kernel_networks(learners, opponent)
+    lengths = np.zeros(n, dtype=np.int64)
+    scores = np.zeros(n)
+    contacts = np.zeros((n, len(learners)))
+    streams = np.stack([sampling_stream(seed, k) for k in range(len(learners))])
+    play.evaluate(float(core.depth), core.reset(), *core.compiled_buffers(), nets["actors"], nets["actor_dims"],
+                  nets["act"], nets["discrete"], nets["champions"], nets["random_opponent"], streams,
+                  sampling_stream(seed, 7), nets["table"], lengths, scores, contacts)
+    return EvalResult(depth=float(core.depth), lengths=lengths, scores=scores, contacts=contacts)

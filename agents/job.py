@@ -50,10 +50,10 @@ from slimebot.agents.champions import ChampionStore, write_models
 from slimebot.agents.checkpoint import load_latest, save_checkpoint, write_atomic
 from slimebot.agents.config import JobConfig
 from slimebot.agents.evaluation import EvalResult, evaluate, evaluation_seed
-from slimebot.agents.learners import Learner, Opponent, make_learners
+from slimebot.agents.learners import Learner, Opponent, make_learners, sampling_stream
 from slimebot.agents.live import TENSORBOARD_DIR, TensorBoardStream
 from slimebot.agents.portable_floats import check_process, float_state
-from slimebot.agents.rollout import GameStream, collect_rollout
+from slimebot.agents.rollout import GameStream, collect_rollout, compiled
 from slimebot.envs.core import GameConfig, SlimeVolleyCore
 from slimebot.envs.curriculum import DepthCurriculum
 from slimebot.runlog.config_keys import RESUMABLE_KEYS, dotted_items, upgrade_moved_keys
@@ -61,7 +61,8 @@ from slimebot.runlog.errors import UserInputError
 from slimebot.runlog.format import (CHAMPION, CHAMPIONS_DIR, CHECKPOINTS_DIR, EPISODE, EVAL, FINAL_DIR, INCREMENT, JOB_TOML, LOG_DIR,
                            UPDATE, RunLog)
 
-CHECKPOINT_FORMAT = 1
+# 2: the learners' and the opponent's sampling streams (the compiled path) are saved too.
+CHECKPOINT_FORMAT = 2
 # Game i of a job seeded s has seed s * stride + i: jobs with nearby seeds share no games.
 TRAIN_SEED_STRIDE = 1_000_003
 RECENT_EPISODES = 100  # SB3's stats window for rollout/ep_len_mean and rollout/ep_rew_mean
@@ -187,7 +188,7 @@ class TrainingJob:
                                seed=config.seed * TRAIN_SEED_STRIDE)
         self.games = GameStream.start(core)
         self.learners: list[Learner] = make_learners(config, core.obs_dim)
-        self.opponent = Opponent(env.action_space, self.rng)
+        self.opponent = Opponent(env.action_space, self.rng, stream=sampling_stream(config.seed, 7))
         self.log: RunLog | None = None
         self.live: TensorBoardStream | None = None  # config.tensorboard: live scalars (slimebot.agents.live)
         self._started = time.monotonic()
@@ -359,7 +360,7 @@ class TrainingJob:
             "champions": None if self.opponent.policies is None else [p.state_dict() for p in self.opponent.policies],
             "games": self.games.get_state(),
             "rng": {"numpy_global": np.random.get_state(), "torch": torch.get_rng_state(),
-                    "opponent": self.rng.bit_generator.state},
+                    "opponent": self.rng.bit_generator.state, "opponent_stream": self.opponent.stream.copy()},
             "log_segments": closed,
         }
         return save_checkpoint(self.checkpoint_dir, self.counters.steps_done, state)
@@ -374,7 +375,7 @@ class TrainingJob:
             self._check_same_job(state["config"], path)
         self.out_dir.mkdir(parents=True, exist_ok=True)
         write_atomic(self.out_dir / JOB_TOML, tomli_w.dumps(self.config.to_dict()).encode())
-        payload = {"config": self.config.to_dict(), "versions": package_versions(),
+        payload = {"config": self.config.to_dict(), "versions": package_versions(), "compute": self.compute_paths(),
                    "wall": {"host": socket.gethostname(), "floats": float_state()}}
         if loaded is None:
             self.log = RunLog.resume(self.out_dir / LOG_DIR, self.job_id, payload, closed=0)
@@ -385,6 +386,13 @@ class TrainingJob:
         self.champions.discard_after(self.counters.champion_generation)
         return self.counters.steps_done
 
+    def compute_paths(self) -> dict[str, str]:
+        """Which code runs each phase: the compiled kernels where they serve the policies, else torch."""
+        played = "compiled" if compiled(self.learners, self.opponent) else "torch"
+        updates = {type(getattr(l, "update", None)).__name__ for l in self.learners}
+        return {"rollout": played, "evaluation": played,
+                "update": "compiled" if updates == {"CompiledUpdate"} else "torch"}
+
     def _check_same_job(self, saved: dict[str, Any], path: Path) -> None:
         saved, now = dotted_items(upgrade_moved_keys(saved)), dotted_items(self.config.to_dict())
         differ = sorted(k for k in set(saved) | set(now) if k not in RESUMABLE_KEYS and saved.get(k) != now.get(k))
@@ -394,7 +402,8 @@ class TrainingJob:
 
     def _set_state(self, state: dict[str, Any]) -> None:
         if state.get("format") != CHECKPOINT_FORMAT:
-            raise UserInputError(f"checkpoint format {state.get('format')!r} is not {CHECKPOINT_FORMAT}")
+            raise UserInputError(f"{self.out_dir}: checkpoint format {state.get('format')!r} is not {CHECKPOINT_FORMAT} "
+                                 "(written by another slimebot version: resume it with that version, or use another --out)")
         self.counters = Counters(**state["counters"])
         for learner, saved in zip(self.learners, state["learners"]):
             learner.set_state(saved)
@@ -405,4 +414,5 @@ class TrainingJob:
         np.random.set_state(state["rng"]["numpy_global"])
         torch.set_rng_state(state["rng"]["torch"])
         self.rng.bit_generator.state = state["rng"]["opponent"]
+        self.opponent.stream[:] = state["rng"]["opponent_stream"]
 

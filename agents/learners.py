@@ -45,13 +45,25 @@ from stable_baselines3.common.policies import ActorCriticPolicy
 from slimebot.agents import fast_ppo
 from slimebot.agents.config import ACTIVATIONS, JobConfig
 from slimebot.agents.fast_policy import sampler
+from slimebot.agents.kernels.networks import Networks, supports as kernels_support
 from slimebot.envs.actions import random_buttons, write_buttons
 from slimebot.envs.adapter_common import action_space, observation_space
+from slimebot.envs.core import stream_keys
 from slimebot.runlog.format import AGENT_NAMES
 
 # Argument validation of torch.distributions costs more than the sampling itself at these
 # batch sizes; the values are SB3's own, so checking them on every step buys nothing.
 torch.distributions.Distribution.set_default_validate_args(False)
+
+# The compiled learner's sampling streams (counter-based, slimebot.agents.kernels.play) get
+# seeds far from the games' (seed * TRAIN_SEED_STRIDE + i) and the evaluations'.
+STREAM_SEED_OFFSET = 1 << 62
+
+
+def sampling_stream(seed: int, index: int) -> np.ndarray:
+    """A fresh counter-based stream [key, next draw] (uint64), stream ``index`` of a job seeded ``seed``."""
+    return np.array([stream_keys(np.array([STREAM_SEED_OFFSET + 8 * seed + index]))[0], 0], dtype=np.uint64)
+
 
 # SB3 logger keys that depend on the wall clock: logged under the payload's "wall" key.
 WALL_KEYS = ("time/fps", "time/time_elapsed")
@@ -75,6 +87,20 @@ class Sampled(NamedTuple):
     log_probs: torch.Tensor  # [N] the actions' log-probabilities
 
 
+class RolloutArrays(NamedTuple):
+    """One learner's part of a compiled rollout, shaped as SB3's RolloutBuffer holds it:
+    [T, N, ...] (T steps of N games)."""
+
+    observations: np.ndarray
+    actions: np.ndarray
+    rewards: np.ndarray
+    episode_starts: np.ndarray
+    values: np.ndarray
+    log_probs: np.ndarray
+    advantages: np.ndarray
+    returns: np.ndarray
+
+
 @dataclass
 class Update:
     """What one update logged: ``values`` go into ``/ppo/update``, ``wall`` under its ``"wall"`` key."""
@@ -94,6 +120,12 @@ class Learner(Protocol):
 
     name: str  # runlog.format.AGENT_NAMES: learner, or teammate-1 / teammate-2
     seat: int  # the seat it plays in every game (0, and 1 in 2v2)
+    # The policy's networks for the compiled rollout and evaluation (kept current with every
+    # update and load), or None where the kernels do not serve the policy: then the torch path.
+    networks: Networks | None
+    stream: np.ndarray  # the compiled path's sampling stream [key, next draw] (uint64, checkpointed)
+    gamma: float  # the discount and GAE's lambda (the compiled rollout computes the returns)
+    gae_lambda: float
 
     def start_rollout(self) -> None:
         """Empty the rollout buffer and put the policy in inference mode."""
@@ -109,6 +141,9 @@ class Learner(Protocol):
 
     def end_rollout(self, last_obs: np.ndarray, dones: np.ndarray) -> None:
         """Compute the returns and advantages of the filled buffer (bootstrapped from ``last_obs``)."""
+
+    def store_rollout(self, rollout: "RolloutArrays") -> None:
+        """Fill the rollout buffer at once from a compiled rollout (returns and advantages computed)."""
 
     def train(self, steps_done: int, total_steps: int, records: Mapping[str, Any] | None = None) -> Update:
         """One update on the filled buffer, after logging ``records`` (the job's own values)."""
@@ -202,15 +237,25 @@ class PPOLearner:
     ppo: PPO
     capture: _CaptureFormat = field(default_factory=_CaptureFormat, repr=False)
     normalize_advantage_over_rollout: bool = False  # PPO1's normalization (ppo.normalize_advantage_over)
+    stream: np.ndarray = field(default_factory=lambda: sampling_stream(0, 0))
 
     def __post_init__(self) -> None:
         self.sampler = sampler(self.ppo.policy)  # policy(obs), minus SB3's per-call overhead
         # ppo.train(), minus SB3's per-minibatch overhead
         self.update = fast_ppo.FastUpdate(self.ppo) if fast_ppo.supports(self.ppo) else None
+        self.networks = Networks.of(self.ppo.policy) if kernels_support(self.ppo.policy) else None
 
     @property
     def policy(self) -> ActorCriticPolicy:
         return self.ppo.policy
+
+    @property
+    def gamma(self) -> float:
+        return float(self.ppo.gamma)
+
+    @property
+    def gae_lambda(self) -> float:
+        return float(self.ppo.gae_lambda)
 
     # --- the rollout ----------------------------------------------------------------
     def start_rollout(self) -> None:
@@ -236,6 +281,13 @@ class PPOLearner:
         last_values = self.value(last_obs)
         self.ppo.rollout_buffer.compute_returns_and_advantage(last_values=last_values, dones=dones)
 
+    def store_rollout(self, rollout: RolloutArrays) -> None:
+        buffer = self.ppo.rollout_buffer
+        buffer.reset()
+        for name, values in rollout._asdict().items():
+            getattr(buffer, name)[...] = values.reshape(getattr(buffer, name).shape)
+        buffer.pos, buffer.full = buffer.buffer_size, True
+
     # --- the update -----------------------------------------------------------------
     def train(self, steps_done: int, total_steps: int, records: Mapping[str, Any] | None = None) -> Update:
         """One PPO update on the filled buffer; returns what the SB3 logger dumped.
@@ -256,6 +308,7 @@ class PPOLearner:
             self.update.train()
         else:
             self.ppo.train()
+        self._refresh_networks()
         self.ppo.logger.record("time/total_timesteps", steps_done)
         self.ppo.logger.dump(step=steps_done)
         values = dict(self.capture.values)
@@ -291,6 +344,11 @@ class PPOLearner:
         with zipfile.ZipFile(model_zip) as archive:
             state = torch.load(io.BytesIO(archive.read("policy.pth")), map_location="cpu", weights_only=True)
         self.ppo.policy.load_state_dict(state)
+        self._refresh_networks()
+
+    def _refresh_networks(self) -> None:
+        if self.networks is not None:
+            self.networks.refresh(self.ppo.policy)
 
     def add_log_output(self, write: LogOutput) -> None:
         self.ppo.logger.output_formats.append(_CallOutput(write))
@@ -304,6 +362,7 @@ class PPOLearner:
             "num_timesteps": self.ppo.num_timesteps,
             "logger": {"name_to_value": dict(logger.name_to_value), "name_to_count": dict(logger.name_to_count),
                        "name_to_excluded": dict(logger.name_to_excluded)},
+            "stream": self.stream.copy(),
         }
 
     def set_state(self, state: dict[str, Any]) -> None:
@@ -315,6 +374,8 @@ class PPOLearner:
         for name in ("name_to_value", "name_to_count", "name_to_excluded"):
             getattr(logger, name).clear()
             getattr(logger, name).update(state["logger"][name])
+        self.stream[:] = state["stream"]
+        self._refresh_networks()
 
 
 def make_learners(config: JobConfig, obs_dim: int) -> list[PPOLearner]:
@@ -343,7 +404,8 @@ def make_learners(config: JobConfig, obs_dim: int) -> list[PPOLearner]:
         capture = _CaptureFormat()
         ppo.set_logger(Logger(folder=None, output_formats=[capture]))
         learners.append(PPOLearner(name=name, seat=seat, ppo=ppo, capture=capture,
-                                   normalize_advantage_over_rollout=over_rollout))
+                                   normalize_advantage_over_rollout=over_rollout,
+                                   stream=sampling_stream(config.seed, seat)))
     return learners
 
 
@@ -385,9 +447,11 @@ class Opponent:
     seat). Each policy costs one forward pass over all games per step.
     """
 
-    def __init__(self, action_space_name: str, rng: np.random.Generator, policies: Sequence[FrozenPolicy] | None = None):
+    def __init__(self, action_space_name: str, rng: np.random.Generator, policies: Sequence[FrozenPolicy] | None = None,
+                 stream: np.ndarray | None = None):
         self.action_space_name = action_space_name
-        self.rng = rng
+        self.rng = rng  # the torch path's random buttons
+        self.stream = sampling_stream(0, 7) if stream is None else stream  # the compiled path's draws
         self.policies = policies
 
     @property
@@ -398,6 +462,15 @@ class Opponent:
     def policies(self, policies: Sequence[FrozenPolicy] | None) -> None:
         self._policies = list(policies) if policies is not None else None
         self._samplers = [sampler(p) for p in self._policies] if policies is not None else None
+        # the champions' networks for the compiled path (None if random, or a policy it does not serve)
+        self.networks = None
+        if self._policies is not None and all(kernels_support(p) for p in self._policies):
+            self.networks = [Networks.of(p) for p in self._policies]
+
+    @property
+    def compiled(self) -> bool:
+        """Whether the compiled path can play these seats (random buttons, or champions it serves)."""
+        return self._policies is None or self.networks is not None
 
     def play(self, obs: np.ndarray, seats: Sequence[int], buttons: np.ndarray) -> None:
         """Write the buttons [N, seat, 5] of ``seats`` (the opposing seats, in order) into

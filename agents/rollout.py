@@ -11,6 +11,15 @@ It speaks to each learner through :class:`slimebot.agents.learners.Learner` (``s
 The loop does what stable-baselines3's ``OnPolicyAlgorithm.collect_rollouts`` does for
 one agent, including the bootstrap of episodes cut by the time limit (their final
 reward gains gamma times the value of the final observation).
+
+Two paths do it. Where every learner's policy and the opponent are ones the kernels serve
+(:attr:`Learner.networks`, :attr:`Opponent.compiled`: a job's MLP policies), the whole
+rollout is one compiled call (:func:`slimebot.agents.kernels.play.rollout`), its draws
+from the learners' and the opponent's counter-based streams, and each learner's buffer is
+filled from it at once (:meth:`Learner.store_rollout`). Otherwise the Python loop below
+steps the games through each learner's torch forward pass (:func:`collect_rollout`'s
+second half). The two give different bits (other sampling streams, other arithmetic);
+each is the same on every run, and the compiled one on every CPU.
 """
 
 from __future__ import annotations
@@ -20,8 +29,9 @@ from typing import Sequence
 
 import numpy as np
 
-from slimebot.agents.learners import Learner, Opponent, inference
-from slimebot.envs.actions import write_buttons
+from slimebot.agents.kernels import play
+from slimebot.agents.learners import Learner, Opponent, RolloutArrays, inference
+from slimebot.envs.actions import DISCRETE_TO_BUTTONS, write_buttons
 from slimebot.envs.core import EpisodeStats, SlimeVolleyCore
 
 
@@ -65,9 +75,16 @@ class RolloutResult:
     steps: int = 0  # game steps summed over the games
 
 
+def compiled(learners: Sequence[Learner], opponent: Opponent) -> bool:
+    """Whether the compiled path plays these learners against this opponent."""
+    return all(learner.networks is not None for learner in learners) and opponent.compiled
+
+
 def collect_rollout(games: GameStream, learners: Sequence[Learner], opponent: Opponent, n_steps: int,
                     action_space_name: str, steps_before: int) -> RolloutResult:
     """Fill each learner's rollout buffer with ``n_steps`` steps of all games."""
+    if compiled(learners, opponent):
+        return _collect_compiled(games, learners, opponent, n_steps, steps_before)
     core = games.core
     n = core.n_games
     learner_seats = [learner.seat for learner in learners]
@@ -120,3 +137,53 @@ def _finished(ended: EpisodeStats, seats: list[int], step: int) -> list[Finished
         )
         for k in range(len(ended))
     ]
+
+
+def kernel_networks(learners: Sequence[Learner], opponent: Opponent) -> dict:
+    """The learners' and the opponent's networks as the kernels take them (stacked rows)."""
+    nets = [learner.networks for learner in learners]
+    first = nets[0]
+    champions = (np.stack([n.actor for n in opponent.networks]) if opponent.networks is not None
+                 else np.zeros((len(learners), first.actor.size), dtype=np.float32))
+    return {"actors": np.stack([n.actor for n in nets]), "actor_dims": first.actor_dims,
+            "act": first.act, "discrete": first.discrete, "champions": champions,
+            "random_opponent": opponent.networks is None, "table": DISCRETE_TO_BUTTONS}
+
+
+def _collect_compiled(games: GameStream, learners: Sequence[Learner], opponent: Opponent, n_steps: int,
+                      steps_before: int) -> RolloutResult:
+    core = games.core
+    n, p, d = core.n_games, core.n_players, core.obs_dim
+    nets = kernel_networks(learners, opponent)
+    n_learners, width = len(learners), learners[0].networks.actor_dims[-1]
+    action_width = 1 if nets["discrete"] else width
+    buf = {name: np.empty((n_learners, n_steps, n), dtype=np.float32)
+           for name in ("rewards", "values", "log_probs", "advantages", "returns")}
+    buf_obs = np.empty((n_learners, n_steps, n, d), dtype=np.float32)
+    buf_actions = np.empty((n_learners, n_steps, n, action_width), dtype=np.float32)
+    buf_starts = np.empty((n_steps, n), dtype=np.float32)
+    capacity = n_steps * n
+    ep_step, ep_game, ep_length = (np.empty(capacity, dtype=np.int64) for _ in range(3))
+    ep_reward, ep_contacts, ep_region = (np.empty((capacity, p)) for _ in range(3))
+    streams = np.stack([learner.stream for learner in learners])
+    ppo_of = learners[0]
+    ended = play.rollout(
+        n_steps, float(core.depth), games.obs, games.episode_starts, *core.compiled_buffers(),
+        nets["actors"], nets["actor_dims"], np.stack([l.networks.critic for l in learners]),
+        learners[0].networks.critic_dims, nets["act"], nets["discrete"], nets["champions"], nets["random_opponent"],
+        streams, opponent.stream, nets["table"], ppo_of.gamma, ppo_of.gae_lambda, core.config.max_steps,
+        buf_obs, buf_actions, buf["rewards"], buf_starts, buf["values"], buf["log_probs"], buf["advantages"],
+        buf["returns"], ep_step, ep_game, ep_length, ep_reward, ep_contacts, ep_region)
+    for k, learner in enumerate(learners):
+        learner.stream[:] = streams[k]
+        learner.store_rollout(RolloutArrays(buf_obs[k], buf_actions[k], buf["rewards"][k], buf_starts, buf["values"][k],
+                                            buf["log_probs"][k], buf["advantages"][k], buf["returns"][k]))
+    seats = [learner.seat for learner in learners]
+    result = RolloutResult(steps=n_steps * n)
+    result.episodes = [
+        FinishedEpisode(step=steps_before + int(ep_step[k]) * n, length=int(ep_length[k]),
+                        reward=[float(ep_reward[k, s]) for s in seats], contacts=[float(ep_contacts[k, s]) for s in seats],
+                        region_steps=[float(ep_region[k, s]) for s in seats])
+        for k in range(ended)
+    ]
+    return result

@@ -307,6 +307,13 @@ class SlimeVolleyCore:
     def _all_games(self) -> np.ndarray:
         return np.arange(self.n_games)
 
+    def compiled_buffers(self) -> tuple[np.ndarray, ...]:
+        """The buffers :func:`_step_games` takes after its first five arguments, for compiled
+        callers that loop over steps themselves (``slimebot.agents.kernels.play``); they
+        read an ended game's numbers through :func:`_float_state` and :func:`_int_state`."""
+        return (self._floats, self._ints, self._words, self.touching, self._end_obs, self._constant_floats,
+                self._constant_ints)
+
     def _build_constants(self) -> None:
         """The rules as the compiled step reads them (:func:`_constants`): the shaping, each
         seat's dir, start and view, and GameConfig's switches.

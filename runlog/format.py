@@ -159,6 +159,10 @@ TOPIC_EXTRA_FIELDS: dict[str, dict[str, dict]] = {
 }
 
 TOPIC_EXTRA_FIELDS[RECALL] = TOPIC_EXTRA_FIELDS[EVAL]     # an evaluation like any other
+TOPIC_EXTRA_FIELDS[JOB] = {
+    "compute": _object({}, others=_STR, description="which path ran each phase (rollout, evaluation, update): "
+                       "'compiled' (slimebot.agents.kernels, the same bits on every CPU) or 'torch'"),
+}
 
 _FLOATS = _object({}, others=_STR, description="what decided this process's floating point: "
                   "the CPU, torch's kernels, MKL's mode, threads, portable (yes/no)")

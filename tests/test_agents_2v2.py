@@ -10,7 +10,9 @@ from stable_baselines3 import PPO
 
 from slimebot.agents.config import JobConfig
 from slimebot.agents.job import TrainingJob
-from slimebot.agents.rollout import collect_rollout
+from slimebot.agents.rollout import collect_rollout, compiled as rollout_is_compiled
+from slimebot.envs.actions import DISCRETE_TO_BUTTONS
+from slimebot.envs.core import uniform
 from slimebot.runlog.format import AFTER_TRAINING, TOPIC_FIELDS, read_log_dir
 from test_agents_job import PEAK_MEMORY_LIMIT_KB
 
@@ -37,11 +39,29 @@ def test_smoke_2v2_end_to_end(smoke_jobs):
     assert a.keys() == b.keys() and not all(torch.equal(a[k], b[k]) for k in a)  # two networks, not one
 
 
-def test_each_teammate_buffer_holds_its_own_observations_and_shaped_rewards(tmp_path):
+def _buffers_job(tmp_path):
     config = JobConfig.from_dict({
         "name": "buffers", "mode": "2v2", "env": {"n_games": 4, "reward": "shaped", "region_axis": "x"},
         "ppo": {"preset": "parallel", "n_steps": 64, "batch_size": 64}})
-    job = TrainingJob(config, tmp_path, "buffers")
+    return config, TrainingJob(config, tmp_path, "buffers")
+
+
+def _check_teammates_buffers(job, observed, rewards):
+    for learner in job.learners:
+        buffer = learner.ppo.rollout_buffer
+        assert buffer.full and buffer.observations.shape == (64, 4, 30)
+        np.testing.assert_array_equal(buffer.observations, observed[:, :, learner.seat])
+        np.testing.assert_array_equal(buffer.rewards, rewards[:, :, learner.seat])
+    one, two = (l.ppo.rollout_buffer for l in job.learners)
+    assert not np.array_equal(one.observations, two.observations)
+    assert not np.array_equal(one.rewards, two.rewards)  # region bonus and penalty differ per teammate
+    assert np.abs(one.rewards).max() > 0
+
+
+def test_each_teammate_buffer_holds_its_own_observations_and_shaped_rewards_torch_path(tmp_path):
+    config, job = _buffers_job(tmp_path)
+    for learner in job.learners:
+        learner.networks = None  # the torch path: the Python loop over core.step
     core = job.games.core
     seen = []  # (observation before the step, reward of the step), from the real core
 
@@ -56,17 +76,36 @@ def test_each_teammate_buffer_holds_its_own_observations_and_shaped_rewards(tmp_
 
     core.step = recording_step
     collect_rollout(job.games, job.learners, job.opponent, 64, config.env.action_space, 0)
-    observed = np.stack([o for o, _ in seen])  # [T, N, P, obs_dim]
-    rewards = np.stack([r for _, r in seen])  # [T, N, P]
-    for learner in job.learners:
-        buffer = learner.ppo.rollout_buffer
-        assert buffer.full and buffer.observations.shape == (64, 4, 30)
-        np.testing.assert_array_equal(buffer.observations, observed[:, :, learner.seat])
-        np.testing.assert_array_equal(buffer.rewards, rewards[:, :, learner.seat])
-    one, two = (l.ppo.rollout_buffer for l in job.learners)
-    assert not np.array_equal(one.observations, two.observations)
-    assert not np.array_equal(one.rewards, two.rewards)  # region bonus and penalty differ per teammate
-    assert np.abs(one.rewards).max() > 0
+    _check_teammates_buffers(job, np.stack([o for o, _ in seen]), np.stack([r for _, r in seen]))
+
+
+def test_the_compiled_rollout_plays_what_its_buffers_say(tmp_path):
+    """The compiled rollout, replayed step by step on a copy of the core through ``core.step``:
+    the teammates' stored actions and the random opponent's draws (its stream, in the kernel's
+    order: seat, game, button) give the stored observations and rewards."""
+    config, job = _buffers_job(tmp_path)
+    assert rollout_is_compiled(job.learners, job.opponent)
+    core = job.games.core
+    state, obs = core.get_state(), job.games.obs.copy()
+    key, draw = (int(v) for v in job.opponent.stream)
+    collect_rollout(job.games, job.learners, job.opponent, 64, config.env.action_space, 0)
+
+    core.set_state(state)
+    observed, rewards = [], []
+    buttons = np.empty((4, 4, 5), dtype=np.int8)
+    for t in range(64):
+        observed.append(obs)
+        for learner in job.learners:
+            actions = learner.ppo.rollout_buffer.actions[t, :, 0].astype(np.int64)
+            buttons[:, learner.seat] = DISCRETE_TO_BUTTONS[actions]
+        for seat in (2, 3):
+            for g in range(4):
+                for b in range(5):
+                    buttons[g, seat, b] = uniform(np.uint64(key), np.uint64(draw)) < 0.5
+                    draw += 1
+        obs, reward, _, _ = core.step(buttons)
+        rewards.append(reward)
+    _check_teammates_buffers(job, np.stack(observed), np.stack(rewards))
 
 
 def test_turn_based_freezes_the_other_teammate(tmp_path):

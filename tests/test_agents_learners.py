@@ -11,8 +11,9 @@ import ast
 from pathlib import Path
 
 AGENTS = Path(__file__).resolve().parent.parent / "agents"
-# The seam and its parts (SB3's update and forward pass rewritten), then replays and load_job_model.
-SEAM = {"learners.py", "fast_ppo.py", "fast_policy.py"}
+# The seam and its parts (SB3's update and forward pass rewritten, in torch and compiled), then
+# replays and load_job_model.
+SEAM = {"learners.py", "fast_ppo.py", "fast_policy.py", "kernels/networks.py"}
 MODEL_READERS = {"jobmodel.py", "replay/models.py", "replay/bench.py"}
 
 
@@ -36,7 +37,7 @@ def test_the_trainer_reaches_no_learner_s_sb3_model():
     (``config.ppo`` and a ``JobConfig``'s own ``self.ppo`` are the ``[ppo]`` table)."""
     reached = []
     for path in AGENTS.rglob("*.py"):
-        if path.name in SEAM:
+        if str(path.relative_to(AGENTS)) in SEAM:
             continue
         for node in ast.walk(ast.parse(path.read_text())):
             if isinstance(node, ast.Attribute) and node.attr == "ppo" and isinstance(node.value, ast.Name) \

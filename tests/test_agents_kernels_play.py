@@ -1,0 +1,115 @@
+"""The compiled rollout and evaluation: the same networks as SB3's, the same distributions, the same models."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from gymnasium import spaces
+from stable_baselines3 import PPO
+
+from slimebot.agents.config import JobConfig
+from slimebot.agents.job import TrainingJob
+from slimebot.agents.kernels import mlp, play
+from slimebot.agents.kernels.networks import Networks, supports
+from slimebot.agents.learners import sampling_stream
+from slimebot.runlog.format import JOB, read_log_dir
+from scipy import stats
+
+
+def _policy(obs_dim: int, action_space: spaces.Space, activation: str = "Tanh", seed: int = 0):
+    torch.manual_seed(seed)
+    ppo = PPO("MlpPolicy", None, _init_setup_model=False, device="cpu",
+              policy_kwargs={"activation_fn": getattr(torch.nn, activation)})
+    ppo.observation_space = spaces.Box(-np.inf, np.inf, (obs_dim,), np.float32)
+    ppo.action_space, ppo.n_envs = action_space, 1
+    ppo._setup_model()
+    return ppo.policy
+
+
+SHAPES = [(18, spaces.Discrete(18), "Tanh"), (30, spaces.Discrete(18), "ReLU"),
+          (18, spaces.MultiBinary(5), "ReLU"), (30, spaces.MultiBinary(5), "Tanh")]
+
+
+@pytest.mark.parametrize("obs_dim, action_space, activation", SHAPES)
+def test_the_compiled_networks_compute_sb3_s_to_float32_rounding(obs_dim, action_space, activation):
+    policy = _policy(obs_dim, action_space, activation)
+    nets = Networks.of(policy)
+    obs = np.random.default_rng(1).normal(0, 2, (100, obs_dim)).astype(np.float32)
+    hidden = np.empty((3, 100, 64), dtype=np.float32)
+    logits = np.empty((100, nets.actor_dims[-1]), dtype=np.float32)
+    values = np.empty((100, 1), dtype=np.float32)
+    mlp.forward(obs, nets.actor, nets.actor_dims, nets.act, hidden, logits)
+    mlp.forward(obs, nets.critic, nets.critic_dims, nets.act, hidden, values)
+    with torch.no_grad():
+        x = torch.from_numpy(obs)
+        expected_logits = policy.action_net(policy.mlp_extractor.forward_actor(x)).numpy()
+        expected_values = policy.predict_values(x).numpy()
+    np.testing.assert_allclose(logits, expected_logits, rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(values, expected_values, rtol=1e-5, atol=1e-6)
+
+
+def _draws(logits: np.ndarray, discrete: bool, n: int):
+    rng = sampling_stream(3, 0)
+    log_p = np.empty(logits.size, dtype=np.float32)
+    actions = np.empty((n, 1 if discrete else logits.size), dtype=np.float32)
+    log_probs = np.empty(n, dtype=np.float32)
+    for i in range(n):
+        log_probs[i] = play.sample_row(logits, discrete, rng, log_p, actions[i])
+    return actions, log_probs
+
+
+def test_discrete_draws_follow_sb3_s_categorical_and_give_its_log_probs():
+    policy = _policy(18, spaces.Discrete(18))
+    logits = np.random.default_rng(2).normal(0, 1.5, 18).astype(np.float32)
+    actions, log_probs = _draws(logits, True, 60_000)
+    dist = policy.action_dist.proba_distribution(torch.from_numpy(logits)[None])
+    probs = dist.distribution.probs[0].numpy().astype(np.float64)
+    counts = np.bincount(actions[:, 0].astype(np.int64), minlength=18)
+    assert stats.chisquare(counts, probs / probs.sum() * counts.sum()).pvalue > 1e-4  # the same distribution
+    expected = dist.log_prob(torch.from_numpy(actions[:, 0])[None].T.squeeze(1).long()).numpy()
+    np.testing.assert_allclose(log_probs, expected, rtol=1e-5, atol=1e-6)
+
+
+def test_multibinary_draws_follow_sb3_s_bernoulli_and_give_its_log_probs():
+    policy = _policy(18, spaces.MultiBinary(5))
+    logits = np.array([-2.0, -0.3, 0.0, 0.7, 3.0], dtype=np.float32)
+    actions, log_probs = _draws(logits, False, 40_000)
+    p = 1 / (1 + np.exp(-logits.astype(np.float64)))
+    for k in range(5):  # each button a Bernoulli(sigmoid(logit)), within 4.5 standard errors
+        assert abs(actions[:, k].mean() - p[k]) < 4.5 * np.sqrt(p[k] * (1 - p[k]) / len(actions))
+    dist = policy.action_dist.proba_distribution(torch.from_numpy(logits)[None].repeat(len(actions), 1))
+    np.testing.assert_allclose(log_probs, dist.log_prob(torch.from_numpy(actions)).numpy(), rtol=1e-5, atol=1e-6)
+
+
+def test_a_stream_draws_the_same_numbers_from_the_same_state():
+    logits = np.linspace(-1, 1, 18).astype(np.float32)
+    first, _ = _draws(logits, True, 500)
+    again, _ = _draws(logits, True, 500)
+    np.testing.assert_array_equal(first, again)
+
+
+def test_a_compiled_job_s_model_plays_the_same_deterministic_actions_in_sb3(smoke_jobs):
+    out, proc, _ = smoke_jobs["1v1"]
+    assert proc.returncode == 0, proc.stderr
+    jobs = [r.payload for r in read_log_dir(out / "log") if r.topic == JOB]
+    assert jobs and all(j["compute"]["rollout"] == "compiled" for j in jobs)  # the /job record says which path ran
+    model = PPO.load(out / "final" / "learner.zip", device="cpu")
+    obs = np.random.default_rng(5).normal(0, 1, (500, model.observation_space.shape[0])).astype(np.float32)
+    nets = Networks.of(model.policy)
+    compiled = np.empty((500, 1), dtype=np.float32)
+    play.act_deterministic(obs, nets.actor, nets.actor_dims, nets.act, nets.discrete, compiled)
+    sb3, _ = model.predict(obs, deterministic=True)
+    np.testing.assert_array_equal(compiled[:, 0].astype(np.int64), sb3)
+
+
+def test_a_policy_the_kernels_do_not_serve_runs_on_torch(tmp_path):
+    config = JobConfig.from_dict({"name": "elu", "total_steps": 512, "curriculum": {"eval_every": 512, "eval_episodes": 2},
+                                  "ppo": {"preset": "parallel", "n_steps": 32, "batch_size": 64,
+                                          "policy_kwargs": {"activation_fn": "elu"}}})
+    job = TrainingJob(config, tmp_path, "elu")
+    assert not supports(job.learners[0].ppo.policy)
+    assert job.compute_paths() == {"rollout": "torch", "evaluation": "torch", "update": "torch"}
+    job.run()
+    jobs = [r.payload for r in read_log_dir(tmp_path / "log") if r.topic == JOB]
+    assert jobs[0]["compute"]["rollout"] == "torch"
