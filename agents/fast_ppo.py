@@ -68,6 +68,44 @@ def supports(ppo: PPO) -> bool:
     )
 
 
+def flat_samples(buffer) -> np.ndarray:
+    """Every sample of a rollout buffer as one float32 row [obs, action, value, log-prob,
+    advantage, return], in the buffer's order once ``RolloutBuffer.get`` has flattened it
+    (done here as it does it: the flattening draws nothing, so doing it before the epochs'
+    permutations changes nothing)."""
+    if not buffer.generator_ready:
+        for name in _BUFFER_ARRAYS:
+            setattr(buffer, name, buffer.swap_and_flatten(getattr(buffer, name)))
+        buffer.generator_ready = True
+    n = buffer.buffer_size * buffer.n_envs
+    return np.concatenate([getattr(buffer, name).reshape(n, -1) for name in _BUFFER_ARRAYS], axis=1, dtype=np.float32)
+
+
+def record_train_logs(ppo: PPO, stats: np.ndarray, kl_first: int, clip_range: float,
+                      clip_range_vf: float | None) -> None:
+    """Log an update's ``train/*`` values as ``PPO.train`` logs them, from its minibatches'
+    statistics ``stats`` [minibatches, 5] (float32: policy loss, clip fraction, value loss,
+    entropy loss, approx kl, in the order they ran, a target_kl stop's minibatch included);
+    ``kl_first`` is the last epoch's first minibatch (train/approx_kl is that epoch's mean)."""
+    pg, clip_fraction, value_loss, entropy_loss, _ = (list(col) for col in stats.astype(np.float64).T)
+    pg_t, _, vl_t, el_t, _ = torch.from_numpy(np.array(stats[-1], dtype=np.float32)).unbind()
+    loss = pg_t + ppo.ent_coef * el_t + ppo.vf_coef * vl_t
+    buffer = ppo.rollout_buffer
+    explained_var = explained_variance(buffer.values.flatten(), buffer.returns.flatten())
+    logger = ppo.logger
+    logger.record("train/entropy_loss", np.mean(entropy_loss))
+    logger.record("train/policy_gradient_loss", np.mean(pg))
+    logger.record("train/value_loss", np.mean(value_loss))
+    logger.record("train/approx_kl", np.mean(np.ascontiguousarray(stats[kl_first:, 4], dtype=np.float32)))
+    logger.record("train/clip_fraction", np.mean(clip_fraction))
+    logger.record("train/loss", loss.item())
+    logger.record("train/explained_variance", explained_var)
+    logger.record("train/n_updates", ppo._n_updates, exclude="tensorboard")
+    logger.record("train/clip_range", clip_range)
+    if clip_range_vf is not None:
+        logger.record("train/clip_range_vf", clip_range_vf)
+
+
 class _MLP:
     """One of the policy's two networks: its hidden layers (SB3's MlpExtractor: each Linear
     followed by its activation), then its head."""
@@ -129,7 +167,7 @@ class FastUpdate:
         self._adam = None
 
         n = buffer.buffer_size * buffer.n_envs
-        data = self._flat_samples(buffer)
+        data = torch.from_numpy(flat_samples(buffer))
         obs_dim, act_dim = buffer.observations.shape[1], buffer.actions.shape[1]
         stats = []  # per minibatch: policy loss, clip fraction, value loss, entropy loss, approx kl
         kl_first = 0  # the first minibatch of the last epoch (train/approx_kl is that epoch's mean)
@@ -148,36 +186,7 @@ class FastUpdate:
             if not continue_training:
                 break
 
-        values = torch.stack([torch.stack(s) for s in stats]).tolist()
-        pg, clip_fraction, value_loss, entropy_loss, approx_kl = (list(col) for col in zip(*values))
-        pg_t, vl_t, el_t = stats[-1][0], stats[-1][2], stats[-1][3]
-        loss = pg_t + ppo.ent_coef * el_t + ppo.vf_coef * vl_t
-        explained_var = explained_variance(buffer.values.flatten(), buffer.returns.flatten())
-        logger = ppo.logger
-        logger.record("train/entropy_loss", np.mean(entropy_loss))
-        logger.record("train/policy_gradient_loss", np.mean(pg))
-        logger.record("train/value_loss", np.mean(value_loss))
-        logger.record("train/approx_kl", np.mean(np.asarray(approx_kl[kl_first:], dtype=np.float32)))
-        logger.record("train/clip_fraction", np.mean(clip_fraction))
-        logger.record("train/loss", loss.item())
-        logger.record("train/explained_variance", explained_var)
-        logger.record("train/n_updates", ppo._n_updates, exclude="tensorboard")
-        logger.record("train/clip_range", clip_range)
-        if clip_range_vf is not None:
-            logger.record("train/clip_range_vf", clip_range_vf)
-
-    @staticmethod
-    def _flat_samples(buffer) -> torch.Tensor:
-        """Every sample as one row [obs, action, value, log-prob, advantage, return], in the
-        buffer's order once ``RolloutBuffer.get`` has flattened it (done here as it does it:
-        the flattening draws nothing, so doing it before the epochs' permutations changes nothing)."""
-        if not buffer.generator_ready:
-            for name in _BUFFER_ARRAYS:
-                setattr(buffer, name, buffer.swap_and_flatten(getattr(buffer, name)))
-            buffer.generator_ready = True
-        n = buffer.buffer_size * buffer.n_envs
-        return torch.from_numpy(np.concatenate([getattr(buffer, name).reshape(n, -1) for name in _BUFFER_ARRAYS],
-                                               axis=1, dtype=np.float32))
+        record_train_logs(ppo, torch.stack([torch.stack(s) for s in stats]).numpy(), kl_first, clip_range, clip_range_vf)
 
     def _step(self, batch: torch.Tensor, obs_dim: int, act_dim: int, clip_range: float,
               clip_range_vf: float | None) -> tuple[list[torch.Tensor], torch.Tensor | None]:
