@@ -59,8 +59,8 @@ from stable_baselines3 import PPO
 from torch import nn
 
 from slimebot.agents import fast_ppo
-from slimebot.agents.kernels.mlp import RELU, TANH, activation_code, dims_of, forward, linear_layers, size_of
-from slimebot.agents.kernels.numerics import exp, exp_neg, log, log1p
+from slimebot.agents.kernels.mlp import RELU, TANH, activation_code, dims_of, linear_layers
+from slimebot.agents.kernels.numerics import exp, exp_neg, log, log1p, tanh
 from slimebot.envs.jit import compiled
 
 # The hyperparameters the kernel reads, by position in one float64 array.
@@ -132,21 +132,18 @@ class CompiledUpdate:
         self.hyper = np.empty(N_HYPER, np.float64)
 
     def _scratch(self, batch: int, obs_dim: int) -> tuple:
-        widest = int(max(self.actor_dims.max(), self.critic_dims.max()))
-        key = (batch, obs_dim)
-        if self.scratch is None or self.scratch[0] != key:
-            deepest = max(len(self.actor_dims), len(self.critic_dims)) - 2
-            self.scratch = (key, (
-                np.zeros((batch, obs_dim), np.float32),  # the minibatch's observations
-                np.zeros((max(deepest, 1), batch, widest), np.float32),  # the actor's hidden outputs
-                np.zeros((max(deepest, 1), batch, widest), np.float32),  # the critic's
-                np.zeros((batch, self.actor_dims[-1]), np.float32),  # logits, then their gradient
-                np.zeros((batch, 1), np.float32),  # values, then their gradient
-                np.zeros((2, batch, widest), np.float32),  # the hidden layers' gradients (two in turn)
-                np.zeros((batch, self.actor_dims[-1]), np.float64),  # the head's probabilities
+        """The kernel's buffers for minibatches of ``batch`` (kept while the batch size stays)."""
+        if self.scratch is None or self.scratch[0] != batch:
+            actor, critic, size = self.actor_dims, self.critic_dims, len(self.to_torch)
+            self.scratch = (batch, (
+                np.zeros((len(actor), batch, actor.max()), np.float32),  # the actor's inputs and outputs
+                np.zeros((len(critic), batch, critic.max()), np.float32),  # the critic's
+                np.zeros((2, batch, actor.max()), np.float32),  # the gradients of the actor's layers' outputs
+                np.zeros((2, batch, critic.max()), np.float32),  # the critic's
+                np.zeros((batch, actor[-1]), np.float64),  # the head's probabilities
                 np.zeros((8, batch), np.float64),  # per-sample terms of the loss
-                np.zeros(len(self.to_torch), np.float32),  # the gradient
-                np.zeros(len(self.to_torch), np.float32),  # the weights as [out, in]
+                np.zeros(size, np.float32),  # the gradient
+                np.zeros(size, np.float32),  # the weights as [out, in]
             ))
         return self.scratch[1]
 
@@ -253,10 +250,15 @@ def _scatter(flat: np.ndarray, to_torch: np.ndarray, tensors: list[torch.Tensor]
 
 
 # --- the kernel -------------------------------------------------------------------------
+# Each network's buffers: ``acts`` [layers + 1, B, widest] holds its input (the minibatch's
+# observations), each hidden layer's output and the head's output, row i a sample, in its
+# first columns; ``grads`` [2, B, widest] the gradients of two successive layers' outputs in
+# turn, slot 0 the head's. Whole C-contiguous arrays indexed directly, so every inner loop
+# has unit stride and vectorizes.
 @compiled
 def update(data, obs_dim, perms, batch_size, discrete, normalize, act, actor_dims, critic_dims,
            params, exp_avg, exp_avg_sq, step, hyper, stats,
-           obs, actor_hidden, critic_hidden, logits, values, grad_hidden, probs, terms, grad, w_out_in):
+           actor_acts, critic_acts, actor_grads, critic_grads, probs, terms, grad, w_out_in):
     """A whole update: ``perms`` [epochs, n] orders the samples ``data`` [n, obs + action + 4]
     (:func:`~slimebot.agents.fast_ppo.flat_samples`' rows) of each epoch; ``params``,
     ``exp_avg``, ``exp_avg_sq`` (the kernel's layout: actor then critic) are updated in place
@@ -265,10 +267,9 @@ def update(data, obs_dim, perms, batch_size, discrete, normalize, act, actor_dim
     Returns (minibatches run, epochs run, the last epoch's first minibatch, Adam's step)."""
     n = data.shape[0]
     actor_size = _n_params(actor_dims)
-    critic_size = _n_params(critic_dims)
-    actor = params[:actor_size]
-    critic = params[actor_size:actor_size + critic_size]
     target_kl = hyper[H_TARGET_KL]
+    n_actor = actor_dims.shape[0] - 1
+    n_critic = critic_dims.shape[0] - 1
     done = 0
     kl_first = 0
     for epoch in range(perms.shape[0]):
@@ -278,19 +279,17 @@ def update(data, obs_dim, perms, batch_size, discrete, normalize, act, actor_dim
             rows = perms[epoch, start:start + b]
             for i in range(b):
                 for k in range(obs_dim):
-                    obs[i, k] = data[rows[i], k]
-            forward(obs[:b], actor, actor_dims, act, actor_hidden, logits[:b])
-            forward(obs[:b], critic, critic_dims, act, critic_hidden, values[:b])
-            _loss(data, rows, obs_dim, discrete, normalize, hyper, logits[:b], values[:b], probs, terms, stats[done])
+                    actor_acts[0, i, k] = data[rows[i], k]
+                    critic_acts[0, i, k] = data[rows[i], k]
+            _forward(actor_acts, params, 0, actor_dims, act, b)
+            _forward(critic_acts, params, actor_size, critic_dims, act, b)
+            _loss(data, rows, obs_dim, discrete, normalize, hyper, actor_acts[n_actor], critic_acts[n_critic],
+                  actor_grads[0], critic_grads[0], b, actor_dims[n_actor], probs, terms, stats[done])
             done += 1
             if target_kl >= 0.0 and stats[done - 1, 4] > np.float32(1.5 * target_kl):
                 return done, epoch + 1, kl_first, step  # SB3 stops before this minibatch's step
-            _transpose_weights(params, actor_dims, 0, w_out_in)
-            _transpose_weights(params, critic_dims, actor_size, w_out_in)
-            _backward(obs[:b], w_out_in[:actor_size], actor_dims, act, actor_hidden, logits[:b], grad_hidden,
-                      grad[:actor_size])
-            _backward(obs[:b], w_out_in[actor_size:], critic_dims, act, critic_hidden, values[:b], grad_hidden,
-                      grad[actor_size:])
+            _backward(actor_acts, actor_grads, params, w_out_in, 0, actor_dims, act, b, grad)
+            _backward(critic_acts, critic_grads, params, w_out_in, actor_size, critic_dims, act, b, grad)
             _clip_grad_norm(grad, hyper[H_MAX_NORM])
             step += 1
             _adam(params, grad, exp_avg, exp_avg_sq, step, hyper)
@@ -307,11 +306,72 @@ def _n_params(dims):
 
 
 @compiled
-def _loss(data, rows, obs_dim, discrete, normalize, hyper, logits, values, probs, terms, stats):
+def _matmul(src, s, dst, d, w, at, b, n_in, n_out):
+    """dst[d, i, :n_out] = src[s, i, :n_in] @ W for the first b rows, W [n_in, n_out] row-major
+    in ``w`` at ``at``: each output summed over k = 0, 1, ... in order. Four samples share
+    each pass over W (one load of W's row for four rows' products): the order of every
+    sum is the same as one sample at a time, so the bits are too. (Arrays are indexed by
+    loop counters only, never by a computed offset, which numba would check for a negative
+    index and LLVM then not vectorize.)"""
+    w = w[at:at + n_in * n_out].reshape((n_in, n_out))
+    for i in range(b):
+        for j in range(n_out):
+            dst[d, i, j] = np.float32(0.0)
+    i = 0
+    while i + 4 <= b:
+        for k in range(n_in):
+            x0 = src[s, i, k]
+            x1 = src[s, i + 1, k]
+            x2 = src[s, i + 2, k]
+            x3 = src[s, i + 3, k]
+            for j in range(n_out):
+                wj = w[k, j]
+                dst[d, i, j] += x0 * wj
+                dst[d, i + 1, j] += x1 * wj
+                dst[d, i + 2, j] += x2 * wj
+                dst[d, i + 3, j] += x3 * wj
+        i += 4
+    for i in range(i, b):
+        for k in range(n_in):
+            xk = src[s, i, k]
+            for j in range(n_out):
+                dst[d, i, j] += xk * w[k, j]
+
+
+@compiled
+def _forward(acts, params, at, dims, act, b):
+    """The network's layers into ``acts`` (its slot 0 the inputs), as :func:`mlp.forward`
+    computes them, bit for bit: y = (x @ W^T) + b, then tanh or ReLU on the hidden layers."""
+    n_layers = dims.shape[0] - 1
+    for layer in range(n_layers):
+        n_in = dims[layer]
+        n_out = dims[layer + 1]
+        _matmul(acts, layer, acts, layer + 1, params, at, b, n_in, n_out)
+        at += n_in * n_out
+        bias = params[at:at + n_out]
+        for i in range(b):
+            for j in range(n_out):
+                acts[layer + 1, i, j] = acts[layer + 1, i, j] + bias[j]
+        at += n_out
+        if layer < n_layers - 1:
+            if act == TANH:
+                for i in range(b):
+                    for j in range(n_out):
+                        acts[layer + 1, i, j] = np.float32(tanh(np.float64(acts[layer + 1, i, j])))
+            elif act == RELU:
+                for i in range(b):
+                    for j in range(n_out):
+                        y = acts[layer + 1, i, j]
+                        acts[layer + 1, i, j] = y if y > np.float32(0.0) else np.float32(0.0)
+
+
+@compiled
+def _loss(data, rows, obs_dim, discrete, normalize, hyper, logits, values, grad_logits, grad_values, b, n_actions,
+          probs, terms, stats):
     """The minibatch's loss statistics into ``stats``, and d(loss)/d(logits) and d(loss)/d(values)
-    over ``logits`` and ``values`` (float32, as torch holds them). Per-sample work in float64."""
-    b = logits.shape[0]
-    n_out = logits.shape[1]
+    into ``grad_logits`` and ``grad_values`` (float32, as torch holds them): the first b rows of
+    each. Per-sample work in float64."""
+    n_out = n_actions
     act_col = obs_dim
     n_act = 1 if discrete else n_out
     col = obs_dim + n_act  # old value, old log-prob, advantage, return
@@ -416,7 +476,7 @@ def _loss(data, rows, obs_dim, discrete, normalize, hyper, logits, values, probs
                     d += g
                 if ent_coef != 0.0:
                     d += ent_scale * probs[i, j] * ((np.float64(logits[i, j]) - lse[i]) + entropy[i])
-                logits[i, j] = np.float32(d)
+                grad_logits[i, j] = np.float32(d)
         else:
             for j in range(n_out):
                 p = probs[i, j]
@@ -424,71 +484,71 @@ def _loss(data, rows, obs_dim, discrete, normalize, hyper, logits, values, probs
                 d = g * (np.float64(data[r, act_col + j]) - p)
                 if ent_coef != 0.0:
                     d += ent_scale * z * p * (1.0 - p)
-                logits[i, j] = np.float32(d)
-        values[i, 0] = np.float32(grad_v[i])
+                grad_logits[i, j] = np.float32(d)
+        grad_values[i, 0] = np.float32(grad_v[i])
 
 
 @compiled
-def _transpose_weights(params, dims, at, w_out_in):
-    """Each layer's W [out, in] (torch's layout) from its W^T, at the same offsets: the inputs'
-    gradient g @ W then runs over the inputs innermost."""
-    for layer in range(dims.shape[0] - 1):
-        n_in = dims[layer]
-        n_out = dims[layer + 1]
-        if layer > 0:  # the observations' gradient is never needed
-            for j in range(n_out):
-                for k in range(n_in):
-                    w_out_in[at + j * n_in + k] = params[at + k * n_out + j]
-        at += n_in * n_out + n_out
-
-
-@compiled
-def _backward(x, w_out_in, dims, act, hidden, grad_out, grad_hidden, grad):
-    """d(loss)/d(each weight and bias) of one MLP into ``grad`` (its layout: W^T then b per
-    layer) from d(loss)/d(output) ``grad_out`` [B, out], its inputs ``x`` and its hidden
-    layers' outputs (``forward``'s ``hidden``)."""
+def _backward(acts, grads, params, w_out_in, at, dims, act, b, grad):
+    """d(loss)/d(each weight and bias) of one network (its parameters at ``at``) into ``grad``
+    (the same layout), from d(loss)/d(its output) in ``grads[0]`` and its layers' outputs
+    ``acts``. ``w_out_in`` receives each layer's W [out, in] (torch's layout), so that the
+    inputs' gradient g @ W runs over the inputs innermost, as the forward pass does."""
     n_layers = dims.shape[0] - 1
-    b = x.shape[0]
-    at = _n_params(dims)
-    g = grad_out
+    end = at + _n_params(dims)
+    slot = 0
     for layer in range(n_layers - 1, -1, -1):
         n_in = dims[layer]
         n_out = dims[layer + 1]
-        at -= n_in * n_out + n_out
-        inputs = x if layer == 0 else hidden[layer - 1, :b]
-        grad_w = grad[at:at + n_in * n_out].reshape((n_in, n_out))
-        grad_b = grad[at + n_in * n_out:at + n_in * n_out + n_out]
+        end -= n_in * n_out + n_out
+        w_at = end  # this layer's W^T [n_in, n_out], then its bias
+        # d/dW^T[k, j] = sum over the samples i, in order, of x[i, k] g[i, j]; d/db[j] = sum of g[i, j]
+        grad_w = grad[w_at:w_at + n_in * n_out].reshape((n_in, n_out))
+        grad_b = grad[w_at + n_in * n_out:w_at + n_in * n_out + n_out]
         for k in range(n_in):
             for j in range(n_out):
                 grad_w[k, j] = np.float32(0.0)
         for j in range(n_out):
             grad_b[j] = np.float32(0.0)
-        for i in range(b):  # sums over the samples, in order
+        i = 0
+        while i + 4 <= b:
             for k in range(n_in):
-                xk = inputs[i, k]
+                x0 = acts[layer, i, k]
+                x1 = acts[layer, i + 1, k]
+                x2 = acts[layer, i + 2, k]
+                x3 = acts[layer, i + 3, k]
                 for j in range(n_out):
-                    grad_w[k, j] += xk * g[i, j]
-            for j in range(n_out):
-                grad_b[j] += g[i, j]
-        if layer == 0:
-            break
-        w = w_out_in[at:at + n_in * n_out].reshape((n_out, n_in))
-        below = grad_hidden[layer % 2, :b]
-        for i in range(b):
+                    grad_w[k, j] = (((grad_w[k, j] + x0 * grads[slot, i, j]) + x1 * grads[slot, i + 1, j])
+                                    + x2 * grads[slot, i + 2, j]) + x3 * grads[slot, i + 3, j]
+            i += 4
+        for i in range(i, b):
             for k in range(n_in):
-                below[i, k] = np.float32(0.0)
-            for j in range(n_out):  # sums over the outputs, in order
-                gj = g[i, j]
+                xk = acts[layer, i, k]
+                for j in range(n_out):
+                    grad_w[k, j] += xk * grads[slot, i, j]
+        for i in range(b):
+            for j in range(n_out):
+                grad_b[j] += grads[slot, i, j]
+        if layer == 0:  # the observations' gradient is never needed
+            break
+        # d/dx = g @ W, then through the activation: tanh' = 1 - y^2, ReLU's y > 0
+        w_t = params[w_at:w_at + n_in * n_out].reshape((n_in, n_out))
+        w = w_out_in[w_at:w_at + n_in * n_out].reshape((n_out, n_in))
+        for j in range(n_out):
+            for k in range(n_in):
+                w[j, k] = w_t[k, j]
+        _matmul(grads, slot, grads, 1 - slot, w_out_in, w_at, b, n_out, n_in)
+        slot = 1 - slot
+        if act == TANH:
+            for i in range(b):
                 for k in range(n_in):
-                    below[i, k] += gj * w[j, k]
-            if act == TANH:
+                    y = acts[layer, i, k]
+                    grads[slot, i, k] = grads[slot, i, k] * (np.float32(1.0) - y * y)
+        elif act == RELU:
+            for i in range(b):
                 for k in range(n_in):
-                    y = inputs[i, k]
-                    below[i, k] = below[i, k] * (np.float32(1.0) - y * y)
-            elif act == RELU:
-                for k in range(n_in):
-                    below[i, k] = below[i, k] if inputs[i, k] > np.float32(0.0) else np.float32(0.0)
-        g = below
+                    if not acts[layer, i, k] > np.float32(0.0):
+                        grads[slot, i, k] = np.float32(0.0)
 
 
 @compiled
