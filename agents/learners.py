@@ -43,6 +43,7 @@ from stable_baselines3.common.logger import KVWriter, Logger
 from stable_baselines3.common.policies import ActorCriticPolicy
 
 from slimebot.agents import fast_ppo
+from slimebot.agents.kernels import update as kernel_update
 from slimebot.agents.config import ACTIVATIONS, JobConfig
 from slimebot.agents.fast_policy import sampler
 from slimebot.agents.kernels.networks import Networks, supports as kernels_support
@@ -241,8 +242,12 @@ class PPOLearner:
 
     def __post_init__(self) -> None:
         self.sampler = sampler(self.ppo.policy)  # policy(obs), minus SB3's per-call overhead
-        # ppo.train(), minus SB3's per-minibatch overhead
-        self.update = fast_ppo.FastUpdate(self.ppo) if fast_ppo.supports(self.ppo) else None
+        # ppo.train() compiled (the same bits on every CPU), else in torch minus SB3's
+        # per-minibatch overhead, else SB3's own
+        if kernel_update.supports(self.ppo):
+            self.update: kernel_update.CompiledUpdate | fast_ppo.FastUpdate | None = kernel_update.CompiledUpdate(self.ppo)
+        else:
+            self.update = fast_ppo.FastUpdate(self.ppo) if fast_ppo.supports(self.ppo) else None
         self.networks = Networks.of(self.ppo.policy) if kernels_support(self.ppo.policy) else None
 
     @property

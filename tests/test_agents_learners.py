@@ -13,7 +13,7 @@ from pathlib import Path
 AGENTS = Path(__file__).resolve().parent.parent / "agents"
 # The seam and its parts (SB3's update and forward pass rewritten, in torch and compiled), then
 # replays and load_job_model.
-SEAM = {"learners.py", "fast_ppo.py", "fast_policy.py", "kernels/networks.py"}
+SEAM = {"learners.py", "fast_ppo.py", "fast_policy.py", "kernels/networks.py", "kernels/update.py"}
 MODEL_READERS = {"jobmodel.py", "replay/models.py", "replay/bench.py"}
 
 
