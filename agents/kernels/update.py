@@ -39,13 +39,19 @@ the samples and their order, the schedules, ``_n_updates``, explained variance. 
 rounding: everything else (torch sums in MKL's order, in float32), measured in
 tests/test_agents_kernels_update.py against ``PPO.train`` after whole updates.
 
-Cost, for a policy of widths ``d`` (actor) and ``c`` (critic): a Linear layer of n_in x n_out
-takes 2 n_in n_out FLOPs per sample forward, as many for its weights' gradient and, past the
-first layer, as many for its inputs' gradient. The thesis's nets (1v1: 18-64-64-18 and
-18-64-64-1): forward 2 (18.64 + 64.64 + 64.18 + 18.64 + 64.64 + 64) = 22,784 FLOPs, backward
-22,784 + 2 (64.64 + 64.18 + 64.64 + 64) = 42,112 (without the heads', activations' and
-Adam's elementwise work): 64.9 kFLOP per sample, 4.15 MFLOP per minibatch of 64.
-:func:`measure` times this against FastUpdate (``python -m slimebot.agents.kernels.update``).
+Cost. A Linear layer of n_in x n_out takes 2 n_in n_out FLOPs per sample forward, as many
+for its weights' gradient and, past the first layer, as many for its inputs' gradient. The
+thesis's nets (1v1: 18-64-64-18 and 18-64-64-1): forward 2 (18.64 + 64.64 + 64.18 + 18.64 +
+64.64 + 64) = 22,784 FLOPs, backward 22,784 + 2 (64.64 + 64.18 + 64.64 + 64) = 42,112, so
+64.9 kFLOP per sample and 4.15 MFLOP per minibatch of 64, besides the 256 tanh per sample
+forward (float64, about 30 FLOPs each), the heads' exp/log and Adam's ~15 FLOPs per parameter.
+Measured (:func:`measure`, ``python -m slimebot.agents.kernels.update``, one thread, a 2-core
+AMD EPYC with AVX2 shared with other work, load ~3, so +-2x): 0.25-0.43 ms per minibatch of
+the thesis preset against FastUpdate's 0.75-1.26 ms in the same run (about 3x), i.e. about
+10-16 GFLOP/s over the whole update. Its parts, on that machine: a 64x64 layer's product alone
+reaches 40-47 GFLOP/s (four samples share each pass over W); the forward pass's 16,384 tanh
+per minibatch cost about 30 us per net, and with the products forward ~50-80 us per net,
+backward ~95 us for both: the tanh and the small first and head layers bound it.
 """
 
 from __future__ import annotations
