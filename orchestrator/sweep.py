@@ -5,6 +5,7 @@ A sweep file (TOML)::
     [sweep]
     name = "thesis-incremental"          # the folder under --results (default: the file's stem)
     description = "Section 8.1.2"
+    extension = "none"                   # optional: the rule for raising budgets later, stated before it runs
 
     [base]                               # a job config (agents.config.JobConfig keys)
     mode = "1v1"
@@ -49,7 +50,7 @@ from slimebot.runlog.errors import UserInputError
 from slimebot.runlog.sweepfile import expand_jobs, sweep_table
 
 SWEEP_TABLES = {"sweep", "base", "grid", "jobs"}
-SWEEP_KEYS = {"name", "description"}
+SWEEP_KEYS = {"name", "description", "extension"}
 _NAME_PATTERN = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]*$")
 
 
@@ -69,6 +70,7 @@ class SweepFile:
     description: str
     source: Path
     jobs: tuple[SweepJob, ...]
+    extension: str = ""     # the extension rule it registers at launch (slimebot.results.registry)
 
     @property
     def job_ids(self) -> list[str]:
@@ -101,6 +103,11 @@ def parse_sweep(data: dict[str, Any], source: Path | str) -> SweepFile:
     if not isinstance(description, str):
         raise UserInputError(f"{source}: [sweep] description must be a string, not {type(description).__name__}")
 
+    extension = header.get("extension", "")
+    if not isinstance(extension, str):
+        raise UserInputError(f"{source}: [sweep] extension must be a string (the rule for raising budgets later), "
+                             f"not {type(extension).__name__}")
+
     raw_jobs = expand_jobs(data, source, default_name=name)  # (readable id prefix, job dict)
 
     jobs = []
@@ -114,7 +121,7 @@ def parse_sweep(data: dict[str, Any], source: Path | str) -> SweepFile:
         raw["name"] = job_id
         config = JobConfig.from_dict(raw, source=f"{source}, job {job_id}")  # the one validation
         jobs.append(SweepJob(job_id, config.to_dict()))
-    return SweepFile(name=name, description=description, source=source, jobs=tuple(jobs))
+    return SweepFile(name=name, description=description, source=source, jobs=tuple(jobs), extension=extension)
 
 
 def config_hash(raw: dict[str, Any]) -> str:

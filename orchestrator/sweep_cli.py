@@ -229,7 +229,7 @@ def _prepare_queue(sweep: SweepFile, sweep_dir: Path, db_path: Path, allow_chang
             queue.set_meta("sweep", {"name": sweep.name, "description": sweep.description})
     shutil.copyfile(sweep.source, sweep_dir / "sweep.toml")
     from slimebot.results.registry import register   # the claims this program will be judged under, fixed at its launch
-    register(sweep_dir)
+    register(sweep_dir, {job.id: int(job.config["total_steps"]) for job in sweep.jobs}, sweep.extension)
     return sync
 
 

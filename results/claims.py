@@ -155,16 +155,20 @@ def _counts(ks: list[int]) -> str:
     return f"{ks[0]}" + (f"-{ks[-1]}" if len(ks) > 1 else "") + f" of {DECIDING_SEEDS}"
 
 
+def claim_into(claims: list[Claim]):
+    """A decorator that adds each decorated check to ``claims`` (a claim set being built) as the
+    claim ``id``: the thesis's ``statement``, the sentence it comes from (``quote``, with its
+    section), and the ``test`` (with these ``params``) that decides it."""
+    def claim(id: str, section: str, figures: str, statement: str, quote: str, test: str, **params):
+        def register(check):
+            claims.append(Claim(id, section, figures, statement, quote, test, params, check))
+            return check
+        return register
+    return claim
+
+
 _REGISTERED: list[Claim] = []
-
-
-def claim(id: str, section: str, figures: str, statement: str, quote: str, test: str, **params):
-    """Register the decorated check as the claim ``id``: the thesis's ``statement``, the sentence
-    it comes from (``quote``, with its section), and the ``test`` (with these ``params``) that decides it."""
-    def register(check):
-        _REGISTERED.append(Claim(id, section, figures, statement, quote, test, params, check))
-        return check
-    return register
+claim = claim_into(_REGISTERED)   # the repro-v2 set, this module's (slimebot.results.claims_v3 holds the next)
 
 
 # ----------------------------------------------------------------------------- per-job facts
@@ -181,6 +185,7 @@ class Facts:
         self.ended = {j: bool(jobs.loc[j, "finished"]) or self.steps_done[j] >= self.budget[j] for j in jobs.index}
         self.flat = {j: flatten_config(sweep.configs[j]) for j in jobs.index}
         self.experiment = jobs["experiment"].to_dict()
+        self.read: set[str] = set()   # the jobs a claim's check selected or read (reset per claim by the registry)
         self.mixed: dict[str, list[str]] = {}   # experiment -> keys that split it into facets
         for experiment in (STATIONARY, INCREMENTAL, TEAM_2D, TEAM_3D):
             facets = experiment_runs(sweep, experiment, FigureOptions())
@@ -190,20 +195,26 @@ class Facts:
     def jobs(self, experiment: str, **equal) -> list[str]:
         """Jobs of ``experiment`` whose config has these values (``curriculum__init_depth=24.0``)."""
         keys = {k.replace("__", "."): v for k, v in equal.items()}
-        return sorted(j for j, e in self.experiment.items()
-                      if e == experiment and all(self.flat[j].get(k) == v for k, v in keys.items()))
+        found = sorted(j for j, e in self.experiment.items()
+                       if e == experiment and all(self.flat[j].get(k) == v for k, v in keys.items()))
+        self.read.update(found)
+        return found
 
     def evals(self, job: str) -> pd.DataFrame:
+        self.read.add(job)
         return self.sweep.job_topic(EVAL, job)
 
     def episodes(self, job: str) -> pd.DataFrame:
+        self.read.add(job)
         return self.sweep.job_topic(EPISODE, job)
 
     def increments(self, job: str) -> pd.DataFrame:
+        self.read.add(job)
         return self.sweep.job_topic(INCREMENT, job)
 
     def recalls(self, job: str) -> pd.DataFrame:
         """``slimebot eval``'s evaluations of the final policy (:func:`~slimebot.results.jobfacts.final_recall`)."""
+        self.read.add(job)
         return final_recall(self.sweep.job_topic(RECALL, job)) if RECALL in self.sweep.loaded else pd.DataFrame()
 
     def init_depth(self, job: str) -> float:
@@ -244,7 +255,9 @@ class Facts:
     def incremental_times(self) -> tuple[Runs | None, pd.DataFrame]:
         """Eq. 6.4's per-job times of the incremental jobs (one facet only), computed once
         for all the claims that read them."""
-        return self._incremental_times
+        runs, times = self._incremental_times
+        self.read.update(runs.job_ids if runs is not None else ())
+        return runs, times
 
 
 # ----------------------------------------------------------------------------- verdicts
@@ -946,7 +959,13 @@ def mixed_or_missing(f: Facts, experiment: str):
     return NOT_ENOUGH, f"seeds: no {experiment} jobs", "", 0, {}
 
 
-CLAIMS: tuple[Claim, ...] = tuple(sorted(_REGISTERED, key=lambda c: c.section))  # by section, else as registered
+def by_section(claims: list[Claim]) -> tuple[Claim, ...]:
+    return tuple(sorted(claims, key=lambda c: c.section))   # by section, else as registered
+
+
+# The claims of the `fast`-recipe ten-seed program (sweeps/repro-v2.toml), registered at its launch
+# (digest 1fd8a1ab3ca2e6e7): kept word for word, so that its verdicts stay decidable as they were.
+CLAIMS: tuple[Claim, ...] = by_section(_REGISTERED)
 
 
 def decide(facts: Facts, claim: Claim, params: dict | None = None) -> ClaimResult:

@@ -2,7 +2,9 @@
 table of eq. 6.4 that a sweep's logs support, as PNG and PDF, indexed by ``report.md``.
 
 With several sweeps under ``--results`` (and no ``--sweep``), each gets its own folder
-under ``--out`` and ``--out/report.md`` links their reports.
+under ``--out`` and ``--out/report.md`` links their reports. ``--bundle FILE`` also writes
+the sweep's results bundle (:mod:`slimebot.results.bundle`); ``--results`` given bundles
+(``FILE [FILE ...]``, the parts of one program) makes the report from them, merged.
 """
 
 from __future__ import annotations
@@ -15,12 +17,12 @@ from typing import Protocol
 
 import pandas as pd
 
-from slimebot.results import axes, registry, replay_section
+from slimebot.results import axes, bundle, registry, replay_section
 from slimebot.results.claims import LEFT_RANDOM_PLAY, NEAR_OPTIMAL, VERDICTS, claims_json
 from slimebot.results.experiments import INCREMENTAL, STATIONARY, TEAM_3D
 from slimebot.results.figure_data import FigureData, Skipped
 from slimebot.results.figures import BAND_KINDS, LENGTH_SOURCES, FigureOptions, build_figures, experiment_runs, figure_order
-from slimebot.results.loaders import Sweep, find_sweeps, load_sweep
+from slimebot.results.loaders import Sweep, find_sweeps
 from slimebot.results.plotting import FORMATS, save_all
 from slimebot.results.report import REPORT_NAME, MadeFigure, ReportSection, SweepReport, TableResult, write_report
 from slimebot.results.survival import km_markdown, km_table, leaving_figure, survival_figure
@@ -47,7 +49,9 @@ SECTION_PROVIDERS: list[SectionProvider] = [axes, replay_section]
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--results", required=True, type=Path, help="results folder (holding sweep folders, or one sweep folder)")
+    parser.add_argument("--results", required=True, type=Path, nargs="+",
+                        help="results folder (holding sweep folders, or one sweep folder), or one or more results "
+                             f"bundles ({bundle.SUFFIX}): the parts of one program, decided as one")
     parser.add_argument("--sweep", help="the sweep's folder name under --results (default: every sweep found)")
     parser.add_argument("--out", required=True, type=Path, help="folder for the figures, tables and report.md")
     parser.add_argument("--length", choices=LENGTH_SOURCES, default="train",
@@ -68,6 +72,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="folder keeping decoded log segments between runs, so that a re-run only decodes "
                              f"new segments (default: OUT/{CACHE_DIR})")
     parser.add_argument("--no-cache", action="store_true", help="decode every segment afresh and keep nothing")
+    parser.add_argument("--bundle", type=Path, default=None,
+                        help=f"also write the sweep's results bundle to this file (e.g. part-1{bundle.SUFFIX}): every "
+                             "record the figures and claims read, the configs and /job records, the registration")
+    parser.add_argument("--part", default="", help="the part of the program this bundle holds (default: the sweep's name)")
+    parser.add_argument("--policies-mb", type=float, default=bundle.DEFAULT_POLICIES_MB,
+                        help=f"final policies put in the bundle up to this many MB in all (default: "
+                             f"{bundle.DEFAULT_POLICIES_MB:g}; 0: none)")
     for provider in SECTION_PROVIDERS:
         provider.add_arguments(parser)
 
@@ -107,13 +118,17 @@ def km_tables(sweep: Sweep, options: FigureOptions) -> list[tuple[TableResult, F
     return out
 
 
-def make_figures(sweep_dir: Path, out_dir: Path, options: FigureOptions = FigureOptions(),
+def make_figures(source: Path | list[Path], out_dir: Path, options: FigureOptions = FigureOptions(),
                  threshold: float = DEFAULT_THRESHOLD, formats: tuple[str, ...] = FORMATS,
                  workers: int | None = None, args: argparse.Namespace | None = None, log=print,
                  cache_dir: Path | None = None) -> SweepReport:
-    """Load one sweep, write every figure and table it supports and its report.md."""
-    sweep = load_sweep(sweep_dir, workers=workers, cache_dir=cache_dir)
+    """Load one sweep (its folder, or bundles of its parts), write every figure and table it
+    supports and its report.md; with ``args.bundle``, the sweep's bundle too."""
+    paths = [source] if isinstance(source, Path) else list(source)
+    sweep, registered, parts = bundle.open_results(paths, workers=workers, cache_dir=cache_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
+    if args is not None and getattr(args, "bundle", None):
+        bundle.write_bundle(sweep, args.bundle, args.part, args.policies_mb, log=log)
     for problem in sweep.problems:
         print(f"warning: {problem}", file=sys.stderr)
     report = SweepReport(sweep, settings={"length": options.length, "rolling window": f"{options.window} episodes",
@@ -140,9 +155,11 @@ def make_figures(sweep_dir: Path, out_dir: Path, options: FigureOptions = Figure
         report.tables.append(table)
         items.append(curves)
         log(f"table  {table.stem}.md, .csv")
-    registered = registry.load(sweep_dir)
     report.claims, report.history = registry.decide_registered(sweep, registered)
-    report.digests = (registered["digest"] if registered else "", registry.current_digest())
+    report.digests = registry.status(registered)[:2]
+    if parts:
+        report.extra_sections.append(ReportSection("The parts", "The program's data come from these bundles, merged:\n\n"
+                                                   + bundle.describe_parts(parts, sweep)))
     (out_dir / CLAIMS_JSON).write_text(json.dumps(claims_json(report.claims), indent=1) + "\n")
     log(f"claims {CLAIMS_JSON}: " + ", ".join(f"{sum(c.verdict == v for c in report.claims)} {v}" for v in VERDICTS))
     items.sort(key=lambda item: figure_order(item.stem))   # the thesis's order (THESIS_FIGURES), then the rest
@@ -168,7 +185,15 @@ def main(args: argparse.Namespace) -> int:
     if args.workers is not None and args.workers < 1:
         raise UserInputError(f"--workers must be at least 1, not {args.workers}")
     options = FigureOptions(length=args.length, window=args.window, band=args.band)
-    sweeps = find_sweeps(args.results, args.sweep)
+    if len(args.results) > 1 or bundle.is_bundle(args.results[0]):
+        if args.bundle:
+            raise UserInputError("--bundle writes a bundle from a sweep folder's logs; --results names bundles already")
+        make_figures(args.results, args.out, options, args.threshold, formats, args.workers, args, cache_dir=None)
+        return 0
+    sweeps = find_sweeps(args.results[0], args.sweep)
+    if len(sweeps) > 1 and args.bundle:
+        raise UserInputError(f"--bundle writes one sweep's bundle; {args.results[0]} holds {len(sweeps)} sweeps: "
+                             "choose one with --sweep")
 
     def cache_for(out_dir: Path) -> Path | None:   # keys hold the segments' paths: one folder may serve all
         return None if args.no_cache else (args.cache or out_dir / CACHE_DIR)
@@ -176,7 +201,7 @@ def main(args: argparse.Namespace) -> int:
     if len(sweeps) == 1:
         make_figures(sweeps[0], args.out, options, args.threshold, formats, args.workers, args, cache_dir=cache_for(args.out))
         return 0
-    index = ["# Figures", "", f"Sweeps under `{args.results}`:", ""]
+    index = ["# Figures", "", f"Sweeps under `{args.results[0]}`:", ""]
     for sweep_dir in sweeps:
         print(f"sweep {sweep_dir.name}", file=sys.stderr)
         out_dir = args.out / sweep_dir.name

@@ -412,7 +412,7 @@ def test_every_claim_has_a_verdict_and_the_figures_command_writes_them(tmp_path)
     assert sum(line.startswith(("| 6.", "| 8.")) for line in table.splitlines()) == len(CLAIMS)
 
     # registered at launch with one threshold changed since: decided under the registered one, both shown
-    registered = registry.registration()
+    registered = registry.registration(registry.REPRO_V2)          # this test's claims: the repro-v2 set
     depth0 = next(d for d in registered["claims"] if d["id"] == "depth-0-learned")
     depth0["params"]["by"] = 500_000                                 # nothing had learned by 0.5M
     (sweep / registry.REGISTRATION).write_text(json.dumps(registered))
@@ -437,10 +437,13 @@ def test_every_claim_has_a_verdict_and_the_figures_command_writes_them(tmp_path)
 def test_a_sweep_registers_its_claims_at_launch_and_keeps_them(tmp_path):
     from slimebot.results import registry
 
-    first = registry.register(tmp_path)
+    from slimebot.results.claims_v3 import CLAIMS_V3
+
+    first = registry.register(tmp_path, {"a-job": 4_000_000}, "none")
     saved = json.loads(first.read_text())
-    assert saved["digest"] == registry.current_digest() == registry.digest(saved["claims"])
-    assert {d["id"] for d in saved["claims"]} == {c.id for c in CLAIMS}
+    assert saved["digest"] == registry.current_digest() == registry.digest(saved["claims"], saved["sources"])
+    assert saved["claim_set"] == registry.LATEST and saved["plan"] == {"a-job": 4_000_000} and saved["extension"] == "none"
+    assert {d["id"] for d in saved["claims"]} == {c.id for c in CLAIMS_V3}
     saved["digest"] = "launched-earlier"
     first.write_text(json.dumps(saved))
     registry.register(tmp_path)                                        # a resume keeps the launch's
