@@ -43,6 +43,7 @@ from slimebot.results.claims import CLAIMS, Claim, ClaimResult, Facts, decide
 from slimebot.results.claims_v3 import CLAIM_SET as THESIS_V3
 from slimebot.results.claims_v3 import CLAIMS_V3
 from slimebot.results.loaders import Sweep
+from slimebot.runlog.errors import UserInputError
 
 REGISTRATION = "claims-registered.json"
 SCHEME = 2
@@ -146,6 +147,29 @@ def register(sweep_dir: Path | str, plan: dict[str, int] | None = None, extensio
     if not path.exists():
         path.write_text(json.dumps(registration(LATEST, plan, extension), indent=1) + "\n")
     return path
+
+
+def program_registration(program_file: Path | str) -> dict:
+    """The registration of a program run in parts (``sweeps/<program>/program.toml``: ``[program]``
+    ``name``, ``claims`` (a claim set), ``extension`` (its rule) and ``parts``, the part sweep
+    files in the order they run): every part's jobs and budgets as one plan, in that order."""
+    from slimebot.orchestrator.sweep import read_sweep_file   # the sweep files' own expansion into job ids
+    from slimebot.runlog.config_keys import read_toml
+
+    program_file = Path(program_file)
+    program = read_toml(program_file, "program file").get("program", {})
+    missing = [k for k in ("name", "claims", "extension", "parts") if k not in program]
+    if missing or program.get("claims") not in CLAIM_SETS:
+        raise UserInputError(f"{program_file}: [program] needs name, claims (one of {', '.join(CLAIM_SETS)}), extension "
+                             f"and parts (missing or wrong: {', '.join(missing) or 'claims'})")
+    plan, order = {}, []
+    for part in program["parts"]:
+        sweep = read_sweep_file(program_file.parent / part)
+        if sweep.extension != program["extension"]:
+            raise UserInputError(f"{program_file.parent / part}: its [sweep] extension differs from the program's")
+        plan.update({job.id: int(job.config["total_steps"]) for job in sweep.jobs})
+        order.append({"part": Path(part).stem, "sweep": sweep.name, "jobs": sweep.job_ids})
+    return dict(registration(program["claims"], plan, program["extension"]), program=program["name"], parts=order)
 
 
 def load(sweep_dir: Path | str) -> dict | None:

@@ -15,6 +15,7 @@ Every random draw has a fixed seed, so a report made twice from the same logs is
 
 from __future__ import annotations
 
+import functools
 import itertools
 import warnings
 from typing import Callable, Mapping
@@ -38,6 +39,7 @@ def share_interval(k: int, n: int, confidence: float = CONFIDENCE) -> tuple[floa
     return low, high
 
 
+@functools.lru_cache(maxsize=None)   # every claim's test text asks it again; the answer never changes
 def deciding_counts(level: float, n: int) -> tuple[list[int], list[int]]:
     """Which counts of ``n`` seeds make a share test at ``level`` hold (the interval above it) and
     which make it fail (below it): ``(holds, fails)``; every other count is undecided."""
