@@ -9,7 +9,8 @@ folder, one zip file (``*.bundle.zip``) holding what every figure, table and cla
   binning and the only one that gives the same outputs: the figures draw a rolling mean over
   the last 100 episodes at every episode's end and the claims read episode windows around each
   increment, so any coarser bin would move a curve or a verdict. Stored as columns (steps and
-  times as differences, each compressed with LZMA): about 3 bytes an episode;
+  times as differences, each compressed with LZMA): about 5 bytes an episode (the test
+  fixture's 18,674 episodes and 96 evaluations take 0.11 MB);
 - each job's config (``job.toml``), its first ``/job`` record (versions, host, CPU, floats), its
   segments, whether it finished and the problems its logs had;
 - the sweep's ``claims-registered.json``;
