@@ -36,6 +36,7 @@ from slimebot.results.claims import (ALPHA, CLAIMS, DECIDING_SEEDS, DOES_NOT_HOL
                                      NEAR_OPTIMAL, NOT_ENOUGH, SIMILAR_REWARD, VANISHED, Claim, Facts, best_evals,
                                      by_section, cell_jobs, claim_into, count_text, km_text, mixed_or_missing,
                                      order_verdict, share_claim, share_verdict, stays_below, team_check, undecided_reason)
+from slimebot.results.claims import _region, _rewards   # how the repro-v2 team claims show a team's numbers
 from slimebot.results.experiments import INCREMENTAL, STATIONARY, TEAM_2D, TEAM_3D
 from slimebot.results.figures import fmt, millions
 from slimebot.results.stats import bootstrap_interval, logrank_p
@@ -328,8 +329,7 @@ def plays_every_depth(f: Facts, p):
        level=MOST, reward="common", share=VANISHED, horizon=HORIZON_2D_TEAM)
 def one_home_one_away(f: Facts, p):
     return team_check(f, p, TEAM_2D, lambda late: late["region"].min() <= p.share * late["length"] < late["region"].max(),
-                      f"have one teammate at <= {p.share:.0%} in the other's region and the other above",
-                      lambda late: f"region steps {late['region'][0]:.0f}/{late['region'][1]:.0f} in {late['length']:.0f}")
+                      f"have one teammate at <= {p.share:.0%} in the other's region and the other above", _region)
 
 
 @claim("shaped-rewards-differ", "8.2.1", "Fig. 8.19b",
@@ -342,8 +342,7 @@ def one_home_one_away(f: Facts, p):
        level=MOST, reward="shaped", points=SIMILAR_REWARD, horizon=HORIZON_2D_TEAM)
 def rewards_differ(f: Facts, p):
     return team_check(f, p, TEAM_2D, lambda late: abs(late["reward"][0] - late["reward"][1]) > p.points,
-                      f"have rewards more than {p.points:g} points apart",
-                      lambda late: f"rewards {late['reward'][0]:.2f}/{late['reward'][1]:.2f}")
+                      f"have rewards more than {p.points:g} points apart", _rewards)
 
 
 @claim("team-3d-common-reward-below-zero", "8.2.2", "Fig. 8.21b",
