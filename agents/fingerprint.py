@@ -55,10 +55,11 @@ JOBS: dict[str, dict[str, Any]] = {
     },
 }
 
-#: The fingerprints the project committed (``slimebot fingerprint`` on an x86-64 CPU with AVX2).
+#: The fingerprints the project committed (``slimebot fingerprint`` on an x86-64 CPU with AVX2;
+#: the compiled learner's bits since 0.7.0).
 EXPECTED: dict[str, str] = {
-    "fingerprint-1v1": "e73a985f5d7ed261",
-    "fingerprint-2v2": "90148c9357f429ef",
+    "fingerprint-1v1": "cf723661b8ff6a9a",
+    "fingerprint-2v2": "bd1421fd148117d8",
 }
 
 
