@@ -85,16 +85,33 @@ def dense(x, params, at, n_in, n_out, act, y):
     """y[:, :n_out] = act(x[:, :n_in] @ W + b) for B rows, W^T and b read from ``params`` at
     ``at``; ``act`` < 0 for none (the head). x and y may be wider than the layer (the rows of
     a buffer sized for the widest): only the first n_in and n_out columns are read and
-    written. Returns where the next layer's parameters start."""
+    written. Returns where the next layer's parameters start.
+
+    Four rows share each pass over W^T (one load of a weight row serves four products),
+    which changes no sum's order, so no bit either."""
     w_t = params[at:at + n_in * n_out].reshape((n_in, n_out))
     b = params[at + n_in * n_out:at + n_in * n_out + n_out]
-    for i in range(x.shape[0]):
+    rows = x.shape[0]
+    for i in range(rows):
         for j in range(n_out):
             y[i, j] = np.float32(0.0)
+    i = 0
+    while i + 4 <= rows:
+        for k in range(n_in):
+            x0, x1, x2, x3 = x[i, k], x[i + 1, k], x[i + 2, k], x[i + 3, k]
+            for j in range(n_out):
+                w = w_t[k, j]
+                y[i, j] += x0 * w
+                y[i + 1, j] += x1 * w
+                y[i + 2, j] += x2 * w
+                y[i + 3, j] += x3 * w
+        i += 4
+    for i in range(i, rows):
         for k in range(n_in):
             xk = x[i, k]
             for j in range(n_out):
                 y[i, j] += xk * w_t[k, j]
+    for i in range(rows):
         for j in range(n_out):
             y[i, j] = y[i, j] + b[j]
         if act == TANH:
