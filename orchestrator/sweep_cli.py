@@ -228,9 +228,28 @@ def _prepare_queue(sweep: SweepFile, sweep_dir: Path, db_path: Path, allow_chang
         if fresh:
             queue.set_meta("sweep", {"name": sweep.name, "description": sweep.description})
     shutil.copyfile(sweep.source, sweep_dir / "sweep.toml")
+    _write_hparams(sweep, sweep_dir, skip=set(sync.removed))
     from slimebot.results.registry import register   # the claims this program will be judged under, fixed at its launch
     register(sweep_dir)
     return sync
+
+
+def _write_hparams(sweep: SweepFile, sweep_dir: Path, skip: set[str]) -> None:
+    """Each TensorBoard job's values of the keys the sweep varies, for TensorBoard's HPARAMS
+    tab (:func:`slimebot.agents.live.write_hparams`); rewritten at each launch, as the keys
+    a grown sweep varies may change."""
+    live_jobs = [job for job in sweep.jobs if job.config.get("tensorboard") and job.id not in skip]
+    if not live_jobs:
+        return
+    from slimebot.agents.live import TENSORBOARD_DIR, available, varied_keys, write_hparams
+    from slimebot.runlog.config_keys import dotted_items
+
+    if not available():  # a Dask sweep whose workers have TensorBoard, launched from a machine without it
+        return
+    keys = varied_keys([job.config for job in sweep.jobs if job.id not in skip])
+    for job in live_jobs:
+        flat = dotted_items(job.config)
+        write_hparams(sweep_dir / job.id / TENSORBOARD_DIR, {key: flat.get(key) for key in keys})
 
 
 def _layout_hint(queue: JobQueue) -> str:

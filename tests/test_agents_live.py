@@ -65,3 +65,51 @@ def test_a_local_sweep_asking_for_tensorboard_without_it_is_refused_before_it_st
     with pytest.raises(ValueError, match=r"tensorboard = true needs the tensorboard package"):
         run_sweep(sweep, tmp_path / "runs", workers=1, progress=False)
     assert not (tmp_path / "runs").exists()  # nothing written
+
+
+def test_every_number_the_learner_logs_reaches_tensorboard_numpy_scalars_and_fps_too(tmp_path):
+    # train/approx_kl is an np.float32 in SB3's logger: every tag of the log's /ppo/update reaches TensorBoard
+    from slimebot.results.loaders import load_job
+    from slimebot.runlog.format import UPDATE
+
+    run_job(small_job(total_steps=2_048, tensorboard=True), tmp_path / "live")
+    learner = scalars(tmp_path / "live" / "tensorboard" / "learner")
+    updates = load_job(tmp_path / "live", topics=[UPDATE]).tables[UPDATE]
+    logged = {c.removeprefix("values.") for c in updates.filter(like="values.").dropna(axis=1, how="all").columns}
+    assert {"train/approx_kl", "train/clip_fraction", "time/fps", "time/time_elapsed"} <= set(learner)
+    # all but what SB3 itself keeps from TensorBoard (exclude="tensorboard": the update count)
+    assert logged - {"train/n_updates"} <= set(learner), logged - set(learner)
+    assert all(value > 0 for _, value in learner["time/fps"])
+
+
+def test_the_stream_writes_numpy_and_torch_scalars_and_leaves_out_what_is_not_a_number():
+    import numpy as np
+
+    from slimebot.agents.live import scalar
+
+    assert scalar(np.float32(0.25)) == 0.25 and scalar(np.int64(3)) == 3.0 and scalar(torch.tensor(1.5)) == 1.5
+    assert scalar(np.array(2.0)) == 2.0 and scalar(7) == 7.0
+    assert [scalar(v) for v in (True, np.bool_(True), "x", [1.0], np.zeros(2), float("nan"), None)] == [None] * 7
+
+
+def test_a_sweeps_jobs_carry_the_keys_its_grid_varies_as_hparams(tmp_path):
+    from tensorboard.plugins.hparams import metadata
+
+    from slimebot.orchestrator.sweep_cli import run_sweep
+    from test_orchestrator_run import tiny_sweep
+
+    sweep = tiny_sweep(tmp_path, [0, 1], total_steps=1_024)
+    text = sweep.read_text().replace('mode = "1v1"', 'mode = "1v1"\ntensorboard = true')
+    sweep.write_text(text.replace("[grid]", '[grid]\n"ppo.learning_rate" = [3e-4, 1e-3]'))
+    run_sweep(sweep, tmp_path / "runs", workers=1, progress=False)
+    sessions = {}
+    for job in (tmp_path / "runs" / "tiny").glob("*seed*"):
+        events = event_accumulator.EventAccumulator(str(job / "tensorboard"))
+        events.Reload()
+        content = events.PluginTagToContent(metadata.PLUGIN_NAME)[metadata.SESSION_START_INFO_TAG]
+        start = metadata.parse_session_start_info_plugin_data(content)
+        sessions[job.name] = {k: v.number_value for k, v in start.hparams.items()}
+        assert "curriculum/depth" in scalars(job / "tensorboard" / "job")  # a metric, in the session's job/ run
+    assert sorted(map(sorted, sessions.values())) == [["ppo.learning_rate", "seed"]] * 4
+    assert sorted((s["ppo.learning_rate"], s["seed"]) for s in sessions.values()) == [
+        (3e-4, 0), (3e-4, 1), (1e-3, 0), (1e-3, 1)]
