@@ -2,15 +2,18 @@
 
 Building a core from the adapters' keyword arguments, the depth, the gymnasium spaces of a seat,
 checking a batch of actions in either encoding, the ``info`` of an ended episode (one
-episode's dict, or gymnasium's vector form), and :class:`LearnerSeats`: the learner's
+episode's dict, or gymnasium's vector form), :class:`LearnerSeats`: the learner's
 seats of one batched core as sub-environments, the other seats played by an opponent
-(the two vector adapters). Only numpy and gymnasium here: importing this never imports torch.
+(the two vector adapters), and :class:`RenderedGame`: the render modes of the one-game
+envs (gymnasium's 1v1, PettingZoo's 2v2). Only numpy and gymnasium here: importing this never imports torch.
 """
 
 from __future__ import annotations
 
+import os
+import sys
 from collections.abc import Callable
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from gymnasium import spaces
@@ -19,6 +22,9 @@ from slimebot.envs.actions import N_BUTTONS, N_DISCRETE, check_action_space, dis
 from slimebot.envs.core import EpisodeStats, GameConfig, ShapingConfig, SlimeVolleyCore
 from slimebot.envs.curriculum import DepthCurriculum
 from slimebot.runlog.game import MAX_EPISODE_STEPS
+
+if TYPE_CHECKING:
+    from slimebot.envs.render import GameFrames, Window
 
 #: A batched policy for the seats the adapter does not expose: observations [M, obs_dim]
 #: to actions [M, 5] (buttons) or [M] (Discrete(18)).
@@ -66,6 +72,81 @@ class DepthControl:
     def increment(self) -> bool:
         """Grow the depth by eta; returns whether it grew."""
         return self.core.curriculum.increment()
+
+
+RENDER_MODES = ["human", "rgb_array"]
+
+
+def display_available() -> bool:
+    """Whether a window can open here: on Linux an X11 or Wayland display must be set; elsewhere one is assumed."""
+    if not sys.platform.startswith("linux"):
+        return True
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+
+
+class RenderedGame:
+    """Render modes for an env of one game (game 0 of its core): the picture ``slimebot
+    replay`` draws (:mod:`slimebot.envs.render`).
+
+    ``"rgb_array"``: :meth:`render` returns it, uint8 [height, width, 3]; ``"human"``: shows
+    it in a window, where a display exists (else a clear error when the env is made). The
+    env calls :meth:`_start_rendering` in its constructor, :meth:`_frame_after_reset` and
+    :meth:`_frame_after_step` after its core's, and :meth:`_close_window` in ``close``.
+    """
+
+    core: SlimeVolleyCore
+    render_mode: str | None
+    #: what the error for a missing window suggests instead
+    no_window_hint = "use render_mode='rgb_array' instead, or `slimebot replay` for a trained model"
+
+    def _start_rendering(self, render_mode: str | None, side_names: tuple[str, str]) -> None:
+        if render_mode == "human" and not display_available():
+            raise RuntimeError(f"render_mode='human' needs a display, and none is set (DISPLAY, WAYLAND_DISPLAY); "
+                               f"{self.no_window_hint}")
+        if render_mode is not None and render_mode not in RENDER_MODES:
+            raise ValueError(f"render_mode must be None or one of {RENDER_MODES}, got {render_mode!r}")
+        self.render_mode = render_mode
+        self._frames: GameFrames | None = None  # the states the pictures need, kept only when rendering
+        self._window: Window | None = None
+        if render_mode is not None:
+            from slimebot.envs import render  # PIL (and matplotlib for a window) only for an env that renders
+
+            self._frames = render.GameFrames(self.core.config.mode, self.core.config.lives, side_names)
+
+    def _frame_after_reset(self) -> None:
+        if self._frames is not None:
+            self._frames.reset(self.core)
+            if self.render_mode == "human":
+                self.render()
+
+    def _frame_after_step(self, done: np.ndarray, ended: EpisodeStats) -> None:
+        if self._frames is not None:
+            self._frames.step(self.core, done, ended)
+            if self.render_mode == "human":
+                self.render()
+
+    def render(self) -> np.ndarray | None:
+        """The current state's picture ("rgb_array"), or show it in a window ("human": returns None)."""
+        if self._frames is None:
+            import gymnasium
+
+            gymnasium.logger.warn(f"render() called on {type(self).__name__} made without a render_mode: "
+                                  'pass render_mode="rgb_array" (or "human")')
+            return None
+        picture = self._frames.picture(self.core.depth)
+        if self.render_mode == "rgb_array":
+            return picture
+        if self._window is None:
+            from slimebot.envs.render import Window
+
+            self._window = Window(self.no_window_hint)
+        self._window.show(picture)
+        return None
+
+    def _close_window(self) -> None:
+        if self._window is not None:
+            self._window.close()
+            self._window = None
 
 
 def observation_space(obs_dim: int) -> spaces.Box:

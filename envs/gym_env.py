@@ -19,37 +19,24 @@ Many games at once: :mod:`slimebot.envs.gym_vector_env`, the ``vector_entry_poin
 
 from __future__ import annotations
 
-import os
-import sys
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
 
 from slimebot.envs.actions import (DEFAULT_ACTION_SPACE, DISCRETE_TO_BUTTONS, N_BUTTONS, N_DISCRETE, check_action_space,
                                    random_buttons)
-from slimebot.envs.adapter_common import DepthControl
+from slimebot.envs.adapter_common import RENDER_MODES, DepthControl, RenderedGame, display_available
 from slimebot.envs.adapter_common import action_space as make_action_space
 from slimebot.envs.adapter_common import OpponentPolicy, actions_to_buttons, episode_info, make_core, observation_space, opponent_buttons, truncated
 from slimebot.envs.core import DT
 from slimebot.runlog.game import MAX_EPISODE_STEPS
 
-if TYPE_CHECKING:
-    from slimebot.envs.render import GameFrames, Window
-
-RENDER_MODES = ["human", "rgb_array"]
 NO_WINDOW_HINT = ("use render_mode='rgb_array' instead (gymnasium.wrappers.RecordVideo writes its frames to a "
                   "video), or `slimebot replay` for a trained model")
 
 
-def display_available() -> bool:
-    """Whether a window can open here: on Linux an X11 or Wayland display must be set; elsewhere one is assumed."""
-    if not sys.platform.startswith("linux"):
-        return True
-    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
-
-
-class SlimebotVolleyEnv(DepthControl, gym.Env):
+class SlimebotVolleyEnv(DepthControl, RenderedGame, gym.Env):
     """Slimebot Volleyball, 1v1, one game.
 
     Args:
@@ -66,6 +53,7 @@ class SlimebotVolleyEnv(DepthControl, gym.Env):
     # Every mode, for gym.make (it reads the class's metadata): "human" without a display then
     # reaches the clear error below instead of gymnasium's pygame HumanRendering fallback.
     metadata = {"render_modes": RENDER_MODES, "render_fps": round(1 / DT)}
+    no_window_hint = NO_WINDOW_HINT
 
     def __init__(
         self,
@@ -76,11 +64,6 @@ class SlimebotVolleyEnv(DepthControl, gym.Env):
         render_mode: str | None = None,
         **curriculum: Any,
     ):
-        if render_mode == "human" and not display_available():
-            raise RuntimeError(f"render_mode='human' needs a display, and none is set (DISPLAY, WAYLAND_DISPLAY); "
-                               f"{NO_WINDOW_HINT}")
-        if render_mode is not None and render_mode not in RENDER_MODES:
-            raise ValueError(f"render_mode must be None or one of {RENDER_MODES}, got {render_mode!r}")
         # The instance declares only the modes that work here, so that gymnasium's check_env
         # (which makes every declared mode) passes on a machine without a display.
         self.metadata = {**self.metadata,
@@ -90,16 +73,9 @@ class SlimebotVolleyEnv(DepthControl, gym.Env):
         self.opponent = opponent
         self.observation_space = observation_space(self.core.obs_dim)
         self.action_space = make_action_space(action_space)
-        self.render_mode = render_mode
         self._obs = self.core.observations()
         self._fresh = False  # the core has just started a new episode by itself
-        self._frames: GameFrames | None = None  # the states the pictures need, kept only when rendering
-        self._window: Window | None = None
-        if render_mode is not None:
-            from slimebot.envs import render  # PIL (and matplotlib for a window) only for an env that renders
-
-            self._frames = render.GameFrames("1v1", self.core.config.lives,
-                                             ("agent", "random buttons" if opponent is None else "opponent"))
+        self._start_rendering(render_mode, ("agent", "random buttons" if opponent is None else "opponent"))
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict]:
         first = self._np_random is None
@@ -113,10 +89,7 @@ class SlimebotVolleyEnv(DepthControl, gym.Env):
         # else the core started the next episode when the last one ended (inside step): resetting
         # again would skip a serve, and the game would no longer play as game 0 of a batched core
         self._fresh = False
-        if self._frames is not None:
-            self._frames.reset(self.core)
-            if self.render_mode == "human":
-                self.render()
+        self._frame_after_reset()
         return self._obs[0, 0].copy(), {}
 
     def step(self, action) -> tuple[np.ndarray, float, bool, bool, dict]:
@@ -129,10 +102,7 @@ class SlimebotVolleyEnv(DepthControl, gym.Env):
         obs, reward, done, ended = self.core.step(buttons)
         self._obs = obs
         self._fresh = bool(done[0])
-        if self._frames is not None:
-            self._frames.step(self.core, done, ended)
-            if self.render_mode == "human":
-                self.render()
+        self._frame_after_step(done, ended)
         if not done[0]:
             return obs[0, 0].copy(), float(reward[0, 0]), False, False, {}
         cut = bool(truncated(ended)[0])
@@ -151,24 +121,6 @@ class SlimebotVolleyEnv(DepthControl, gym.Env):
             return DISCRETE_TO_BUTTONS[action]
         return actions_to_buttons(np.asarray(action)[None], self.encoding, 1, what="action")[0]
 
-    def render(self) -> np.ndarray | None:
-        """The current state's picture ("rgb_array"), or show it in a window ("human": returns None)."""
-        if self._frames is None:
-            gym.logger.warn("render() called on an env made without a render_mode: "
-                            'gym.make("SlimebotVolley-v0", render_mode="rgb_array")')
-            return None
-        picture = self._frames.picture(self.core.depth)
-        if self.render_mode == "rgb_array":
-            return picture
-        if self._window is None:
-            from slimebot.envs.render import Window
-
-            self._window = Window(NO_WINDOW_HINT)
-        self._window.show(picture)
-        return None
-
     def close(self) -> None:
-        if self._window is not None:
-            self._window.close()
-            self._window = None
+        self._close_window()
         super().close()

@@ -5,6 +5,11 @@ front, teammate-2 behind), ``left_1``, ``left_2``. Every step needs an action fr
 of them. The episode ends for all four at once: ``terminations`` when a side lost all its
 lives, ``truncations`` when the time limit came first; the last step's ``infos`` carry
 the episode's numbers (:func:`slimebot.envs.adapter_common.episode_info`) and ``agents`` becomes empty.
+
+``render_mode="rgb_array"``: ``render()`` returns the picture ``slimebot replay`` draws of a
+2v2 game (:mod:`slimebot.envs.render`: a header, a top view and a side view, the right team
+warm colours, the left team blue) as uint8 [height, width, 3]; ``"human"`` shows it in a
+window (where a display exists; else a clear error when the env is made).
 """
 
 from __future__ import annotations
@@ -16,16 +21,16 @@ from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
 from slimebot.envs.actions import DEFAULT_ACTION_SPACE, N_BUTTONS, check_action_space
-from slimebot.envs.adapter_common import DepthControl
+from slimebot.envs.adapter_common import RENDER_MODES, DepthControl, RenderedGame, display_available
 from slimebot.envs.adapter_common import action_space as make_action_space
 from slimebot.envs.adapter_common import actions_to_buttons, episode_info, make_core, observation_space, truncated
-from slimebot.envs.core import ShapingConfig
+from slimebot.envs.core import DT, ShapingConfig
 from slimebot.runlog.game import MAX_EPISODE_STEPS
 
 AGENTS = ("right_1", "right_2", "left_1", "left_2")
 
 
-class SlimebotVolley2v2(DepthControl, ParallelEnv):
+class SlimebotVolley2v2(DepthControl, RenderedGame, ParallelEnv):
     """Slimebot Volleyball, 2v2, one game.
 
     Args:
@@ -35,9 +40,10 @@ class SlimebotVolley2v2(DepthControl, ParallelEnv):
         reward: "common" (each agent its team's +-1) or "shaped" (section 8.2).
         regions, shaping, max_steps: see :class:`~slimebot.envs.core.GameConfig`.
         action_space: "multibinary" (``MultiBinary(5)``) or "discrete" (``Discrete(18)``).
+        render_mode: None, "rgb_array" or "human".
     """
 
-    metadata = {"name": "slimebot_volley_2v2_v0", "render_modes": []}
+    metadata = {"name": "slimebot_volley_2v2_v0", "render_modes": RENDER_MODES, "render_fps": round(1 / DT)}
 
     def __init__(
         self,
@@ -50,12 +56,13 @@ class SlimebotVolley2v2(DepthControl, ParallelEnv):
         render_mode: str | None = None,
         **curriculum: Any,
     ):
-        if render_mode is not None:
-            raise ValueError(f"render_mode must be None (this env does not render; see slimebot replay), got {render_mode!r}")
         self.core = make_core(1, "2v2", curriculum, training=training, reward=reward, regions=regions,
                               shaping=shaping, max_steps=max_steps)
         self.encoding = check_action_space(action_space)
-        self.render_mode = render_mode
+        # the modes that work here (a window needs a display), as the gymnasium env declares them
+        self.metadata = {**self.metadata,
+                         "render_modes": [m for m in RENDER_MODES if m != "human" or display_available()]}
+        self._start_rendering(render_mode, ("right team", "left team"))
         self.possible_agents = list(AGENTS)
         self.agents: list[str] = []
         # one space object per agent, returned as is (PettingZoo seeds spaces through them)
@@ -76,6 +83,7 @@ class SlimebotVolley2v2(DepthControl, ParallelEnv):
         self._seeded = True
         obs = self.core.reset(seed=seed)
         self.agents = list(AGENTS)
+        self._frame_after_reset()
         return self._per_agent(obs[0]), {a: {} for a in self.agents}
 
     def step(self, actions: dict[str, Any]) -> tuple[dict, dict, dict, dict, dict]:
@@ -87,6 +95,7 @@ class SlimebotVolley2v2(DepthControl, ParallelEnv):
         batch = np.stack([np.asarray(actions[a]) for a in self.agents])
         buttons = actions_to_buttons(batch, self.encoding, len(self.agents), what="actions")
         obs, reward, done, ended = self.core.step(buttons.reshape(1, len(AGENTS), N_BUTTONS))
+        self._frame_after_step(done, ended)
         rewards = {a: float(reward[0, seat]) for seat, a in enumerate(AGENTS)}
         if not done[0]:
             false = {a: False for a in AGENTS}
@@ -100,4 +109,4 @@ class SlimebotVolley2v2(DepthControl, ParallelEnv):
         return {a: obs[seat].copy() for seat, a in enumerate(AGENTS)}
 
     def close(self) -> None:
-        pass
+        self._close_window()

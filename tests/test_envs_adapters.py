@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import sys
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -180,6 +182,34 @@ def test_pettingzoo_env_ends_for_all_agents_with_episode_infos():
         obs, rewards, terminations, truncations, infos = env.step({a: env.action_space(a).sample() for a in env.agents})
     assert env.agents == [] and all(truncations.values()) and not any(terminations.values())
     assert [infos[a]["seat"] for a in AGENTS] == [0, 1, 2, 3] and infos["left_2"]["length"] == 25
+
+
+def test_pettingzoo_env_renders_the_replays_picture_of_its_four_players(monkeypatch):
+    from slimebot.envs.drawing import SEAT_COLOURS
+
+    parallel_api_test(SlimebotVolley2v2(render_mode="rgb_array", max_steps=30), num_cycles=40)
+    env = SlimebotVolley2v2(render_mode="rgb_array", max_steps=30)
+    env.reset(seed=0)
+    first = env.render()
+    assert first.dtype == np.uint8 and first.ndim == 3 and first.shape[2] == 3
+    colours = {tuple(c) for c in first.reshape(-1, 3)}
+    assert all(seat in colours for seat in SEAT_COLOURS["2v2"])  # four players, each in its seat's colour
+    again = SlimebotVolley2v2(render_mode="rgb_array")
+    again.reset(seed=0)
+    np.testing.assert_array_equal(again.render(), first)  # a picture of the state, nothing else
+    while env.agents:
+        env.step({a: np.array([1, 0, 1, 0, 0], dtype=np.int8) for a in env.agents})
+    last = env.render()  # the episode's last state, though the core has reset the game
+    assert last.shape == first.shape and not np.array_equal(last, first)
+    with pytest.warns(UserWarning, match="without a render_mode"):
+        assert SlimebotVolley2v2().render() is None
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    if sys.platform.startswith("linux"):
+        with pytest.raises(RuntimeError, match="needs a display.*rgb_array"):
+            SlimebotVolley2v2(render_mode="human")
+    with pytest.raises(ValueError, match=r"render_mode must be None or one of \['human', 'rgb_array'\]"):
+        SlimebotVolley2v2(render_mode="ansi")
 
 
 # --- bad input ------------------------------------------------------------------------

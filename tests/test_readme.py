@@ -60,7 +60,9 @@ def test_readme_python_block_runs(first_line, mark, code, tmp_path):
         assert mark is None, f"unknown readme-test mark {mark!r}"
     # one torch thread: on a machine busy with other work, two OpenMP threads that wait for
     # each other make a second of PPO take half a minute (the jobs run one thread too)
-    env = dict(os.environ, OMP_NUM_THREADS="1", MKL_NUM_THREADS="1")
+    # PYTHONPATH: this checkout's code, as the script saved in the repository's root would
+    # import it (saved in tmp_path, it would import whatever slimebot is installed)
+    env = dict(os.environ, OMP_NUM_THREADS="1", MKL_NUM_THREADS="1", PYTHONPATH=str(REPO))
     script = tmp_path / "snippet.py"
     script.write_text(code)
     done = subprocess.run([sys.executable, str(script)], cwd=cwd, env=env, capture_output=True, text=True,
