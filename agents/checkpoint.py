@@ -93,21 +93,28 @@ def load_latest(directory: Path, report=None) -> tuple[dict[str, Any], Path] | N
     """The newest checkpoint that verifies, with its path; None if there is none at all.
 
     Each corrupt file is reported through ``report`` (default: a line on stderr), renamed
-    ``<name>.corrupt`` and skipped. If checkpoints exist but none verifies, the
-    :class:`CorruptCheckpointError` of the newest is raised: starting over would throw
-    away finished work silently.
+    ``<name>.corrupt`` and skipped. If checkpoints exist but none verifies, or only
+    ``*.corrupt`` ones are left (the same command run again), a
+    :class:`CorruptCheckpointError` says so and how to start over: starting over by
+    itself would throw away finished work silently.
     """
     report = report or (lambda message: print(f"slimebot: {message}", file=sys.stderr))
     errors: list[CorruptCheckpointError] = []
-    for path in reversed(list_checkpoints(directory)):
+    paths = list_checkpoints(directory)
+    for number, path in enumerate(reversed(paths)):
         try:
             state = load_checkpoint(path)
         except CorruptCheckpointError as err:
             errors.append(err)
-            report(f"{err}; falling back to the previous checkpoint")
+            earlier = number + 1 < len(paths)
+            report(f"{err}; " + ("falling back to the previous checkpoint" if earlier else "no earlier checkpoint"))
             os.replace(path, path.with_name(path.name + ".corrupt"))
             continue
         return state, path
-    if errors:
-        raise CorruptCheckpointError(f"no checkpoint in {directory} verifies: {errors[0]}")
+    corrupt = sorted(Path(directory).glob(f"ckpt-*{SUFFIX}.corrupt"))
+    if errors or corrupt:
+        why = errors[0] if errors else f"{corrupt[-1].name} failed its check before"
+        raise CorruptCheckpointError(
+            f"no checkpoint in {directory} verifies ({why}), so the job cannot resume; to start it over from "
+            f"step 0, move its folder {Path(directory).parent} aside (or delete it) and run again")
     return None

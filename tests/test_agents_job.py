@@ -101,12 +101,17 @@ def test_corrupt_checkpoint_falls_back_and_ends_the_same(tmp_path, capsys):
         [strip(r.payload) for r in read_log_dir(b / "log") if r.topic != "/job"]
 
 
-def test_every_checkpoint_corrupt_is_an_error_not_a_restart(tmp_path):
+def test_every_checkpoint_corrupt_is_an_error_not_a_restart(tmp_path, capsys):
     out = tmp_path / "job"
     run_job(small_job(total_steps=2_048), out)
-    for path in list_checkpoints(out / "checkpoints"):
-        path.write_bytes(b"garbage")
-    with pytest.raises(CorruptCheckpointError, match="no checkpoint in .* verifies"):
+    (only,) = list_checkpoints(out / "checkpoints")
+    only.write_bytes(only.read_bytes()[:-50])  # the only checkpoint, truncated
+    advice = f"no checkpoint in .* verifies .*to start it over from step 0, move its folder {out} aside"
+    with pytest.raises(CorruptCheckpointError, match=advice):
+        run_job(small_job(total_steps=2_048), out)
+    err = capsys.readouterr().err
+    assert "no earlier checkpoint" in err and "falling back" not in err  # there is none to fall back on
+    with pytest.raises(CorruptCheckpointError, match=advice):  # the same command again: the same, not step 0
         run_job(small_job(total_steps=2_048), out)
     assert list(read_log_dir(out / "log"))  # the finished work is still there
 
