@@ -5,16 +5,20 @@ depth, the 2v2 reward); a sweep over anything else (``"ppo.learning_rate" = [3e-
 ``env.n_games``, ...) would only be split per value. Here each such key gets:
 
 - a figure ``fig-axis-<key>``: the episode length against the steps, one curve per value of
-  the key (the mean over seeds, with the thesis figures' band, as the thesis's
-  figures draw seeds); one panel per experiment and per combination of the other keys that
-  vary (so that only repeats are averaged);
+  the key (the mean over seeds, with the band ``--band`` chooses, as the thesis's figures
+  draw seeds: by default the 95% bootstrap interval of the mean, which with two or three
+  seeds is narrower than the seeds' spread); one panel per experiment and per combination
+  of the other keys that vary (so that only repeats are averaged);
 - a table ``table-axis-<key>`` (markdown and CSV): per value (and panel), the jobs and
   seeds, and at each job's end the episode length (its rolling mean), the evaluation mean
-  length, the depth and the steps done: mean and standard deviation over the seeds.
+  length, the depth it ended at and the steps it ran: mean and standard deviation over the
+  seeds.
 
-``slimebot figures`` adds both to the report, in a section of their own (a report section
-provider of :mod:`slimebot.results.cli`); :func:`axis_keys`, :func:`axis_figure` and
-:func:`axis_table` give the same from Python.
+``slimebot figures`` puts both at the head of the report, before the thesis's claims (a
+report section provider of :mod:`slimebot.results.cli`, whose section leads), and lists
+them in its output; ``--per-value-figures`` adds the thesis's figures of each value, which
+are otherwise left out (:func:`slimebot.results.figures.per_value_figures`).
+:func:`axis_keys`, :func:`axis_figure` and :func:`axis_table` give the same from Python.
 """
 
 from __future__ import annotations
@@ -26,15 +30,14 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from slimebot.results.experiments import IDENTITY_KEYS, SEED, WELL_KNOWN_KEYS, experiment_of, facet_keys, flatten_config
+from slimebot.results.experiments import (COVERED_KEYS, IDENTITY_KEYS, INIT_DEPTH, SEED, experiment_of, facet_keys,
+                                          flatten_config)
 from slimebot.results.figure_data import FigureData, Panel
-from slimebot.results.figures import FigureOptions, Runs, fmt, length_label, length_series
+from slimebot.results.figures import BAND_KINDS, FigureOptions, Runs, fmt, length_label, length_series, per_value_figures
+from slimebot.results.jobfacts import final_depth
 from slimebot.results.loaders import Sweep
 from slimebot.results.report import ReportSection
-from slimebot.runlog.format import EPISODE, EVAL
-
-# What the thesis's figures already compare (or what decides which experiment a job is)
-COVERED_KEYS = (*WELL_KNOWN_KEYS, "curriculum.incremental", *IDENTITY_KEYS)
+from slimebot.runlog.format import CHECKPOINTS_DIR, EPISODE, EVAL, INCREMENT
 
 
 def axis_keys(sweep: Sweep) -> list[str]:
@@ -116,7 +119,7 @@ def axis_figure(sweep: Sweep, key: str, options: FigureOptions = FigureOptions()
     return FigureData(
         stem=f"fig-axis-{stem_of(key)}", number="", title=f"Episode length per value of {key}",
         caption=(f"One curve per value of `{key}`{together}, a swept key no thesis figure compares: the mean over seeds "
-                 "with the band the legend names (a single job: its curve). One panel per experiment and "
+                 f"with the {BAND_KINDS[options.band]} (a single job: its curve). One panel per experiment and "
                  "combination of the other keys that vary."),
         panels=panels, jobs=shown, columns=min(len(panels), 2))
 
@@ -139,13 +142,31 @@ def axis_table(sweep: Sweep, key: str, options: FigureOptions = FigureOptions())
 
 
 def _final(sweep: Sweep, job: str, window: int) -> dict:
-    """One job at its end: rolling mean episode length, last evaluation, depth, steps."""
+    """One job at its end: rolling mean episode length, last evaluation, the depth it ended
+    at (its last increment's, as ``sweep status`` and the per-seed figures say, not the
+    depth its last training episode began at) and the steps it ran."""
     episodes, evals = sweep.job_topic(EPISODE, job), sweep.job_topic(EVAL, job) if EVAL in sweep.loaded else None
     length = float(episodes["length"].iloc[-window:].mean()) if len(episodes) else np.nan
-    depth = float(episodes["depth"].iloc[-1]) if len(episodes) else np.nan
+    if INCREMENT in sweep.loaded:
+        depth = final_depth(sweep.job_topic(INCREMENT, job), flatten_config(sweep.configs[job]).get(INIT_DEPTH, 0.0))
+    else:
+        depth = float(episodes["depth"].iloc[-1]) if len(episodes) else np.nan
     eval_length = float(evals["mean_length"].iloc[-1]) if evals is not None and len(evals) else np.nan
-    done = sweep.jobs.set_index("job_id")["steps_done"]
-    return {"length": length, "eval_length": eval_length, "depth": depth, "steps_done": float(done[job])}
+    return {"length": length, "eval_length": eval_length, "depth": depth, "steps_done": float(steps_run(sweep, job))}
+
+
+# a checkpoint's file name holds its step (slimebot.agents.checkpoint.checkpoint_path)
+_CHECKPOINT_NAME = re.compile(r"ckpt-(\d+)\.pt")
+
+
+def steps_run(sweep: Sweep, job: str) -> int:
+    """The steps the job has run: its newest checkpoint's (a job checkpoints at its end), or
+    the last step its logs hold where that is later (a checkpoint lost, a job running). The
+    logs alone read low: a job's last episode ends before its last rollout does."""
+    logged = int(sweep.jobs.set_index("job_id")["steps_done"][job])
+    folder = sweep.path / job / CHECKPOINTS_DIR
+    names = (_CHECKPOINT_NAME.fullmatch(p.name) for p in folder.iterdir()) if folder.is_dir() else ()
+    return max([logged, *(int(m.group(1)) for m in names if m)])
 
 
 def table_markdown(table: pd.DataFrame, key: str) -> str:
@@ -165,18 +186,26 @@ def table_markdown(table: pd.DataFrame, key: str) -> str:
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-axes", action="store_true",
                         help="leave out the figure and table per swept key that no thesis figure compares")
+    parser.add_argument("--per-value-figures", action="store_true",
+                        help="a sweep over keys no thesis figure compares: also draw the thesis's figures of "
+                             "each of their values")
 
 
-def sections(args: argparse.Namespace, sweep: Sweep, out_dir: Path) -> list[ReportSection]:
+def sections(args: argparse.Namespace, sweep: Sweep, out_dir: Path, log=print) -> list[ReportSection]:
+    """The comparison of each swept key (the report's leading section), and with
+    ``--per-value-figures`` the thesis's figures of each value; ``log`` gets a line per file
+    as ``slimebot figures`` prints them."""
     keys = [] if getattr(args, "no_axes", False) else axis_keys(sweep)
     if not keys:
         return []
     from slimebot.results.plotting import save_all
 
-    options = FigureOptions(length=getattr(args, "length", "train"), window=getattr(args, "window", 100))
+    options = FigureOptions(length=getattr(args, "length", "train"), window=getattr(args, "window", 100),
+                            band=getattr(args, "band", "bootstrap"))
     formats = tuple(f.strip().lower() for f in getattr(args, "formats", "png").split(",") if f.strip())
+    workers = getattr(args, "workers", None)
     figures = [axis_figure(sweep, key, options) for key in keys]
-    files = save_all(figures, Path(out_dir), formats, getattr(args, "workers", None))
+    files = save_all(figures, Path(out_dir), formats, workers)
     parts = []
     for key, figure, paths in zip(keys, figures, files):
         table = axis_table(sweep, key, options)
@@ -184,11 +213,35 @@ def sections(args: argparse.Namespace, sweep: Sweep, out_dir: Path) -> list[Repo
         markdown = table_markdown(table, key)
         table.to_csv(Path(out_dir) / f"{stem}.csv", index=False)
         (Path(out_dir) / f"{stem}.md").write_text(f"# Final figures per value of {key}\n\n{markdown}\n")
+        log(f"figure {figure.stem}: " + ", ".join(p.name for p in paths))
+        log(f"table  {stem}.md, .csv")
         image = next((p for p in paths if p.suffix in (".png", ".svg")), paths[0])
         parts += [f"### {key}", "", figure.caption, "", f"![{figure.title}]({image.name})", "",
                   " | ".join(f"[{p.name}]({p.name})" for p in paths), "", markdown, "",
                   f"[{stem}.md]({stem}.md) | [{stem}.csv]({stem}.csv)", ""]
-    intro = ("The keys this sweep varies that no thesis figure compares: "
-             + ", ".join(f"`{k}`" for k in keys) + ". Final figures: at each job's end, mean ± standard deviation "
-             "over its seeds.")
-    return [ReportSection("Swept keys the thesis figures do not cover", "\n".join([intro, "", *parts]))]
+    intro = ("What this sweep varies that no thesis figure compares: " + ", ".join(f"`{k}`" for k in keys)
+             + ". The figures draw the mean over seeds with the " + BAND_KINDS[options.band] + "; the tables give, "
+             "at each job's end (the depth it ended at, the steps it ran), the mean ± standard deviation over its "
+             "seeds. The thesis's figures of each value are left out (`--per-value-figures` draws them).")
+    out = [ReportSection("What this sweep varies", "\n".join([intro, "", *parts]), lead=True)]
+    if getattr(args, "per_value_figures", False):
+        out += _per_value_section(sweep, options, Path(out_dir), formats, workers, log)
+    return out
+
+
+def _per_value_section(sweep: Sweep, options: FigureOptions, out_dir: Path, formats: tuple[str, ...],
+                       workers: int | None, log) -> list[ReportSection]:
+    """The thesis's figures of each value of the swept keys, drawn and listed in a section."""
+    from slimebot.results.figure_data import Skipped
+    from slimebot.results.plotting import save_all
+
+    items = per_value_figures(sweep, options)
+    figures = [item for item in items if isinstance(item, FigureData)]
+    lines = []
+    for figure, paths in zip(figures, save_all(figures, out_dir, formats, workers)):
+        log(f"figure {figure.stem}: " + ", ".join(p.name for p in paths))
+        image = next((p for p in paths if p.suffix in (".png", ".svg")), paths[0])
+        lines += [f"### {figure.stem}", "", f"**{figure.title}**", "", figure.caption, "",
+                  f"![{figure.stem}]({image.name})", ""]
+    lines += [f"- {item.stem}: {item.reason}" for item in items if isinstance(item, Skipped)]
+    return [ReportSection("The thesis's figures per value", "\n".join(lines))] if lines else []

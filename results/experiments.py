@@ -30,6 +30,9 @@ WELL_KNOWN_KEYS = (DELTA, ETA, SEED, INIT_DEPTH, REWARD, MODE, STUCK)
 # keys that name a job, or say how far it ran, rather than describe it: a sweep whose
 # budget was raised for some jobs (continued in place) is not split by its horizons
 IDENTITY_KEYS = ("name", *RESUMABLE_KEYS)
+# what the thesis's figures compare (or what decides which experiment a job is); any other
+# key a sweep varies is its own question (slimebot.results.axes compares its values)
+COVERED_KEYS = (*WELL_KNOWN_KEYS, "curriculum.incremental", *IDENTITY_KEYS)
 
 
 

@@ -13,6 +13,10 @@ over several seeds, their mean with a band: the 95% bootstrap interval of the me
 (``FigureOptions.band = "bootstrap"``, the default) or one standard deviation (``"std"``); the
 legend names which. The stationary figures share one fixed y range with random play's level
 drawn, and the team behaviour figures align each seed by its dominant teammate.
+
+A sweep that varies a key no thesis figure compares (``ppo.learning_rate``, say) asks its
+own question, which :mod:`slimebot.results.axes` answers; the thesis's figures of each of
+its values are drawn only when asked (``FigureOptions.per_value``, :func:`per_value_figures`).
 """
 
 from __future__ import annotations
@@ -24,8 +28,8 @@ import numpy as np
 
 from slimebot.results.curves import (DEFAULT_WINDOW, GRID_POINTS, Curve, episode_curve, eval_curve, held_until, seed_band,
                                      step_grid, thin, values_at)
-from slimebot.results.experiments import (DELTA, ETA, EXPERIMENTS, INCREMENTAL, INIT_DEPTH, REWARD, SEED, STATIONARY, TEAM_2D,
-                                 TEAM_3D, facet_keys, flatten_config)
+from slimebot.results.experiments import (COVERED_KEYS, DELTA, ETA, EXPERIMENTS, INCREMENTAL, INIT_DEPTH, REWARD, SEED,
+                                          STATIONARY, TEAM_2D, TEAM_3D, facet_keys, flatten_config)
 from slimebot.results.figure_data import FigureData, Markers, Panel, Series, Skipped
 from slimebot.results.jobfacts import dominant_teammate, final_depth, final_recall, step_reaching_depth
 from slimebot.results.loaders import Sweep
@@ -167,6 +171,7 @@ class FigureOptions:
     window: int = DEFAULT_WINDOW        # episodes in the rolling mean
     grid_points: int = GRID_POINTS      # steps at which seeds are averaged
     band: str = "bootstrap"             # bootstrap | std: the band around a mean over seeds
+    per_value: bool = False             # build_figures: also per value of a key no thesis figure compares
 
     def __post_init__(self):
         if self.length not in LENGTH_SOURCES:
@@ -180,9 +185,11 @@ class FigureOptions:
 class Runs:
     """The jobs of one experiment (one facet of it), and the curves the figures draw of them."""
 
-    def __init__(self, sweep: Sweep, job_ids: list[str], options: FigureOptions, suffix: str = "", facet: str = ""):
+    def __init__(self, sweep: Sweep, job_ids: list[str], options: FigureOptions, suffix: str = "", facet: str = "",
+                 facet_keys: tuple[str, ...] = ()):
         self.sweep, self.job_ids, self.options = sweep, list(job_ids), options
         self.suffix, self.facet = suffix, facet        # file-name suffix and caption text of the facet
+        self.facet_keys = facet_keys                   # the keys that split these jobs from the experiment's others
         self.flat = {j: flatten_config(sweep.configs[j]) for j in self.job_ids}
         budgets = [int(sweep.configs[j].get("total_steps", 0)) for j in self.job_ids]
         jobs = sweep.jobs.set_index("job_id")
@@ -583,18 +590,45 @@ def experiment_runs(sweep: Sweep, experiment: str, options: FigureOptions) -> li
     for values, members in sorted(groups.items(), key=lambda kv: str(kv[0])):
         suffix = "_" + "_".join(f"{k}-{fmt(v)}" for k, v in zip(keys, values))
         facet = " [" + ", ".join(f"{k} = {fmt(v)}" for k, v in zip(keys, values)) + "]"
-        out.append(Runs(sweep, members, options, suffix.replace("/", "-").replace(" ", ""), facet))
+        out.append(Runs(sweep, members, options, suffix.replace("/", "-").replace(" ", ""), facet, tuple(keys)))
     return out
 
 
+def swept_keys(runs: Runs) -> list[str]:
+    """The keys splitting these jobs off that no thesis figure compares: a sweep's own question."""
+    return [key for key in runs.facet_keys if key not in COVERED_KEYS]
+
+
 def build_figures(sweep: Sweep, options: FigureOptions = FigureOptions()) -> list[FigureData | Skipped]:
-    """Every figure of the thesis these logs support, and a reason for each one they do not."""
+    """Every figure of the thesis these logs support, and a reason for each one they do not.
+
+    Jobs split off by a key no thesis figure compares get their thesis figures only with
+    ``options.per_value`` (else one :class:`Skipped` per experiment says so): the comparison
+    of that key's values (:mod:`slimebot.results.axes`) is what such a sweep asks.
+    """
     out: list[FigureData | Skipped] = []
     for experiment in EXPERIMENTS:
         groups = experiment_runs(sweep, experiment, options)
         if not groups:
             out += [Skipped(figure.stem, figure.number, f"needs {WHAT_EXPERIMENT[experiment]}; this sweep has none")
                     for figure in thesis_figures(experiment)]
+        swept = sorted({key for runs in groups for key in swept_keys(runs)})
+        if swept and not options.per_value:
+            groups = [runs for runs in groups if not swept_keys(runs)]
+            out.append(Skipped(f"{experiment} figures per value", "",
+                               f"the thesis's {experiment} figures per value of {', '.join(swept)}: drawn only with "
+                               f"--per-value-figures (the comparison of each value, fig-axis-*, leads the report)"))
         for runs in groups:
             out += EXPERIMENT_FIGURES[experiment](runs)
+    return out
+
+
+def per_value_figures(sweep: Sweep, options: FigureOptions = FigureOptions()) -> list[FigureData | Skipped]:
+    """The thesis's figures of the jobs that :func:`build_figures` leaves to ``per_value``:
+    one set per value of the keys no thesis figure compares."""
+    out: list[FigureData | Skipped] = []
+    for experiment in EXPERIMENTS:
+        for runs in experiment_runs(sweep, experiment, options):
+            if swept_keys(runs):
+                out += EXPERIMENT_FIGURES[experiment](runs)
     return out

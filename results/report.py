@@ -2,7 +2,10 @@
 figure skipped, with the reason), and which sweep and jobs each came from.
 
 Other features add their own sections through :class:`ReportSection` (see
-``slimebot.results.cli.SECTION_PROVIDERS``); they are appended after the figures.
+``slimebot.results.cli.SECTION_PROVIDERS``); they are appended after the figures, except a
+leading one (``lead``: what a sweep over keys no thesis figure compares asks, from
+:mod:`slimebot.results.axes`), which opens the report. Such a sweep is not a thesis
+program: its report shows only the thesis's claims it decides, and names the rest in one line.
 """
 
 from __future__ import annotations
@@ -21,6 +24,7 @@ from slimebot.results.figures import FIGURE_BY_NUMBER
 from slimebot.results.loaders import Sweep
 
 REPORT_NAME = "report.md"
+CLAIMS_JSON = "claims.json"  # the claims, decided or not, beside the report (slimebot.results.cli writes it)
 JOBS_SHOWN_INLINE = 6
 
 
@@ -30,6 +34,7 @@ class ReportSection:
 
     title: str
     markdown: str
+    lead: bool = False  # opens the report, before the claims and the thesis's figures
 
 
 @dataclass
@@ -106,6 +111,16 @@ def undecided_lines(claims: list[ClaimResult]) -> list[str]:
     return lines or ["Every claim was decided."]
 
 
+def _decided_claims(claims: list[ClaimResult]) -> list[str]:
+    """A sweep that asks its own question: the thesis's claims it decides, the rest in one line."""
+    decided = [c for c in claims if c.verdict != NOT_ENOUGH]
+    rest = (f"{len(claims) - len(decided)} of the thesis's {len(claims)} claims need data this sweep does not hold "
+            f"(it varies keys the thesis does not); `{CLAIMS_JSON}` lists each with what it lacks.")
+    if not decided:
+        return ["## The thesis's claims", "", rest, ""]
+    return ["## The thesis's claims this sweep decides", "", claims_markdown(decided), "", rest, ""]
+
+
 def render(report: SweepReport) -> str:
     sweep = report.sweep
     out = [f"# Figures of sweep `{sweep.name}`", "",
@@ -122,7 +137,12 @@ def render(report: SweepReport) -> str:
         out += ["## Problems in the logs", "", *[f"- {p}" for p in sweep.problems], "",
                 "Every other job, and whatever of these jobs could be read, is still plotted.", ""]
 
-    if report.claims:
+    leading = [section for section in report.extra_sections if section.lead]
+    for section in leading:
+        out += [f"## {section.title}", "", section.markdown, ""]
+    if report.claims and leading:
+        out += _decided_claims(report.claims)
+    elif report.claims:
         registered, current = report.digests
         under = (f"Decided under the claims registered when the sweep was launched (`claims-registered.json`, "
                  f"digest `{registered}`); the current code's digest is `{current}`"
@@ -150,7 +170,7 @@ def render(report: SweepReport) -> str:
         out.append(f"- [{table.stem}](#{table.stem.lower().replace('.', '')}): table, {len(table.jobs)} job(s)")
     if report.skipped:
         out.append(f"- [skipped figures](#skipped-figures): {len(report.skipped)}")
-    if report.claims:
+    if report.claims and not leading:
         out.append("- [the thesis's claims](#the-thesiss-claims-checked-against-these-logs), and "
                    "[what this budget cannot decide](#what-this-budget-cannot-decide)")
     out.append("")
@@ -166,7 +186,8 @@ def render(report: SweepReport) -> str:
         out += [f"## {table.stem}", "", f"**{table.title}**", "", table.markdown, "",
                 " | ".join(f"[{p.name}]({p.name})" for p in table.files), "", _jobs_text(table.jobs), ""]
     for section in report.extra_sections:
-        out += [f"## {section.title}", "", section.markdown, ""]
+        if not section.lead:
+            out += [f"## {section.title}", "", section.markdown, ""]
     if report.skipped:
         out += ["## Skipped figures", "", "Figures of the thesis these logs cannot support:", ""]
         out += [f"- {s.stem}" + (f" (Fig. {s.number})" if s.number else "") + f": {s.reason}" for s in report.skipped]

@@ -50,17 +50,52 @@ def test_a_learning_rate_grid_gets_a_figure_and_a_table_per_value(tmp_path):
     assert np.isclose(one["length_mean"], np.mean(lengths)) and np.isclose(one["length_std"], np.std(lengths, ddof=1))
 
 
-def test_slimebot_figures_reports_the_axis(tmp_path):
-    learning_rate_sweep(tmp_path / "runs")
-    out = tmp_path / "figures"
-    done = subprocess.run([sys.executable, "-m", "slimebot.orchestrator.cli", "figures", "--results", str(tmp_path / "runs"),
-                           "--out", str(out), "--format", "png", "--workers", "1"],
+def figures(results: Path, out: Path, *options: str) -> subprocess.CompletedProcess:
+    done = subprocess.run([sys.executable, "-m", "slimebot.orchestrator.cli", "figures", "--results", str(results),
+                           "--out", str(out), "--format", "png", "--workers", "1", *options],
                           capture_output=True, text=True, cwd=REPO, timeout=300)
     assert done.returncode == 0, done.stderr[-3000:]
+    return done
+
+
+def test_slimebot_figures_on_a_sweep_of_its_own_leads_with_what_it_varies(tmp_path):
+    learning_rate_sweep(tmp_path / "runs")
+    out = tmp_path / "figures"
+    done = figures(tmp_path / "runs", out)
+    assert "figure fig-axis-ppo.learning_rate: fig-axis-ppo.learning_rate.png" in done.stdout  # the output lists it
+    assert "table  table-axis-ppo.learning_rate.md, .csv" in done.stdout
     report = (out / "report.md").read_text()
-    assert "## Swept keys the thesis figures do not cover" in report and "fig-axis-ppo.learning_rate.png" in report
+    headings = [line for line in report.splitlines() if line.startswith("## ")]
+    assert headings[0] == "## What this sweep varies" and "fig-axis-ppo.learning_rate.png" in report
+    assert "95% bootstrap interval of the mean over seeds" in report  # the band the figure draws, named
+    assert headings[1].startswith("## The thesis's claims")  # only those it decides, the rest in one line
+    assert "claims need data this sweep does not hold" in report and "## What this budget cannot decide" not in report
     assert (out / "fig-axis-ppo.learning_rate.png").is_file()
     assert len(pd.read_csv(out / "table-axis-ppo.learning_rate.csv")) == 4
+    # the thesis's figures per learning rate only when asked
+    assert not list(out.glob("fig-8.*_ppo.learning_rate*")) and "drawn only with --per-value-figures" in report
+    asked = figures(tmp_path / "runs", tmp_path / "asked", "--per-value-figures")
+    assert list((tmp_path / "asked").glob("fig-8.*_ppo.learning_rate-0.001.png"))
+    assert "figure fig-8.09_ppo.learning_rate-0.001" in asked.stdout
+    assert "## The thesis's figures per value" in (tmp_path / "asked" / "report.md").read_text()
+
+
+def test_the_axis_table_reads_each_job_at_its_end(tmp_path):
+    from slimebot.results.jobfacts import final_depth
+
+    sweep_dir = learning_rate_sweep(tmp_path)
+    job = sorted(p for p in sweep_dir.iterdir() if p.is_dir())[0]
+    (job / "checkpoints").mkdir()
+    (job / "checkpoints" / "ckpt-000000409600.pt").write_bytes(b"")  # the job's end: its last checkpoint
+    sweep = load_sweep(sweep_dir, workers=1)
+    table = axis_table(sweep, "ppo.learning_rate")
+    rate, delta = sweep.configs[job.name]["ppo"]["learning_rate"], sweep.configs[job.name]["curriculum"]["delta"]
+    panel = [j for j, c in sweep.configs.items() if c["ppo"]["learning_rate"] == rate and c["curriculum"]["delta"] == delta]
+    row = table[(table["ppo.learning_rate"] == rate) & table["panel"].str.contains(f"{delta:g}")].iloc[0]
+    steps = [409_600 if j == job.name else int(sweep.jobs.set_index("job_id")["steps_done"][j]) for j in panel]
+    assert row["steps_done_mean"] == np.mean(steps)
+    depths = [final_depth(sweep.job_topic("/curriculum/increment", j), 0.0) for j in panel]
+    assert row["depth_mean"] == np.mean(depths)  # the depth each ended at, not its last episode's
 
 
 def test_the_shipped_sweeps_axes_are_only_their_own_keys():
