@@ -73,7 +73,7 @@ from dataclasses import MISSING, Field, asdict, dataclass, field, fields, is_dat
 from pathlib import Path
 from typing import Any, TypeVar, get_type_hints
 
-from slimebot.envs.actions import ACTION_SPACES
+from slimebot.envs.actions import ACTION_SPACES, DEFAULT_ACTION_SPACE
 from slimebot.envs.core import REGION_AXES, REGION_LINES, REWARDS, ShapingConfig
 from slimebot.envs.curriculum import Curriculum, CurriculumError
 from slimebot.runlog.config_keys import moved_keys_in, read_toml, set_dotted, upgrade_moved_keys
@@ -83,10 +83,10 @@ from slimebot.runlog.game import HORIZON_1V1, MAX_EPISODE_STEPS, MODES
 
 #: env.region_axis: the game's axes, or "auto" (JobConfig.region_axis picks one)
 REGION_AXIS_CHOICES = ("auto", *REGION_AXES)
-# A job plays the 18 actions the thesis describes (section 7.4.1, Table 7.1); its trainer's
-# MultiBinary(5), which the envs' adapters keep as their default, left random play at
-# depth 0 less often at the thesis's recipe (docs/learning-checks.md).
-JOB_ACTION_SPACE = "discrete"
+# A job plays the 18 actions the thesis describes (section 7.4.1, Table 7.1), the adapters'
+# default too; its trainer's MultiBinary(5) left random play at depth 0 less often at the
+# thesis's recipe (docs/learning-checks.md).
+JOB_ACTION_SPACE = DEFAULT_ACTION_SPACE
 
 # The defaults that follow the mode (the rest are the dataclasses' own): 2v2 evaluates
 # fewer episodes (two learners play each), and a 2v2 team becomes champion by any win.

@@ -12,9 +12,11 @@ import numpy as np
 N_BUTTONS = 5
 FORWARD, BACKWARD, JUMP, RIGHT, LEFT = range(N_BUTTONS)
 ACTION_SPACES = ("multibinary", "discrete")
-#: The adapters' default: the encoding of the thesis's trainer and its env, MultiBinary(5).
-#: A training job's default is the 18 actions of the thesis's text (slimebot.agents.config).
-DEFAULT_ACTION_SPACE = "multibinary"
+#: The one default, of every adapter and of a training job (slimebot.agents.config): the
+#: thesis's 18 actions, so that a job's model loads onto an adapter made with no options
+#: (``PPO.load(path, env=gymnasium.make("SlimebotVolley-v0"))``). "multibinary", the
+#: MultiBinary(5) of the thesis's trainer, is there when asked for by name.
+DEFAULT_ACTION_SPACE = "discrete"
 
 
 def _discrete_table() -> np.ndarray:

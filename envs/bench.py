@@ -151,7 +151,8 @@ def _measure_gymnasium(vectorization: str, n_games: int, repeats: int, seconds: 
     from slimebot.envs import ENV_ID
     from slimebot.envs.actions import random_buttons
 
-    env = gymnasium.make_vec(ENV_ID, num_envs=n_games, vectorization_mode=vectorization)
+    # the agent presses random buttons each step (measured so since the first figures)
+    env = gymnasium.make_vec(ENV_ID, num_envs=n_games, vectorization_mode=vectorization, action_space="multibinary")
     env.reset(seed=0)
     rng = np.random.default_rng(0)
     rate = _median_rate(lambda: env.step(random_buttons(rng, (n_games,))), n_games, repeats, seconds)

@@ -44,7 +44,8 @@ class SlimebotVolleyEnv(DepthControl, RenderedGame, gym.Env):
             curriculum (:class:`~slimebot.envs.curriculum.Curriculum`); ``env.unwrapped.increment()``
             grows the depth, ``env.unwrapped.depth`` reads it.
         training: serve towards the agent only (the thesis's runs), else either side.
-        action_space: "multibinary" (``MultiBinary(5)``) or "discrete" (``Discrete(18)``).
+        action_space: "discrete" (``Discrete(18)``, the thesis's 18 actions: the default) or
+            "multibinary" (``MultiBinary(5)``, the buttons).
         opponent: the left seat's policy; default random buttons.
         max_steps: the time limit.
         render_mode: None, "rgb_array" or "human".

@@ -45,7 +45,8 @@ class SlimebotVolleyVectorEnv(LearnerSeats, VectorEnv):
         **curriculum: ``init_depth``, ``incremental``, ``stuck``, ``eta``, ``delta``: the depth
             curriculum (:class:`~slimebot.envs.curriculum.Curriculum`).
         training: serve towards the agent only (the thesis's runs), else either side.
-        action_space: "multibinary" (``MultiBinary(5)``) or "discrete" (``Discrete(18)``) per sub-env.
+        action_space: "discrete" (``Discrete(18)``, the thesis's 18 actions: the default) or
+            "multibinary" (``MultiBinary(5)``, the buttons) per sub-env.
         opponent: the left seats' batched policy; default random buttons.
         max_steps: the time limit.
         render_mode: None only.

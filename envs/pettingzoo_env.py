@@ -39,7 +39,8 @@ class SlimebotVolley2v2(DepthControl, RenderedGame, ParallelEnv):
         training: serve towards the right team only (the thesis's runs), else either side.
         reward: "common" (each agent its team's +-1) or "shaped" (section 8.2).
         regions, shaping, max_steps: see :class:`~slimebot.envs.core.GameConfig`.
-        action_space: "multibinary" (``MultiBinary(5)``) or "discrete" (``Discrete(18)``).
+        action_space: "discrete" (``Discrete(18)``, the thesis's 18 actions: the default) or
+            "multibinary" (``MultiBinary(5)``, the buttons).
         render_mode: None, "rgb_array" or "human".
     """
 

@@ -49,7 +49,8 @@ class SlimeVolleyVecEnv(LearnerSeats, VecEnv):
     Args:
         n_games: games stepped together.
         mode: "1v1" or "2v2".
-        action_space: the learner's: "multibinary" (``MultiBinary(5)``) or "discrete" (``Discrete(18)``).
+        action_space: the learner's: "discrete" (``Discrete(18)``, the thesis's 18 actions: the
+            default) or "multibinary" (``MultiBinary(5)``, the buttons).
         opponent: the batched policy of the other seats, answering in either encoding
             (told apart by shape); default :class:`~slimebot.envs.adapter_common.RandomButtons`.
         seed: game ``i`` gets seed ``seed + i``; the default opponent is seeded with it too.

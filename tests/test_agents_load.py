@@ -61,10 +61,23 @@ def test_final_1v1_model_loads_with_the_gymnasium_env_and_keeps_learning(trained
     assert model.observation_space == env.observation_space
 
 
+def test_a_default_jobs_model_loads_on_envs_made_with_no_options(tmp_path):
+    """One default action space everywhere (the thesis's 18 actions): the first thing an SB3
+    user tries, ``PPO.load(path, env=gymnasium.make("SlimebotVolley-v0"))``, works on a job's model."""
+    config = small_job(total_steps=1_024)
+    assert config.env.action_space == "discrete"
+    run_job(config, tmp_path / "job")
+    path = tmp_path / "job" / "final" / "learner.zip"
+    for env in (gym.make(ENV_ID), SlimeVolleyVecEnv(2, "1v1")):
+        model = PPO.load(path, env=env, device="cpu")
+        assert model.action_space == env.action_space == gym.spaces.Discrete(18)
+    assert SlimeVolleyVecEnv(2, action_space="multibinary").action_space == gym.spaces.MultiBinary(5)  # by name
+
+
 def test_load_job_model_builds_the_env_from_the_job_config_for_learn_and_evaluate(trained):
-    """The issue's ``PPO.load(<job>/final/learner.zip, env=SlimeVolleyVecEnv(64, "1v1"))``
-    fails on a job of 18 actions (the adapters default to MultiBinary(5)); the one call
-    reads the action space, mode and depth from the job."""
+    """``PPO.load(<job>/final/learner.zip, env=SlimeVolleyVecEnv(64, "1v1"))`` fails on a job
+    whose config differs from the adapters' defaults (``env.action_space = "multibinary"``,
+    2v2); the one call reads the action space, mode and depth from the job."""
     from stable_baselines3.common.evaluation import evaluate_policy
 
     from slimebot.agents.jobmodel import load_job_model

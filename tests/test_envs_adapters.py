@@ -36,7 +36,7 @@ class CountingOpponent:
 @pytest.mark.parametrize("mode, seats, obs_dim", [("1v1", 1, 18), ("2v2", 2, 30)])
 def test_vec_env_calls_the_opponent_once_per_step_for_all_games(mode, seats, obs_dim):
     opponent = CountingOpponent()
-    env = SlimeVolleyVecEnv(6, mode, opponent=opponent)
+    env = SlimeVolleyVecEnv(6, mode, action_space="multibinary", opponent=opponent)
     assert env.num_envs == 6 * seats and env.observation_space.shape == (obs_dim,)
     obs = env.reset()
     assert obs.shape == (6 * seats, obs_dim)
@@ -75,7 +75,7 @@ def test_vec_env_episode_infos(mode):
 
 
 def test_vec_env_time_limit_is_a_truncation():
-    env = SlimeVolleyVecEnv(3, max_steps=40)
+    env = SlimeVolleyVecEnv(3, action_space="multibinary", max_steps=40)
     env.reset()
     for _ in range(40):
         _, _, done, infos = env.step(np.zeros((3, 5), dtype=np.int8))
@@ -89,7 +89,7 @@ def test_vec_env_seeding_and_shared_depth():
         rng = np.random.default_rng(0)
         return np.concatenate([first] + [env.step(rng.integers(0, 2, size=(env.num_envs, 5)))[0] for _ in range(300)])
 
-    a, b = SlimeVolleyVecEnv(3, init_depth=8.0, seed=0), SlimeVolleyVecEnv(3, init_depth=8.0, seed=1)
+    a, b = (SlimeVolleyVecEnv(3, action_space="multibinary", init_depth=8.0, seed=s) for s in (0, 1))
     assert np.array_equal(run(a), run(b))  # seed() before reset() decides, as in SB3
     assert a.seed(5) == [5, 6, 7]
 
@@ -99,7 +99,7 @@ def test_vec_env_seeding_and_shared_depth():
     assert env.depth == 5.0  # incremented once for the whole env, not once per index
     env.set_attr("opponent", CountingOpponent())
     env.reset()
-    env.step(np.zeros((4, 5)))
+    env.step(np.zeros(4, dtype=int))  # action 0: no button
     assert env.opponent.calls == [(4, 30)]
 
 
@@ -107,7 +107,7 @@ def test_vec_env_opponent_may_answer_in_discrete_actions():
     env = SlimeVolleyVecEnv(4, opponent=lambda obs: np.full(len(obs), 17))  # backward + left + jump
     env.reset()
     for _ in range(40):
-        env.step(np.zeros((4, 5), dtype=np.int8))
+        env.step(np.zeros(4, dtype=int))
     assert (env.core.pos[:, 1, 0] == -22.5).all()  # backed to the left wall
 
 
@@ -143,7 +143,7 @@ def test_gym_env_terminated_by_lives_truncated_by_time():
     assert terminated and not truncated and min(info["lives"]) == 0 and info["length"] == steps
     assert env.unwrapped.increment() and env.unwrapped.depth == 5.0
 
-    short = gym.make("SlimebotVolley-v0", max_steps=30)
+    short = gym.make("SlimebotVolley-v0", action_space="multibinary", max_steps=30)
     short.reset(seed=0)
     for _ in range(30):
         _, _, terminated, truncated, info = short.step(np.zeros(5, dtype=np.int8))
@@ -152,7 +152,7 @@ def test_gym_env_terminated_by_lives_truncated_by_time():
 
 def test_gym_env_seed_fixes_the_game_and_the_opponent():
     def run(seed: int) -> np.ndarray:
-        env = gym.make("SlimebotVolley-v0", init_depth=8.0)
+        env = gym.make("SlimebotVolley-v0", action_space="multibinary", init_depth=8.0)
         first, _ = env.reset(seed=seed)
         return np.stack([first] + [env.step(np.array([1, 0, 1, 0, 0]))[0] for _ in range(200)])
 
@@ -161,7 +161,8 @@ def test_gym_env_seed_fixes_the_game_and_the_opponent():
 
 
 def test_gym_env_with_a_policy_opponent():
-    env = gym.make("SlimebotVolley-v0", opponent=lambda obs: np.array([[0, 1, 0, 0, 0]]))  # always backward
+    env = gym.make("SlimebotVolley-v0", action_space="multibinary",
+                   opponent=lambda obs: np.array([[0, 1, 0, 0, 0]]))  # always backward
     env.reset(seed=0)
     for _ in range(60):
         env.step(np.zeros(5, dtype=np.int8))
@@ -188,7 +189,7 @@ def test_pettingzoo_env_renders_the_replays_picture_of_its_four_players(monkeypa
     from slimebot.envs.drawing import SEAT_COLOURS
 
     parallel_api_test(SlimebotVolley2v2(render_mode="rgb_array", max_steps=30), num_cycles=40)
-    env = SlimebotVolley2v2(render_mode="rgb_array", max_steps=30)
+    env = SlimebotVolley2v2(render_mode="rgb_array", max_steps=30, action_space="multibinary")
     env.reset(seed=0)
     first = env.render()
     assert first.dtype == np.uint8 and first.ndim == 3 and first.shape[2] == 3
@@ -242,7 +243,7 @@ def test_bad_actions_raise_value_errors_naming_the_allowed_values():
     with pytest.raises(ValueError, match="buttons must be 0 or 1"):
         core.step(np.full((2, 2, 5), 2))
 
-    env = SlimeVolleyVecEnv(3)
+    env = SlimeVolleyVecEnv(3, action_space="multibinary")
     env.reset()
     with pytest.raises(ValueError, match=r"actions must have shape \(3, 5\) for MultiBinary\(5\)"):
         env.step(np.zeros((3, 4)))
@@ -257,13 +258,13 @@ def test_bad_actions_raise_value_errors_naming_the_allowed_values():
     broken = SlimeVolleyVecEnv(3, opponent=lambda obs: np.zeros((len(obs), 3)))
     broken.reset()
     with pytest.raises(ValueError, match="opponent actions must have shape"):
-        broken.step(np.zeros((3, 5)))
+        broken.step(np.zeros(3, dtype=int))
 
     gym_env = gym.make("SlimebotVolley-v0", action_space="discrete")
     gym_env.reset(seed=0)
     with pytest.raises(ValueError, match=r"action must be integers in \[0, 18\)"):
         gym_env.step(-1)
-    pz = SlimebotVolley2v2()
+    pz = SlimebotVolley2v2(action_space="multibinary")
     pz.reset(seed=0)
     with pytest.raises(ValueError, match="missing"):
         pz.step({"right_1": np.zeros(5, dtype=np.int8)})

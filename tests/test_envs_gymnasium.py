@@ -41,7 +41,7 @@ def test_make_vec_builds_the_batched_vector_env():
 def test_vector_env_matches_gymnasiums_sync_vector_env_step_for_step():
     """The same games as gymnasium's own SyncVectorEnv (same-step autoreset) over one-game envs:
     observations, rewards, ends and the vector ``infos`` (keys, masks, final_obs, final_info)."""
-    kwargs = {"init_depth": 6.0, "max_steps": 400, "opponent": mirror_opponent}
+    kwargs = {"init_depth": 6.0, "max_steps": 400, "opponent": mirror_opponent, "action_space": "multibinary"}
     ours = gym.make_vec(ENV_ID, num_envs=6, vectorization_mode="vector_entry_point", **kwargs)
     sync = gym.make_vec(ENV_ID, num_envs=6, vectorization_mode="sync",
                         vector_kwargs={"autoreset_mode": AutoresetMode.SAME_STEP}, **kwargs)
@@ -73,11 +73,11 @@ def test_vector_env_matches_gymnasiums_sync_vector_env_step_for_step():
 
 def test_vector_env_seeding_opponent_and_shared_depth():
     def run(seed: int | None, env: SlimebotVolleyVectorEnv | None = None) -> np.ndarray:
-        env = env or SlimebotVolleyVectorEnv(4, init_depth=8.0)
+        env = env or SlimebotVolleyVectorEnv(4, action_space="multibinary", init_depth=8.0)
         first, _ = env.reset(seed=seed)
         return np.stack([first] + [env.step(np.ones((4, 5), dtype=np.int8))[0] for _ in range(100)])
 
-    env = SlimebotVolleyVectorEnv(4, init_depth=8.0)
+    env = SlimebotVolleyVectorEnv(4, action_space="multibinary", init_depth=8.0)
     assert np.array_equal(run(3), run(3, env)) and np.array_equal(run(3, env), run(3, env))  # the opponent too
     assert not np.array_equal(run(3), run(4))
     assert not np.array_equal(run(None), run(None))  # never seeded: a random seed, as gymnasium's envs
@@ -86,7 +86,7 @@ def test_vector_env_seeding_opponent_and_shared_depth():
     backward = SlimebotVolleyVectorEnv(5, opponent=lambda obs: calls.append(obs.shape) or np.tile([0, 1, 0, 0, 0], (len(obs), 1)))
     backward.reset(seed=0)
     for _ in range(60):
-        backward.step(np.zeros((5, 5), dtype=np.int8))
+        backward.step(np.zeros(5, dtype=int))  # action 0: no button
     assert set(calls) == {(5, 18)} and len(calls) == 60  # one batched call per step
     assert np.all(backward.core.pos[:, 1, 0] == -22.5)  # every left player backed off to the wall
 
@@ -109,7 +109,7 @@ def test_vector_env_works_with_gymnasiums_episode_statistics_wrapper():
 # --- rendering ------------------------------------------------------------------------
 def test_rgb_array_renders_the_replay_picture_of_each_state():
     check_env(gym.make(ENV_ID, render_mode="rgb_array").unwrapped)  # every render mode declared here
-    env = gym.make(ENV_ID, render_mode="rgb_array", max_steps=40)
+    env = gym.make(ENV_ID, render_mode="rgb_array", max_steps=40, action_space="multibinary")
     env.reset(seed=0)
     first = env.render()
     assert first.dtype == np.uint8 and first.ndim == 3 and first.shape[2] == 3
