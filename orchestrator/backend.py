@@ -77,16 +77,23 @@ def describe_exit(exitcode: int | None) -> str:
 
 
 @contextlib.contextmanager
-def sigterm_as_interrupt() -> Iterator[None]:
-    """SIGTERM stops a run as Ctrl-C does (``KeyboardInterrupt``), while in this block.
+def stop_signals_as_interrupt() -> Iterator[None]:
+    """SIGTERM, and SIGINT however the process was started, stop a run as Ctrl-C does
+    (``KeyboardInterrupt``), while in this block.
 
-    Only the main thread may set signal handlers: a run started in another thread (a
-    script's :func:`slimebot.orchestrator.run_sweep` in a thread) leaves SIGTERM as it is."""
+    A launcher started in the background by a script (``slimebot sweep run ... &``) inherits
+    SIGINT ignored, as a shell starts every background command; ``kill -INT`` would then do
+    nothing, so the block restores Python's handler for it. Only the main thread may set
+    signal handlers: a run started in another thread (a script's
+    :func:`slimebot.orchestrator.run_sweep` in a thread) leaves both as they are."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-    previous = signal.signal(signal.SIGTERM, signal.default_int_handler)
+    previous = {signal.SIGTERM: signal.signal(signal.SIGTERM, signal.default_int_handler)}
+    if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+        previous[signal.SIGINT] = signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
         yield
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)

@@ -89,7 +89,7 @@ from pathlib import Path
 from typing import Any, Callable, Iterator
 
 from slimebot.agents.portable_floats import portable_environment
-from slimebot.orchestrator.backend import DEFAULT_LEASE_S, DEFAULT_MAX_ATTEMPTS, TICK_S, describe_exit, sigterm_as_interrupt
+from slimebot.orchestrator.backend import DEFAULT_LEASE_S, DEFAULT_MAX_ATTEMPTS, TICK_S, describe_exit, stop_signals_as_interrupt
 from slimebot.orchestrator.queue import JobQueue, new_owner_id
 from slimebot.orchestrator.worker import DEFAULT_JOB_FUNCTION, RENEWALS_PER_LEASE
 from slimebot.runlog.errors import UserInputError
@@ -162,7 +162,7 @@ class DaskBackend:
 
     def run(self, db_path: Path, sweep_dir: Path, on_tick: Callable[[JobQueue], None] | None = None) -> bool:
         """Run until every job is finished; ``True`` if interrupted (Ctrl-C / SIGTERM)."""
-        with self._connect() as client, sigterm_as_interrupt():
+        with self._connect() as client, stop_signals_as_interrupt():
             link = dashboard_link(client)
             if link:
                 print(f"Dask dashboard: {link}", flush=True)

@@ -32,7 +32,7 @@ from pathlib import Path
 from typing import Callable
 
 from slimebot.agents.portable_floats import portable_environment
-from slimebot.orchestrator.backend import DEFAULT_LEASE_S, DEFAULT_MAX_ATTEMPTS, TICK_S, describe_exit, sigterm_as_interrupt
+from slimebot.orchestrator.backend import DEFAULT_LEASE_S, DEFAULT_MAX_ATTEMPTS, TICK_S, describe_exit, stop_signals_as_interrupt
 from slimebot.orchestrator.queue import FINISHED_STATES, JobQueue, new_owner_id
 from slimebot.orchestrator.worker import DEFAULT_JOB_FUNCTION, worker_loop
 from slimebot.runlog.errors import UserInputError
@@ -78,7 +78,7 @@ class LocalBackend:
         queue = JobQueue(db_path)
         self._portable_floats = workers_need_portable_floats(queue)
         try:
-            with sigterm_as_interrupt():
+            with stop_signals_as_interrupt():
                 return self._supervise(queue, db_path, sweep_dir, on_tick)
         finally:
             for process in self._processes.values():  # only on an unexpected error

@@ -18,7 +18,7 @@ from __future__ import annotations
 import shutil
 import sys
 import time
-from typing import Any, TextIO
+from typing import Any, Iterable, TextIO
 
 from slimebot.orchestrator.queue import JobQueue
 from slimebot.orchestrator.status import format_totals, job_status, totals
@@ -30,8 +30,10 @@ BLOCK_SHARE = 0.5  # of the terminal's lines, for the live block at most
 
 class LiveProgress:
     def __init__(self, stream: TextIO | None = None, every_s: float = 1.0, pipe_every_s: float = 30.0,
-                 max_lines: int | None = None):
+                 max_lines: int | None = None, continued: Iterable[str] = ()):
         self.stream = stream or sys.stdout
+        # done jobs this launch continues to a raised total_steps: their next start is no restart
+        self._continuing = set(continued)
         self.tty = self.stream.isatty()
         self.max_lines = max_lines  # of the live block; default: BLOCK_SHARE of the terminal's, read at each draw
         self.every_s = every_s if self.tty else pipe_every_s
@@ -63,14 +65,18 @@ class LiveProgress:
         self._clear()
         self.stream.flush()
 
-    @staticmethod
-    def _change_line(s: dict) -> str:
+    def _change_line(self, s: dict) -> str:
         line = f"[{time.strftime('%H:%M:%S')}] {s['id']}: {s['state']}"
-        if s["state"] == "running" and s["tries"] > 1:
-            resumed = "the start" if not s["resumed_from"] else f"step {s['resumed_from']:,}"
+        resumed = "the start" if not s["resumed_from"] else f"step {s['resumed_from']:,}"
+        if s["state"] == "running" and s["id"] in self._continuing:
+            self._continuing.discard(s["id"])  # a later start of it is a restart again
+            line += (f" again (continued to total_steps = {s['steps_total']:,}: try {s['tries']}, from {resumed}) "
+                     f"on {s['worker']}")
+        elif s["state"] == "running" and s["tries"] > 1:
             line += f" again (restart: try {s['tries']}, resumed from {resumed}) on {s['worker']}"
         elif s["state"] == "running":
-            line += f" (try {s['tries']}, from step {s['steps_done']:,}) on {s['worker']}"
+            # its first start: from step 0 (the progress it has reported since is in the block below)
+            line += f" (try {s['tries']}, from the start) on {s['worker']}"
         elif s["state"] == "done":
             line += f" ({s['steps_done']:,} steps, depth {s['depth']:g})" if s["depth"] is not None else ""
         elif s["error"]:

@@ -70,7 +70,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     run.add_argument("--lease-seconds", type=float, default=DEFAULT_LEASE_S,
                      help=f"how long a silent worker keeps its job before another may take it (default {DEFAULT_LEASE_S:g})")
     run.add_argument("--allow-changes", action="store_true",
-                     help="the sweep file's jobs changed since the folder was made: add the new jobs")
+                     help="the sweep file's jobs changed since the folder was made: add the new jobs (the "
+                          "existing ones are kept; a raised total_steps continues them)")
     run.add_argument("--quiet", action="store_true", help="no live progress, only the final table")
 
     status = commands.add_parser("status", help="every job's state, steps, depth and ETA")
@@ -102,8 +103,8 @@ def main(args: argparse.Namespace) -> int:
 
 def run(args: argparse.Namespace) -> int:
     backend = _make_backend(args)
-    sweep, sweep_dir, db_path = _open_sweep(args.sweep_file, args.results, args.allow_changes, backend)
-    statuses, interrupted = _run_backend(backend, db_path, sweep_dir, progress=not args.quiet)
+    sweep, sweep_dir, db_path, continued = _open_sweep(args.sweep_file, args.results, args.allow_changes, backend)
+    statuses, interrupted = _run_backend(backend, db_path, sweep_dir, progress=not args.quiet, continued=continued)
     print(format_table(statuses, title=f"sweep {sweep.name} ({sweep_dir})"))
     if interrupted:
         print("interrupted: running jobs were checkpointed; run the same command again to resume", file=sys.stderr)
@@ -124,15 +125,17 @@ def run_sweep(sweep_path: Path | str, results: Path | str, client: Any = None, *
     then raises ``KeyboardInterrupt``; calling it again resumes.
     """
     backend = _backend(client, workers, lease_seconds, max_attempts)
-    sweep, sweep_dir, db_path = _open_sweep(Path(sweep_path), Path(results), allow_changes, backend)
-    statuses, interrupted = _run_backend(backend, db_path, sweep_dir, progress)
+    sweep, sweep_dir, db_path, continued = _open_sweep(Path(sweep_path), Path(results), allow_changes, backend)
+    statuses, interrupted = _run_backend(backend, db_path, sweep_dir, progress, continued)
     if interrupted:
         raise KeyboardInterrupt(f"sweep {sweep.name}: running jobs were checkpointed; run it again to resume")
     return {s["id"]: s for s in statuses}
 
 
-def _open_sweep(sweep_file: Path, results: Path, allow_changes: bool, backend: Backend) -> tuple[SweepFile, Path, Path]:
-    """Read and check the sweep file, make or check its folder and queue, and say so."""
+def _open_sweep(sweep_file: Path, results: Path, allow_changes: bool,
+                backend: Backend) -> tuple[SweepFile, Path, Path, list[str]]:
+    """Read and check the sweep file, make or check its folder and queue, and say so; the
+    last item: the done jobs continued to a raised ``total_steps``."""
     # Only here: reading a sweep file validates its jobs (JobConfig, which imports the compiled
     # game and numba); sweep status, cancel, retry and remove read only the queue, and start faster.
     from slimebot.orchestrator.sweep import read_sweep_file
@@ -151,7 +154,7 @@ def _open_sweep(sweep_file: Path, results: Path, allow_changes: bool, backend: B
         changes.append(f"{len(sync.removed)} removed, skipped")
     print(f"sweep {sweep.name}: {len(sweep.jobs)} jobs in {sweep_dir} ({', '.join(changes)}; "
           + ", ".join(f"{n} {state}" for state, n in counts.items() if n) + f"), {backend.describe()}")
-    return sweep, sweep_dir, db_path
+    return sweep, sweep_dir, db_path, sync.continued
 
 
 def _check_extras(sweep: SweepFile, backend: Backend) -> None:
@@ -166,12 +169,13 @@ def _check_extras(sweep: SweepFile, backend: Backend) -> None:
             raise UserInputError(f"{sweep.source}: {MISSING}")
 
 
-def _run_backend(backend: Backend, db_path: Path, sweep_dir: Path, progress: bool) -> tuple[list[dict[str, Any]], bool]:
+def _run_backend(backend: Backend, db_path: Path, sweep_dir: Path, progress: bool,
+                 continued: list[str]) -> tuple[list[dict[str, Any]], bool]:
     """Run the queue's jobs (with the live progress, if asked); every job's status after,
     and whether it was interrupted."""
     from slimebot.orchestrator.progress import LiveProgress
 
-    live = LiveProgress(sys.stdout) if progress else None
+    live = LiveProgress(sys.stdout, continued=continued) if progress else None
     interrupted = backend.run(db_path, sweep_dir, on_tick=live)
     with JobQueue(db_path) as queue:
         if live is not None:
@@ -223,7 +227,8 @@ def _prepare_queue(sweep: SweepFile, sweep_dir: Path, db_path: Path, allow_chang
             raise UserInputError(
                 f"{sweep.source}: the sweep's jobs changed since {sweep_dir} was made "
                 f"({len(new)} new, {len(gone)} no longer in the file, e.g. {(new or gone)[0]}){_layout_hint(queue)}; "
-                "rerun with --allow-changes to add the new jobs (the existing ones are kept as they are), "
+                "rerun with --allow-changes to add the new jobs (the existing ones are kept, their logs and "
+                "checkpoints as they are; a raised total_steps continues them), "
                 "'slimebot sweep remove' takes jobs out, or use another --results folder")
         if fresh:
             queue.set_meta("sweep", {"name": sweep.name, "description": sweep.description})

@@ -97,5 +97,23 @@ def test_a_job_that_ended_early_shows_the_steps_it_ran():
     early = replace(job_row(0, "done"), steps_done=300_000)
     status = job_status(early)
     assert (status["steps_done"], status["steps_total"]) == (300_000, STEPS)
-    assert "(300,000 steps, depth 4)" in LiveProgress._change_line(status)
+    assert "(300,000 steps, depth 4)" in LiveProgress()._change_line(status)
     assert job_status(job_row(1, "done"))["steps_done"] == STEPS
+
+
+def test_a_start_says_whether_it_is_new_a_continuation_or_a_restart():
+    """A new job's first start is "from the start" (not the steps it has run since), a done
+    job this launch continues to a raised budget says so, and only a start after a stop or
+    a lost worker reads as a restart."""
+    from dataclasses import replace
+
+    from slimebot.orchestrator.status import job_status
+
+    new = job_status(replace(job_row(0, "running"), tries=1, steps_done=8_192))
+    continued = job_status(replace(job_row(1, "running"), tries=3, resumed_from=40_960, steps_total=61_440))
+    restarted = job_status(replace(job_row(2, "running"), tries=2, resumed_from=4_096))
+    progress = LiveProgress(io.StringIO(), continued=[continued["id"]])
+    assert progress._change_line(new).endswith(f"{new['id']}: running (try 1, from the start) on {new['worker']}")
+    assert "running again (continued to total_steps = 61,440: try 3, from step 40,960)" in progress._change_line(continued)
+    assert "(restart: try 3" in progress._change_line(continued)  # its next start is a restart again
+    assert "running again (restart: try 2, resumed from step 4,096)" in progress._change_line(restarted)

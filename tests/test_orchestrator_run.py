@@ -330,10 +330,26 @@ def test_dask_backend_survives_a_lost_worker(tmp_path, dask_cluster, module_hold
 
 
 def default_sigint() -> None:
-    """The launcher as a terminal starts it: SIGINT at its default. A test run in the
-    background of a non-interactive shell inherits SIGINT ignored, as would a launcher
-    started that way (nohup ... &), which Ctrl-C then rightly does not stop."""
+    """The launcher as a terminal starts it: SIGINT at its default (a test run in the
+    background of a non-interactive shell inherits SIGINT ignored)."""
     signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
+def ignored_sigint() -> None:
+    """The launcher as a script starts it in the background (``slimebot sweep run ... &``):
+    SIGINT ignored, as a shell starts every background command."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def test_kill_int_stops_a_launcher_started_in_the_background_by_a_script(tmp_path, hold):
+    results = tmp_path / "runs"
+    sweep = tiny_sweep(tmp_path, [0])
+    launcher = start_sweep(sweep, results, "--quiet", "--workers", "1", start_new_session=True,
+                           preexec_fn=ignored_sigint, env=hold.environment(HELD_AT))
+    hold.wait(results / "tiny", HELD_AT)
+    os.kill(launcher.pid, signal.SIGINT)  # kill -INT PID: the launcher restored Python's handler
+    out, err = launcher.communicate(timeout=120)
+    assert launcher.returncode == 130 and "run the same command again to resume" in err
 
 
 @pytest.mark.parametrize("backend", [["--workers", "2"], ["--dask", "local"]], ids=["local", "dask-local"])
