@@ -98,3 +98,28 @@ def test_load_job_model_builds_the_env_from_the_job_config_for_learn_and_evaluat
         assert env.unwrapped.depth == 3.0 and model.action_space == env.action_space
     with pytest.raises(ValueError, match="agents are"):
         load_job_model(job, "nobody")
+
+
+def test_load_job_model_gives_torch_the_jobs_threads_and_learn_collects_whole_rollouts(trained):
+    """SB3's own ``learn`` on a loaded job once took 15 s where 1 s would do: torch's default
+    threads (one per core) on a busy machine. The call sets the job's ``torch_threads``;
+    ``learn(n)`` runs whole rollouts (n_steps in each game), as docs/envs.md says."""
+    import torch
+
+    from slimebot.agents.jobmodel import load_job_model
+
+    mode, _, files = trained
+    if mode != "1v1":
+        pytest.skip("one case is enough")
+    before = torch.get_num_threads()
+    try:
+        torch.set_num_threads(2)
+        model, env = load_job_model(files[0], n_games=4, n_steps=64, batch_size=64)
+        assert torch.get_num_threads() == 1  # the job's torch_threads
+        load_job_model(files[0], n_games=4, torch_threads=0)
+        assert torch.get_num_threads() == 1  # 0: left as it was
+        start = model.num_timesteps
+        model.learn(10, reset_num_timesteps=False)
+        assert model.num_timesteps - start == 64 * 4  # one whole rollout, not 10 steps
+    finally:
+        torch.set_num_threads(before)
