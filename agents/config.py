@@ -76,7 +76,7 @@ from typing import Any, TypeVar, get_type_hints
 from slimebot.envs.actions import ACTION_SPACES, DEFAULT_ACTION_SPACE
 from slimebot.envs.core import REGION_AXES, REGION_LINES, REWARDS, ShapingConfig
 from slimebot.envs.curriculum import Curriculum, CurriculumError
-from slimebot.runlog.config_keys import moved_keys_in, read_toml, set_dotted, upgrade_moved_keys
+from slimebot.runlog.config_keys import apply_overrides, moved_keys_in, read_toml, upgrade_moved_keys
 from slimebot.runlog.errors import UserInputError
 from slimebot.runlog.format import JOB_TOML
 from slimebot.runlog.game import HORIZON_1V1, MAX_EPISODE_STEPS, MODES
@@ -260,11 +260,21 @@ class JobConfig:
 
     # --- loading --------------------------------------------------------------------------
     @classmethod
-    def load(cls, path: Path | str) -> "JobConfig":
+    def load(cls, path: Path | str, overrides: dict[str, Any] | None = None) -> "JobConfig":
+        """A job file, with dotted ``overrides`` (the command line's ``KEY=VALUE``,
+        :func:`~slimebot.runlog.config_keys.parse_overrides`) set in it before the one
+        validation, as if the file held them."""
         path = Path(path)
         data = read_toml(path, "job file")
         data.setdefault("name", path.stem)
-        return cls.from_dict(data, source=str(path))
+        source = str(path)
+        if overrides:
+            source += f" with {', '.join(f'{k}={v!r}' for k, v in overrides.items())}"
+            try:
+                data = apply_overrides(data, overrides)
+            except UserInputError as err:
+                raise UserInputError(f"{source}: {err}") from None
+        return cls.from_dict(data, source=source)
 
     @classmethod
     def from_dict(cls, d: dict[str, Any], source: str = "<job config>") -> "JobConfig":
@@ -305,12 +315,10 @@ class JobConfig:
         change them. To vary those, apply the keys to the raw TOML dict before
         :meth:`from_dict`.
         """
-        d = self.to_dict()
-        for dotted, value in overrides.items():
-            try:
-                set_dotted(d, dotted, value)
-            except UserInputError as err:
-                raise UserInputError(f"{source}: {err}") from err
+        try:
+            d = apply_overrides(self.to_dict(), overrides)
+        except UserInputError as err:
+            raise UserInputError(f"{source}: {err}") from err
         return JobConfig.from_dict(d, source=source)
 
 

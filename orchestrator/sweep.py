@@ -21,7 +21,9 @@ A sweep file (TOML)::
 
 The jobs are every point of the grid (the product of the axes, applied over the base) and
 then each explicit job (applied over the base, not crossed with the grid). With neither,
-the base is the one job. Every job is validated once, by the job config's own validation
+the base is the one job. Overrides from the command line (``slimebot sweep run SWEEP.toml
+ppo.learning_rate=3e-4``) are set in every job, as if its table held them; a key the grid
+varies cannot be overridden. Every job is validated once, by the job config's own validation
 (``JobConfig.from_dict``), and stored in its resolved form (``JobConfig.to_dict``); this
 module adds only the sweep-level checks.
 
@@ -44,7 +46,7 @@ from pathlib import Path
 from typing import Any
 
 from slimebot.agents.config import JobConfig
-from slimebot.runlog.config_keys import RESUMABLE_KEYS, read_toml
+from slimebot.runlog.config_keys import RESUMABLE_KEYS, apply_overrides, dotted_items, read_toml
 from slimebot.runlog.errors import UserInputError
 from slimebot.runlog.sweepfile import expand_jobs, sweep_table
 
@@ -75,15 +77,17 @@ class SweepFile:
         return [job.id for job in self.jobs]
 
 
-def read_sweep_file(path: Path | str) -> SweepFile:
-    """Read, expand and validate a sweep file. Raises ``ValueError`` naming the file and
-    the key, ``FileNotFoundError`` if there is no such file."""
+def read_sweep_file(path: Path | str, overrides: dict[str, Any] | None = None) -> SweepFile:
+    """Read, expand and validate a sweep file, with dotted ``overrides`` set in every job.
+    Raises ``ValueError`` naming the file and the key, ``FileNotFoundError`` if there is no
+    such file."""
     path = Path(path)
-    return parse_sweep(read_toml(path, "sweep file"), source=path)
+    return parse_sweep(read_toml(path, "sweep file"), source=path, overrides=overrides)
 
 
-def parse_sweep(data: dict[str, Any], source: Path | str) -> SweepFile:
-    """Expand and validate a sweep already read from TOML (``source`` names it in errors)."""
+def parse_sweep(data: dict[str, Any], source: Path | str, overrides: dict[str, Any] | None = None) -> SweepFile:
+    """Expand and validate a sweep already read from TOML (``source`` names it in errors);
+    ``overrides`` (dotted keys) are set in every job before its validation."""
     source = Path(source)
     unknown = sorted(set(data) - SWEEP_TABLES)
     if unknown:
@@ -102,17 +106,28 @@ def parse_sweep(data: dict[str, Any], source: Path | str) -> SweepFile:
         raise UserInputError(f"{source}: [sweep] description must be a string, not {type(description).__name__}")
 
     raw_jobs = expand_jobs(data, source, default_name=name)  # (readable id prefix, job dict)
+    if overrides:
+        axes = set(dotted_items(sweep_table(data, "grid", source)))
+        varied = sorted(axes & set(overrides))
+        if varied:
+            raise UserInputError(f"{source}: {varied[0]} is an axis of its [grid]; an override would give every "
+                                 "grid point the same value: change the grid in the file instead")
+        try:
+            raw_jobs = [(prefix, apply_overrides(raw, overrides)) for prefix, raw in raw_jobs]
+        except UserInputError as err:
+            raise UserInputError(f"{source}: {err}") from None
+    where = f"{source} with {', '.join(f'{k}={v!r}' for k, v in overrides.items())}" if overrides else str(source)
 
     jobs = []
     seen: dict[str, int] = {}
     for number, (prefix, raw) in enumerate(raw_jobs):
         job_id = f"{prefix}-{config_hash(raw)}"
         if job_id in seen:
-            raise UserInputError(f"{source}: jobs {seen[job_id]} and {number} have the same config (id {job_id}; "
+            raise UserInputError(f"{where}: jobs {seen[job_id]} and {number} have the same config (id {job_id}; "
                                  f"{', '.join(RESUMABLE_KEYS)} do not make another job)")
         seen[job_id] = number
         raw["name"] = job_id
-        config = JobConfig.from_dict(raw, source=f"{source}, job {job_id}")  # the one validation
+        config = JobConfig.from_dict(raw, source=f"{where}, job {job_id}")  # the one validation
         jobs.append(SweepJob(job_id, config.to_dict()))
     return SweepFile(name=name, description=description, source=source, jobs=tuple(jobs))
 

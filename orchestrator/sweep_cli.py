@@ -1,7 +1,7 @@
 """``slimebot sweep run / status / retry / cancel``: a sweep of jobs, from its file to its results.
 
-    slimebot sweep run SWEEP.toml --results DIR [--workers N | --dask tcp://HOST:PORT | --dask local
-                                                 | --dask-scheduler-file PATH]
+    slimebot sweep run SWEEP.toml [KEY=VALUE ...] --results DIR [--workers N | --dask tcp://HOST:PORT
+                                                 | --dask local | --dask-scheduler-file PATH]
     slimebot sweep status --results DIR [--sweep NAME] [--json]
     slimebot sweep retry  --results DIR [--sweep NAME] [JOB_ID ...]
     slimebot sweep cancel --results DIR [--sweep NAME] [JOB_ID ...]
@@ -39,7 +39,7 @@ from typing import TYPE_CHECKING, Any
 from slimebot.orchestrator.backend import DEFAULT_LEASE_S, DEFAULT_MAX_ATTEMPTS, Backend, make_backend
 from slimebot.orchestrator.queue import QUEUE_FILENAME, JobQueue, SyncResult
 from slimebot.orchestrator.status import find_sweeps, format_table, job_status, totals
-from slimebot.runlog.config_keys import MOVED_KEYS, moved_keys_in
+from slimebot.runlog.config_keys import MOVED_KEYS, moved_keys_in, parse_overrides
 from slimebot.runlog.errors import UserInputError
 
 if TYPE_CHECKING:
@@ -55,6 +55,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
     run = commands.add_parser("run", help="run (or resume) every job of a sweep file")
     run.add_argument("sweep_file", type=Path, metavar="SWEEP.toml")
+    run.add_argument("overrides", nargs="*", metavar="KEY=VALUE",
+                     help="set a job key in every job of the sweep, as its [base] would (not a [grid] axis), "
+                          "e.g. ppo.learning_rate=3e-4 total_steps=2_000_000")
     run.add_argument("--results", type=Path, required=True, help="results folder; the sweep goes to DIR/<sweep name>/")
     run.add_argument("--workers", type=int, default=None,
                      help=f"local worker processes, or the workers of --dask local (default: the number of "
@@ -103,7 +106,9 @@ def main(args: argparse.Namespace) -> int:
 
 def run(args: argparse.Namespace) -> int:
     backend = _make_backend(args)
-    sweep, sweep_dir, db_path, continued = _open_sweep(args.sweep_file, args.results, args.allow_changes, backend)
+    overrides = parse_overrides(args.overrides)
+    sweep, sweep_dir, db_path, continued = _open_sweep(args.sweep_file, args.results, args.allow_changes, backend,
+                                                       overrides)
     statuses, interrupted = _run_backend(backend, db_path, sweep_dir, progress=not args.quiet, continued=continued)
     print(format_table(statuses, title=f"sweep {sweep.name} ({sweep_dir})"))
     if interrupted:
@@ -114,7 +119,7 @@ def run(args: argparse.Namespace) -> int:
 
 def run_sweep(sweep_path: Path | str, results: Path | str, client: Any = None, *, workers: int | None = None,
               max_attempts: int = DEFAULT_MAX_ATTEMPTS, lease_seconds: float = DEFAULT_LEASE_S, allow_changes: bool = False,
-              progress: bool = True) -> dict[str, dict[str, Any]]:
+              progress: bool = True, overrides: dict[str, Any] | None = None) -> dict[str, dict[str, Any]]:
     """Run (or resume) every job of a sweep file, as ``slimebot sweep run`` does; returns
     each job's final status (``slimebot sweep status --json``'s fields), by job id.
 
@@ -122,25 +127,27 @@ def run_sweep(sweep_path: Path | str, results: Path | str, client: Any = None, *
     dask-jobqueue's ``SLURMCluster``, ...; an adaptive one grows with the sweep), a
     scheduler address, ``"local"``, or ``None`` for ``workers`` local processes. What the
     caller passes stays open. Ctrl-C (a notebook's interrupt) checkpoints the running jobs,
-    then raises ``KeyboardInterrupt``; calling it again resumes.
+    then raises ``KeyboardInterrupt``; calling it again resumes. ``overrides``: dotted job
+    keys set in every job (``{"ppo.learning_rate": 3e-4}``), as the command line's ``KEY=VALUE``.
     """
     backend = _backend(client, workers, lease_seconds, max_attempts)
-    sweep, sweep_dir, db_path, continued = _open_sweep(Path(sweep_path), Path(results), allow_changes, backend)
+    sweep, sweep_dir, db_path, continued = _open_sweep(Path(sweep_path), Path(results), allow_changes, backend,
+                                                       overrides)
     statuses, interrupted = _run_backend(backend, db_path, sweep_dir, progress, continued)
     if interrupted:
         raise KeyboardInterrupt(f"sweep {sweep.name}: running jobs were checkpointed; run it again to resume")
     return {s["id"]: s for s in statuses}
 
 
-def _open_sweep(sweep_file: Path, results: Path, allow_changes: bool,
-                backend: Backend) -> tuple[SweepFile, Path, Path, list[str]]:
+def _open_sweep(sweep_file: Path, results: Path, allow_changes: bool, backend: Backend,
+                overrides: dict[str, Any] | None = None) -> tuple[SweepFile, Path, Path, list[str]]:
     """Read and check the sweep file, make or check its folder and queue, and say so; the
     last item: the done jobs continued to a raised ``total_steps``."""
     # Only here: reading a sweep file validates its jobs (JobConfig, which imports the compiled
     # game and numba); sweep status, cancel, retry and remove read only the queue, and start faster.
     from slimebot.orchestrator.sweep import read_sweep_file
 
-    sweep = read_sweep_file(sweep_file)  # every job validated before anything is written
+    sweep = read_sweep_file(sweep_file, overrides)  # every job validated before anything is written
     _check_extras(sweep, backend)
     sweep_dir = results.resolve() / sweep.name  # absolute: Dask workers elsewhere see the same path
     db_path = sweep_dir / QUEUE_FILENAME

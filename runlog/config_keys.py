@@ -84,6 +84,35 @@ def dotted_items(table: dict[str, Any], prefix: str = "") -> dict[str, Any]:
     return flat
 
 
+def parse_overrides(texts: list[str]) -> dict[str, Any]:
+    """Command-line overrides of job keys, ``["ppo.learning_rate=3e-4", "seed=4"]`` ->
+    ``{"ppo.learning_rate": 0.0003, "seed": 4}``: each value read as a TOML value (a number,
+    ``true``, ``[64, 64]``, ``"text"``), a bare word as a string (``env.reward=shaped``).
+    The job config's own validation then checks them as it checks the file's."""
+    overrides: dict[str, Any] = {}
+    for text in texts:
+        key, sep, value = text.partition("=")
+        key = key.strip()
+        if not sep or not key or any(not part for part in key.split(".")):
+            raise UserInputError(f"override {text!r} must be KEY=VALUE with a dotted job key, "
+                                 "e.g. ppo.learning_rate=3e-4 or seed=4")
+        if key in overrides:
+            raise UserInputError(f"override {key} is given twice; give each key once")
+        try:
+            overrides[key] = tomllib.loads(f"value = {value}")["value"]
+        except tomllib.TOMLDecodeError:
+            overrides[key] = value  # a bare word: a string
+    return overrides
+
+
+def apply_overrides(table: dict[str, Any], overrides: dict[str, Any]) -> dict[str, Any]:
+    """A copy of a job's table (as a file holds it) with the dotted ``overrides`` set."""
+    out = copy.deepcopy(table)
+    for dotted, value in overrides.items():
+        set_dotted(out, dotted, value)
+    return out
+
+
 def set_dotted(table: dict[str, Any], dotted: str, value: Any) -> None:
     """``set_dotted(d, "curriculum.delta", 500)``: ``d["curriculum"]["delta"] = 500``."""
     *parents, last = dotted.split(".")

@@ -233,3 +233,51 @@ def test_an_unknown_key_is_refused_naming_the_fields(prefix, cls):
     set_dotted(raw, prefix + "no_such_key", 1)
     with pytest.raises(ValueError, match=re.escape(f"key '{prefix}no_such_key' is unknown (allowed: {', '.join(allowed)})")):
         JobConfig.from_dict(raw)
+
+
+def test_command_line_overrides_set_any_job_key_and_are_validated_as_the_file_is(tmp_path):
+    from slimebot.runlog.config_keys import parse_overrides
+
+    overrides = parse_overrides(["ppo.learning_rate=3e-4", "seed=4", "env.reward=shaped", "mode=2v2",
+                                 "ppo.policy_kwargs.net_arch=[32, 32]", 'name="lr-check"'])
+    assert overrides == {"ppo.learning_rate": 3e-4, "seed": 4, "env.reward": "shaped", "mode": "2v2",
+                         "ppo.policy_kwargs.net_arch": [32, 32], "name": "lr-check"}
+    job = tmp_path / "job.toml"
+    job.write_text('mode = "1v1"\n[curriculum]\ndelta = 500\n')
+    config = JobConfig.load(job, overrides)
+    assert (config.ppo.kwargs["learning_rate"], config.seed, config.env.reward, config.mode) == (3e-4, 4, "shaped", "2v2")
+    assert config.curriculum.eval_episodes == 30  # set before the one validation: the mode's defaults follow
+    with pytest.raises(ValueError, match=r"job.toml with ppo.learning_rate='fast': key 'ppo.learning_rate' must be a number"):
+        JobConfig.load(job, parse_overrides(["ppo.learning_rate=fast"]))
+    with pytest.raises(ValueError, match=r"key 'curriculum.delat' is unknown; did you mean 'delta'\?"):
+        JobConfig.load(job, parse_overrides(["curriculum.delat=800"]))
+    for bad in ("seed", "=4", "ppo..lr=1"):
+        with pytest.raises(ValueError, match=r"must be KEY=VALUE with a dotted job key, e.g. ppo.learning_rate=3e-4"):
+            parse_overrides([bad])
+    with pytest.raises(ValueError, match="seed is given twice"):
+        parse_overrides(["seed=1", "seed=2"])
+
+
+def test_train_takes_overrides_on_the_command_line_and_refuses_a_bad_one_before_any_work(tmp_path):
+    out = tmp_path / "out"
+    proc = subprocess.run([sys.executable, "-m", "slimebot.orchestrator.cli", "train", "sweeps/jobs/smoke-1v1.toml",
+                           "ppo.learning_rate=3e-4", "curriculum.eta=30", "--out", str(out)],
+                          capture_output=True, text=True, cwd=Path(__file__).resolve().parents[1])
+    assert proc.returncode == 2 and len(proc.stderr.strip().splitlines()) == 1, proc.stderr
+    assert "smoke-1v1.toml with ppo.learning_rate=0.0003, curriculum.eta=30: key 'curriculum.eta'" in proc.stderr
+    assert not out.exists()
+
+
+def test_sweep_overrides_set_every_job_and_not_a_grid_axis(tmp_path):
+    from slimebot.orchestrator.sweep import read_sweep_file
+
+    sweep = tmp_path / "s.toml"
+    sweep.write_text('[base]\nmode = "1v1"\ntotal_steps = 4096\n[grid]\nseed = [0, 1]\n[[jobs]]\nname = "extra"\n')
+    jobs = read_sweep_file(sweep, {"ppo.learning_rate": 1e-3, "total_steps": 8192}).jobs
+    assert len(jobs) == 3 and all(j.config["ppo"]["learning_rate"] == 1e-3 and j.config["total_steps"] == 8192
+                                  for j in jobs)
+    assert [j.id for j in jobs] != [j.id for j in read_sweep_file(sweep).jobs]  # other jobs: other ids
+    with pytest.raises(ValueError, match=r"s.toml: seed is an axis of its \[grid\]"):
+        read_sweep_file(sweep, {"seed": 4})
+    with pytest.raises(ValueError, match=r"s.toml with ppo.n_steps='x', job .*: key 'ppo.n_steps' must be an integer"):
+        read_sweep_file(sweep, {"ppo.n_steps": "x"})

@@ -117,3 +117,16 @@ def test_bad_options_and_missing_folders(tmp_path, capsys):
     assert slimebot(["sweep", "status", "--results", str(tmp_path / "r")]) == 2
     assert "no sweep under" in capsys.readouterr().err
     assert not (tmp_path / "r").exists()
+
+
+def test_sweep_run_takes_overrides_of_any_job_key(tmp_path, capsys):
+    from test_orchestrator_run import tiny_sweep
+
+    sweep = tiny_sweep(tmp_path, [0], total_steps=1_024)
+    results = tmp_path / "runs"
+    assert slimebot(["sweep", "run", str(sweep), "ppo.learning_rate=1e-3", "--results", str(results), "--quiet",
+                     "--workers", "1"]) == 0
+    (job,) = [p for p in (results / "tiny").iterdir() if p.name.startswith("seed0")]
+    assert "learning_rate = 0.001" in (job / "job.toml").read_text()  # the job ran with it
+    assert slimebot(["sweep", "run", str(sweep), "seed=3", "--results", str(results)]) == 2
+    assert "seed is an axis of its [grid]" in capsys.readouterr().err
