@@ -297,23 +297,25 @@ class _Session:
             message = event[1] if isinstance(event, tuple) else event
             task = self.tasks.get(message.get("job_id"))
             if "start" in message:
-                self._answer_start(message["job_id"], message["start"])
+                self._answer_start(message["job_id"], message["start"], message.get("worker"))
             elif task is not None and task.granted:
                 self.queue.report_progress(message["job_id"], self.owner, message["progress"])
 
-    def _answer_start(self, job_id: str, token: str) -> None:
-        """A task started on a worker: claim its job for it, or refuse it."""
+    def _answer_start(self, job_id: str, token: str, worker: str | None) -> None:
+        """A task started on a worker (its address ``worker``): claim its job for it, or refuse it."""
         task = self.tasks.get(job_id)
         current = task is not None and task.token == token  # not a task we dropped
         if current and task.granted:
             # Dask reran the task (its worker was lost): it resumes under the same lease,
             # from its last checkpoint; the queue counts the try, the live view shows it
             self.queue.restarted(job_id, self.owner)
-            return
-        if current and not self.stop_all and self._claim(job_id):
+        elif current and not self.stop_all and self._claim(job_id):
             task.granted = True
         else:
             self.refused[token] = time.monotonic()
+            return
+        if worker:  # the lease is this launcher's; the job runs there (sweep status's worker column)
+            self.queue.runs_on_place(job_id, self.owner, worker)
 
     def _claim(self, job_id: str) -> bool:
         """Lease the job to this launcher, if it is claimable (it may be cancelled, or another's)."""
@@ -426,7 +428,7 @@ def run_task(config: dict, out_dir: str, job_id: str, token: str, control_name: 
 
     worker = get_worker()
     control = _Control(control_name, lease_s)
-    worker.log_event(topic, {"job_id": job_id, "start": token})
+    worker.log_event(topic, {"job_id": job_id, "start": token, "worker": worker.address})
     answer = _await_claim(control, token)
     if answer != "granted":
         return answer

@@ -69,6 +69,9 @@ RESTART_COLUMNS = {
     "tries": "INTEGER NOT NULL DEFAULT 0",
     "resumed_from": "INTEGER",
 }
+# Where a running job's process is, when that is not its lease owner: a Dask launcher holds
+# the leases of jobs that run on the cluster's workers (their addresses). Added to older queues.
+PLACE_COLUMNS = {"runs_on": "TEXT"}
 
 _SCHEMA = f"""
 CREATE TABLE IF NOT EXISTS jobs (
@@ -79,6 +82,7 @@ CREATE TABLE IF NOT EXISTS jobs (
     attempts INTEGER NOT NULL DEFAULT 0,
     {", ".join(f"{name} {kind}" for name, kind in RESTART_COLUMNS.items())},
     lease_owner TEXT,
+    {", ".join(f"{name} {kind}" for name, kind in PLACE_COLUMNS.items())},
     lease_expires REAL,                 -- unix time; NULL when not leased
     heartbeat REAL,                     -- unix time of the last renewal
     {", ".join(f"{name} {kind}" for name, kind in PROGRESS_COLUMNS.items())},
@@ -136,6 +140,7 @@ class JobRow:
     updated: float | None
     tries: int = 0
     resumed_from: int | None = None  # the checkpoint step the latest start resumed from
+    runs_on: str | None = None  # a running job's place when not its lease owner (a Dask worker)
 
     @classmethod
     def from_sql(cls, row: sqlite3.Row) -> "JobRow":
@@ -159,13 +164,16 @@ class JobQueue:
 
     def _add_missing_columns(self) -> None:
         """A queue made by an older version gets the restart columns (its tries so far:
-        its attempts)."""
-        if set(RESTART_COLUMNS) <= self._columns():
+        its attempts) and the place column."""
+        added = {**RESTART_COLUMNS, **PLACE_COLUMNS}
+        if set(added) <= self._columns():
             return
         with self._transaction():
-            for name in RESTART_COLUMNS.keys() - self._columns():  # re-read under the write lock
-                self._db.execute(f"ALTER TABLE jobs ADD COLUMN {name} {RESTART_COLUMNS[name]}")
-            self._db.execute("UPDATE jobs SET tries = attempts")
+            missing = added.keys() - self._columns()  # re-read under the write lock
+            for name in missing:
+                self._db.execute(f"ALTER TABLE jobs ADD COLUMN {name} {added[name]}")
+            if "tries" in missing:
+                self._db.execute("UPDATE jobs SET tries = attempts")
 
     def _columns(self) -> set[str]:
         return {row[1] for row in self._db.execute("PRAGMA table_info(jobs)")}
@@ -353,11 +361,19 @@ class JobQueue:
             if row is None:
                 return None
             self._db.execute(
-                f"""UPDATE jobs SET state = 'running', attempts = attempts + 1, lease_owner = ?,
+                f"""UPDATE jobs SET state = 'running', attempts = attempts + 1, lease_owner = ?, runs_on = NULL,
                    lease_expires = ?, heartbeat = ?, started = COALESCE(started, ?), {_A_START} WHERE id = ?""",
                 (owner, now + lease_s, now, now, row["id"]),
             )
         return self.job(row["id"])
+
+    def runs_on_place(self, job_id: str, owner: str, place: str) -> bool:
+        """The owner's running job runs at ``place`` (a Dask worker's address), which
+        ``sweep status`` and the live view show; whether the owner holds the job."""
+        with self._transaction():
+            cursor = self._db.execute("UPDATE jobs SET runs_on = ? WHERE id = ? AND lease_owner = ? AND state = 'running'",
+                                      (place, job_id, owner))
+        return cursor.rowcount == 1
 
     def restarted(self, job_id: str, owner: str) -> bool:
         """The owner starts its job again under the same lease (Dask reran its task after

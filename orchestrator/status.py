@@ -57,7 +57,7 @@ def job_status(row: JobRow, now: float | None = None) -> dict[str, Any]:
         "attempts": row.attempts,
         "tries": row.tries,
         "resumed_from": row.resumed_from,
-        "worker": row.lease_owner if row.state == "running" else None,
+        "worker": (row.runs_on or row.lease_owner) if row.state == "running" else None,  # a Dask worker's address
         "error": row.error if row.state in ("failed", "pending") else None,
     }
 

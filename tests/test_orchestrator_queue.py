@@ -217,3 +217,17 @@ def test_a_queue_made_before_tries_were_counted_gets_them(tmp_path):
         queue._db.execute("ALTER TABLE jobs DROP COLUMN resumed_from")
     with JobQueue(db) as queue:
         assert (queue.job("j").tries, queue.job("j").resumed_from) == (1, None)
+
+
+def test_a_job_shows_where_it_runs_when_its_lease_owner_is_a_dask_launcher(tmp_path):
+    from slimebot.orchestrator.status import job_status
+
+    queue = JobQueue(make_queue(tmp_path, {"j0": {"i": 0}}))
+    queue.claim("dask@host:1:abc", lease_s=60, max_attempts=3)
+    assert job_status(queue.job("j0"))["worker"] == "dask@host:1:abc"
+    assert not queue.runs_on_place("j0", "someone-else", "tcp://127.0.0.1:1")  # only the owner says
+    assert queue.runs_on_place("j0", "dask@host:1:abc", "tcp://127.0.0.1:40001")
+    assert job_status(queue.job("j0"))["worker"] == "tcp://127.0.0.1:40001"  # the Dask worker, not the launcher
+    queue.release("j0", "dask@host:1:abc")
+    queue.claim("worker@host:2:def", lease_s=60, max_attempts=3)
+    assert job_status(queue.job("j0"))["worker"] == "worker@host:2:def"  # a new claim: its owner again

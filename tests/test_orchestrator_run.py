@@ -271,9 +271,11 @@ def dask_cluster(tmp_path_factory, module_hold):
     port = free_port()
     address = f"tcp://127.0.0.1:{port}"
     logs = open(tmp_path_factory.mktemp("dask") / "dask.log", "w")
-    scheduler = subprocess.Popen(["dask", "scheduler", "--host", "127.0.0.1", "--port", str(port),
+    # `python -m dask`: this interpreter's Dask, whether or not its bin/ is on PATH
+    dask = [sys.executable, "-m", "dask"]
+    scheduler = subprocess.Popen([*dask, "scheduler", "--host", "127.0.0.1", "--port", str(port),
                                   "--no-dashboard"], stdout=logs, stderr=logs, cwd=ROOT)
-    workers = subprocess.Popen(["dask", "worker", address, "--host", "127.0.0.1", "--nworkers", "2", "--nthreads", "1",
+    workers = subprocess.Popen([*dask, "worker", address, "--host", "127.0.0.1", "--nworkers", "2", "--nthreads", "1",
                                 "--no-dashboard"], stdout=logs, stderr=logs, cwd=ROOT, env=module_hold.environment(HELD_AT))
     from distributed import Client
 

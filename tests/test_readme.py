@@ -7,7 +7,8 @@ marked, on the line before it, with an HTML comment (invisible on GitHub):
 
 - ``<!-- readme-test: skip (why) -->``: not run (it needs a cluster, say), only compiled;
 - ``<!-- readme-test: synthetic-sweep (...) -->``: run from a scratch folder that holds a
-  small synthetic sweep at ``runs/thesis-incremental``, for a block that reads a sweep's logs.
+  small synthetic sweep at the ``runs/<name>`` its ``load_sweep`` names, for a block that
+  reads a sweep's logs.
 """
 
 from __future__ import annotations
@@ -39,12 +40,15 @@ def python_blocks() -> list[tuple[str, str | None, str]]:
             for page in PAGES for m in BLOCK.finditer(page.read_text())]
 
 
-def synthetic_sweep(root: Path) -> None:
-    """Two short thesis-incremental jobs (delta x eta) under ``root/runs/thesis-incremental``."""
+LOADED_SWEEP = re.compile(r"load_sweep\(\"runs/([\w.-]+)\"")
+
+
+def synthetic_sweep(root: Path, name: str) -> None:
+    """Two short incremental jobs (delta x eta) under ``root/runs/<name>``."""
     for seed, (delta, eta) in enumerate([(500.0, 1.0), (800.0, 4.0)]):
         config = job_config(delta=delta, eta=eta, seed=seed, total_steps=1_000_000, checkpoint_every=500_000,
-                            name="thesis-incremental")
-        write_job(root / "runs" / "thesis-incremental" / job_id_of(config), config, simulate_incremental_run(config))
+                            name=name)
+        write_job(root / "runs" / name / job_id_of(config), config, simulate_incremental_run(config))
 
 
 @pytest.mark.parametrize("first_line, mark, code", python_blocks(), ids=[first for first, _, _ in python_blocks()])
@@ -54,7 +58,9 @@ def test_readme_python_block_runs(first_line, mark, code, tmp_path):
         pytest.skip(f"marked readme-test: skip ({first_line})")
     cwd = REPO
     if mark == "synthetic-sweep":
-        synthetic_sweep(tmp_path)
+        loaded = LOADED_SWEEP.search(code)
+        assert loaded, f"block {first_line!r}: a synthetic-sweep block loads runs/<name>"
+        synthetic_sweep(tmp_path, loaded[1])
         cwd = tmp_path
     else:
         assert mark is None, f"unknown readme-test mark {mark!r}"
@@ -68,6 +74,18 @@ def test_readme_python_block_runs(first_line, mark, code, tmp_path):
     done = subprocess.run([sys.executable, str(script)], cwd=cwd, env=env, capture_output=True, text=True,
                           timeout=SNIPPET_TIMEOUT_S)
     assert done.returncode == 0, f"block {first_line!r} failed:\n{done.stderr[-3000:]}"
+
+
+def test_the_readme_python_block_reads_a_sweep_its_tour_makes():
+    """The tour's commands make the folder the Python block loads (a reader runs them in order)."""
+    import tomllib
+
+    text = README.read_text()
+    tour = text[text.index("## A ten-line tour"):text.index("## Documentation")]
+    made = {tomllib.loads((REPO / path).read_text())["sweep"]["name"]
+            for path in re.findall(r"slimebot sweep run (sweeps/[\w.-]+\.toml) --results runs", tour)}
+    loaded = LOADED_SWEEP.findall(tour)
+    assert made and loaded and set(loaded) <= made, (loaded, made)
 
 
 def test_the_pages_have_python_blocks_and_skip_only_with_a_reason():
