@@ -76,7 +76,7 @@ from typing import Any, TypeVar, get_type_hints
 from slimebot.envs.actions import ACTION_SPACES, DEFAULT_ACTION_SPACE
 from slimebot.envs.core import REGION_AXES, REGION_LINES, REWARDS, ShapingConfig
 from slimebot.envs.curriculum import Curriculum, CurriculumError
-from slimebot.runlog.config_keys import apply_overrides, moved_keys_in, read_toml, upgrade_moved_keys
+from slimebot.runlog.config_keys import apply_overrides, moved_keys_in, read_toml, steps_run, upgrade_moved_keys
 from slimebot.runlog.errors import UserInputError
 from slimebot.runlog.format import JOB_TOML
 from slimebot.runlog.game import HORIZON_1V1, MAX_EPISODE_STEPS, MODES
@@ -257,6 +257,12 @@ class JobConfig:
     def steps_per_rollout(self) -> int:
         """Game steps per rollout, summed over the games."""
         return self.env.n_games * self.ppo.rollout_steps
+
+    @property
+    def planned_steps(self) -> int:
+        """The steps the job runs: whole rollouts, ``total_steps`` rounded up to one (it
+        ends sooner only at ``stop_at_eval_length``)."""
+        return steps_run(self.total_steps, self.steps_per_rollout)
 
     # --- loading --------------------------------------------------------------------------
     @classmethod

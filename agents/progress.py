@@ -28,8 +28,12 @@ def format_progress(info: dict[str, Any]) -> str:
 
 
 class ProgressLine:
-    def __init__(self, stream: TextIO | None = None, every_s: float = 30.0):
+    """``steps_total``: the steps the job runs (``JobConfig.planned_steps``, whole rollouts),
+    shown in place of its budget, so the line ends at 100%."""
+
+    def __init__(self, stream: TextIO | None = None, every_s: float = 30.0, steps_total: int | None = None):
         self.stream = stream or sys.stderr
+        self.steps_total = steps_total
         self.tty = self.stream.isatty()
         self.every_s = every_s
         self._last = float("-inf")
@@ -37,6 +41,8 @@ class ProgressLine:
         self._last_line = ""
 
     def __call__(self, info: dict[str, Any]) -> None:
+        if self.steps_total is not None:
+            info = {**info, "steps_total": self.steps_total}
         line = format_progress(info)
         if self.tty:
             self.stream.write("\r" + line.ljust(self._width))

@@ -38,7 +38,7 @@ def main(args: argparse.Namespace) -> int:
         pin_this_process()  # read when torch loads, so before the import below
     from slimebot.agents.job import JobInterrupted, run_job  # torch is imported only once the config is good
 
-    progress = None if args.quiet else ProgressLine(sys.stderr)
+    progress = None if args.quiet else ProgressLine(sys.stderr, steps_total=config.planned_steps)
     try:
         result = run_job(config, args.out, job_id=args.job_id, on_progress=progress)
     except JobInterrupted as stop:

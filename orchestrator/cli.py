@@ -21,6 +21,7 @@ import argparse
 import difflib
 import importlib
 import importlib.metadata
+import os
 import sys
 
 from slimebot.runlog.errors import UserInputError
@@ -84,6 +85,19 @@ def version() -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """The ``slimebot`` command: its exit code. A reader that leaves early (``slimebot
+    --help | head``, ``slimebot sweep status | head``) stops it quietly, as Unix tools stop."""
+    try:
+        code = _main(argv)
+        sys.stdout.flush()  # here, not at exit, where a closed pipe would print a traceback
+        return code
+    except BrokenPipeError:
+        # Python flushes stdout again as it exits: point it at /dev/null so nothing is left
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 141  # 128 + SIGPIPE, what a shell reports for a tool stopped by its reader
+
+
+def _main(argv: list[str] | None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if not argv:  # no command: a usage error, on stderr (as argparse does)
         print(_top_usage(), file=sys.stderr)
@@ -126,10 +140,6 @@ def main(argv: list[str] | None = None) -> int:
         # Bad input: one line naming the problem, not a traceback (a bug's error keeps its own).
         print(f"{prog}: error: {err}", file=sys.stderr)
         return 2
-    except BrokenPipeError:
-        # The reader left (`slimebot sweep status | head`): stop quietly, as Unix tools do.
-        sys.stderr.close()
-        return 141
 
 
 if __name__ == "__main__":

@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from slimebot.orchestrator.queue import QUEUE_FILENAME, STATES, JobRow
+from slimebot.runlog.config_keys import planned_steps
 from slimebot.runlog.duration import clock
 from slimebot.runlog.format import holds_queue, sweep_dirs
 
@@ -36,7 +37,8 @@ def job_status(row: JobRow, now: float | None = None) -> dict[str, Any]:
     one more), ``resumed_from``: the checkpoint step its latest start resumed from;
     ``attempts``: the tries that count against ``--max-attempts``."""
     now = time.time() if now is None else now
-    steps_total = row.steps_total or int(row.config.get("total_steps", 0))
+    # the steps it runs: whole rollouts (total_steps = 40_000 runs 40,960 at 2,048 a rollout)
+    steps_total = planned_steps(row.config) or row.steps_total or int(row.config.get("total_steps", 0))
     steps_done = row.steps_done or 0
     if row.state == "done" and not steps_done:   # done without a progress report: its budget is what it ran
         steps_done = steps_total

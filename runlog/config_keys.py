@@ -84,6 +84,21 @@ def dotted_items(table: dict[str, Any], prefix: str = "") -> dict[str, Any]:
     return flat
 
 
+def steps_run(total_steps: int, rollout_steps: int) -> int:
+    """The steps a job of ``total_steps`` runs: whole rollouts of ``rollout_steps`` (its games
+    x ``ppo.n_steps``), so its budget rounded up to one (40,000 at 2,048 a rollout: 40,960)."""
+    return -(-int(total_steps) // int(rollout_steps)) * int(rollout_steps)
+
+
+def planned_steps(config: dict[str, Any]) -> int | None:
+    """:func:`steps_run` of a resolved job config (``JobConfig.to_dict``); ``None`` for a
+    config without its rollout's size (an older or foreign one)."""
+    try:
+        return steps_run(config["total_steps"], config["env"]["n_games"] * config["ppo"]["n_steps"])
+    except (KeyError, TypeError, ZeroDivisionError):
+        return None
+
+
 def parse_overrides(texts: list[str]) -> dict[str, Any]:
     """Command-line overrides of job keys, ``["ppo.learning_rate=3e-4", "seed=4"]`` ->
     ``{"ppo.learning_rate": 0.0003, "seed": 4}``: each value read as a TOML value (a number,

@@ -281,3 +281,11 @@ def test_sweep_overrides_set_every_job_and_not_a_grid_axis(tmp_path):
         read_sweep_file(sweep, {"seed": 4})
     with pytest.raises(ValueError, match=r"s.toml with ppo.n_steps='x', job .*: key 'ppo.n_steps' must be an integer"):
         read_sweep_file(sweep, {"ppo.n_steps": "x"})
+
+
+def test_the_job_file_in_docs_training_shows_the_defaults():
+    """docs/training.md's job file writes every key out: each value there is the default."""
+    text = (Path(__file__).resolve().parents[1] / "docs" / "training.md").read_text()
+    block = text.split("## The job file", 1)[1].split("```toml\n", 1)[1].split("```", 1)[0]
+    shown = tomllib.loads(block)
+    assert JobConfig.from_dict(shown).to_dict() == JobConfig.from_dict({"name": shown["name"]}).to_dict()

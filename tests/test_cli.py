@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import importlib.metadata
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -123,3 +124,16 @@ def test_bad_input_found_inside_a_command_is_one_line_and_exits_2():
     proc = raising_inside("UserInputError", "runs: no sweep here")
     assert proc.returncode == 2
     assert proc.stderr == "slimebot sweep: error: runs: no sweep here\n"
+
+
+@pytest.mark.parametrize("args", [["--help"], ["sweep", "run", "--help"], ["help", "figures"]])
+def test_a_reader_that_leaves_early_stops_the_command_quietly(args):
+    """``slimebot --help | head``: the reader closes the pipe before the command writes;
+    no BrokenPipeError traceback (argparse's own help ignores the closed pipe: code 0; the
+    rest stops with the shell's code for it, 141)."""
+    read, write = os.pipe()
+    os.close(read)  # the reader is gone before anything is written
+    done = subprocess.run([sys.executable, "-m", "slimebot", *args], cwd=REPO, stdout=write, stderr=subprocess.PIPE,
+                          text=True, timeout=60)
+    os.close(write)
+    assert done.returncode == (141 if args == ["--help"] else 0) and done.stderr == "", done.stderr

@@ -89,7 +89,7 @@ def test_a_sweep_runs_on_a_scheduler_file_s_cluster_and_from_python_with_a_clien
         assert f"the Dask cluster at {cluster.scheduler_address}" in command.stdout
         assert_all_done_once(tmp_path / "cli", attempts=1)
         with JobQueue(tmp_path / "cli" / "tiny" / "queue.sqlite") as queue:  # where it ran: the Dask worker
-            assert [row.runs_on for row in queue.jobs()] == list(cluster.scheduler_info()["workers"])
+            assert [row.runs_on for row in queue.jobs()] == list(client.scheduler_info()["workers"])
 
         states = orchestrator.run_sweep(sweep, tmp_path / "py", client=client, progress=False)
         assert [(s["state"], s["attempts"], s["steps_done"]) for s in states.values()] == [("done", 1, 12_288)]

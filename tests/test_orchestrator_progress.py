@@ -117,3 +117,21 @@ def test_a_start_says_whether_it_is_new_a_continuation_or_a_restart():
     assert "running again (continued to total_steps = 61,440: try 3, from step 40,960)" in progress._change_line(continued)
     assert "(restart: try 3" in progress._change_line(continued)  # its next start is a restart again
     assert "running again (restart: try 2, resumed from step 4,096)" in progress._change_line(restarted)
+
+
+def test_a_budget_that_is_not_whole_rollouts_shows_the_steps_the_job_runs():
+    """total_steps = 40_000 at 2,048 steps a rollout runs 40,960: the status, the live view
+    and slimebot train's line count to that, and end at 100%, not 102%."""
+    from dataclasses import replace
+
+    from slimebot.agents.progress import ProgressLine
+    from slimebot.orchestrator.status import format_table, job_status
+
+    config = {"total_steps": 40_000, "env": {"n_games": 16}, "ppo": {"n_steps": 128}}
+    done = job_status(replace(job_row(0, "done"), config=config, steps_total=40_000, steps_done=40_960))
+    assert (done["steps_done"], done["steps_total"]) == (40_960, 40_960)
+    assert "40,960/40,960  100" in format_table([done], title="t")
+    line = io.StringIO()
+    ProgressLine(line, steps_total=40_960)({"steps_done": 40_960, "steps_total": 40_000, "depth": 0.0,
+                                            "champion_generation": 1, "last_eval_length": None, "steps_per_s": 1.0})
+    assert line.getvalue().startswith("steps 40,960/40,960 (100.0%)")
