@@ -66,7 +66,6 @@ A job file, with every default of a 1v1 job of the ``thesis`` preset::
 
 from __future__ import annotations
 
-import difflib
 import functools
 import math
 from dataclasses import MISSING, Field, asdict, dataclass, field, fields, is_dataclass
@@ -77,7 +76,7 @@ from slimebot.envs.actions import ACTION_SPACES, DEFAULT_ACTION_SPACE
 from slimebot.envs.core import REGION_AXES, REGION_LINES, REWARDS, ShapingConfig
 from slimebot.envs.curriculum import Curriculum, CurriculumError
 from slimebot.runlog.config_keys import apply_overrides, moved_keys_in, read_toml, steps_run, upgrade_moved_keys
-from slimebot.runlog.errors import UserInputError
+from slimebot.runlog.errors import UserInputError, closest
 from slimebot.runlog.format import JOB_TOML
 from slimebot.runlog.game import HORIZON_1V1, MAX_EPISODE_STEPS, MODES
 
@@ -388,8 +387,8 @@ class _Validator:
     def check_keys(self, d: dict[str, Any], allowed: list[str], prefix: str) -> None:
         for key in d:
             if key not in allowed:
-                hint = difflib.get_close_matches(key, allowed, n=1)
-                did_you_mean = f"; did you mean {hint[0]!r}?" if hint else ""
+                hint = closest(key, allowed)
+                did_you_mean = f"; did you mean {hint!r}?" if hint else ""
                 raise self.fail(prefix + key, f"is unknown{did_you_mean} (allowed: {', '.join(allowed)})")
 
     def value(self, d: dict[str, Any], key: str, prefix: str, default: Any, kind: type, *, low=None, high=None,

@@ -18,13 +18,12 @@ exception is a bug: it escapes with its traceback (exit code 1), which a bug rep
 from __future__ import annotations
 
 import argparse
-import difflib
 import importlib
 import importlib.metadata
 import os
 import sys
 
-from slimebot.runlog.errors import UserInputError
+from slimebot.runlog.errors import UserInputError, closest
 
 HELP_FLAGS = ("-h", "--help")
 
@@ -72,8 +71,8 @@ def _bench_usage() -> str:
 
 def _did_you_mean(word: str, choices) -> str:
     """`` (did you mean 'sweep'?)`` for a near miss, else nothing."""
-    close = difflib.get_close_matches(word, list(choices), n=1, cutoff=0.6)
-    return f" (did you mean {close[0]!r}?)" if close else ""
+    close = closest(word, choices)
+    return f" (did you mean {close!r}?)" if close else ""
 
 
 def version() -> str:

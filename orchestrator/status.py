@@ -14,7 +14,7 @@ from typing import Any
 from slimebot.orchestrator.queue import QUEUE_FILENAME, STATES, JobRow
 from slimebot.runlog.config_keys import planned_steps
 from slimebot.runlog.duration import clock
-from slimebot.runlog.format import holds_queue, sweep_dirs
+from slimebot.runlog.format import holds_queue, sweep_dirs, sweep_name_hint
 
 STALE_RATE_S = 120.0  # a running job's steps/s older than this is not used for ETAs
 
@@ -26,7 +26,8 @@ def find_sweeps(results: Path, sweep: str | None = None) -> list[Path]:
     found = sweep_dirs(results, sweep, holds=holds_queue)
     if not found:
         what = f"sweep {sweep!r}" if sweep else "sweep"
-        raise FileNotFoundError(f"no {what} under {results} (a sweep folder holds {QUEUE_FILENAME}; "
+        hint = sweep_name_hint(results, sweep, holds_queue) if sweep else ""
+        raise FileNotFoundError(f"no {what} under {results}{hint} (a sweep folder holds {QUEUE_FILENAME}; "
                                 "'slimebot sweep run SWEEP.toml --results DIR' makes one)")
     return found
 

@@ -50,7 +50,7 @@ from slimebot.runlog.config_keys import upgrade_moved_keys
 from slimebot.runlog.format import (AFTER_TRAINING, AGENT_NAMES, CHAMPION, EPISODE, EVAL, FINAL_DIR, INCREMENT, INT_FIELDS, JOB,
                            JOB_TOML, LOG_DIR, PART_SUFFIX, RECALL, RECALL_DIR, TOPIC_FIELDS, UPDATE, CorruptSegmentError,
                            closed_segments, job_dirs, read_open_segment, read_segment, segment_number, segment_path,
-                           sweep_dirs)
+                           sweep_dirs, sweep_name_hint)
 
 
 # what the figures and the table read; /ppo/update is the bulk of a log and plots nothing
@@ -184,7 +184,8 @@ def find_sweeps(results_dir: Path | str, name: str | None = None) -> list[Path]:
         if (results_dir / name).is_dir():
             raise FileNotFoundError(f"sweep folder {results_dir / name} holds no job folders (<job-id>/job.toml or <job-id>/log/)")
         known = ", ".join(p.name for p in sweep_dirs(results_dir)) or "none"
-        raise FileNotFoundError(f"no sweep {name!r} in {results_dir} (sweeps there: {known})")
+        raise FileNotFoundError(f"no sweep {name!r} in {results_dir}{sweep_name_hint(results_dir, name)} "
+                                f"(sweeps there: {known})")
     raise FileNotFoundError(
         f"{results_dir} holds no sweep: expected <sweep>/<job-id>/job.toml or <sweep>/<job-id>/log/segment-*.mcap")
 

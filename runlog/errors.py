@@ -8,7 +8,19 @@ code 1). It is a ``ValueError``, so callers of the Python API that catch ``Value
 catching it.
 """
 
+from __future__ import annotations
+
+import difflib
+from collections.abc import Iterable
+
 
 class UserInputError(ValueError):
     """Bad input from the user (a file, a key, an option, an argument): the message says what
     is wrong and where, in one line."""
+
+
+def closest(word: str, choices: Iterable[str]) -> str | None:
+    """The choice ``word`` was most likely meant to be (a typo's near miss), or ``None``:
+    what an error's "did you mean ...?" offers."""
+    found = difflib.get_close_matches(word, list(choices), n=1, cutoff=0.6)
+    return found[0] if found else None

@@ -44,6 +44,7 @@ import zstandard
 from mcap.opcode import Opcode
 from mcap.writer import MCAP0_MAGIC, CompressionType, Writer
 
+from slimebot.runlog.errors import closest
 from slimebot.runlog.game import MODES
 
 # --- the topics -----------------------------------------------------------------------
@@ -261,6 +262,13 @@ def sweep_dirs(results: Path | str, name: str | None = None,
     if not results.is_dir():
         return []
     return sorted(p for p in results.iterdir() if p.is_dir() and not p.name.startswith(".") and holds(p))
+
+
+def sweep_name_hint(results: Path | str, name: str, holds: Callable[[Path], bool] = holds_jobs) -> str:
+    """`` (did you mean 'lr'?)`` when ``name`` is a near miss of a sweep folder under
+    ``results`` (``--sweep lrr``), else nothing: the end of a "no sweep" error."""
+    near = closest(name, [p.name for p in sweep_dirs(results, holds=holds) if p != Path(results)])
+    return f" (did you mean {near!r}?)" if near else ""
 
 
 # --- writing --------------------------------------------------------------------------

@@ -130,3 +130,19 @@ def test_sweep_run_takes_overrides_of_any_job_key(tmp_path, capsys):
     assert "learning_rate = 0.001" in (job / "job.toml").read_text()  # the job ran with it
     assert slimebot(["sweep", "run", str(sweep), "seed=3", "--results", str(results)]) == 2
     assert "seed is an axis of its [grid]" in capsys.readouterr().err
+
+
+def test_a_near_miss_of_a_sweep_name_is_suggested(tmp_path, capsys):
+    from slimebot.orchestrator.queue import JobQueue
+    from slimebot.results.synthetic import job_config, job_id_of, simulate_incremental_run, write_job
+
+    (tmp_path / "lr").mkdir()
+    JobQueue(tmp_path / "lr" / "queue.sqlite", create=True).close()
+    config = job_config(delta=500.0, eta=1.0, seed=0, total_steps=100_000, checkpoint_every=50_000, name="lr")
+    write_job(tmp_path / "lr" / job_id_of(config), config, simulate_incremental_run(config))
+    assert slimebot(["sweep", "status", "--results", str(tmp_path), "--sweep", "lrr"]) == 2
+    assert "no sweep 'lrr' under" in (err := capsys.readouterr().err) and "(did you mean 'lr'?)" in err
+    assert slimebot(["figures", "--results", str(tmp_path), "--sweep", "lrr", "--out", str(tmp_path / "f")]) == 2
+    assert "(did you mean 'lr'?)" in capsys.readouterr().err
+    assert slimebot(["sweep", "status", "--results", str(tmp_path), "--sweep", "other"]) == 2
+    assert "did you mean" not in capsys.readouterr().err  # nothing near: no guess
