@@ -111,3 +111,20 @@ def test_no_module_is_loaded_under_its_old_top_level_name():
     assert done.returncode == 0, done.stderr
     count, old = done.stdout.split("\n")[:2]
     assert int(count) >= sum(1 for name in PACKAGES for _ in (REPO / name).rglob("*.py")) and old == ""
+
+
+def test_a_clone_in_a_folder_named_slimebot_works_from_its_parent_folder(tmp_path):
+    """From the folder above a clone named ``slimebot``, Python finds the clone first: it is
+    the package (its ``__init__.py`` loads ``slimebot/``), not a namespace package with no id."""
+    (tmp_path / "slimebot").symlink_to(REPO, target_is_directory=True)
+    code = ("import gymnasium as gym\n"
+            "env = gym.make('slimebot:SlimebotVolley-v0')\n"
+            "import slimebot, slimebot.envs\n"
+            "print(env.spec.id, slimebot.__file__, slimebot.envs.__file__)\n")
+    done = python(tmp_path, "-c", code)
+    assert done.returncode == 0, done.stderr
+    env_id, package, envs = done.stdout.split()
+    assert env_id == "SlimebotVolley-v0"
+    assert (Path(package), Path(envs)) == (REPO / "slimebot" / "__init__.py", REPO / "envs" / "__init__.py")
+    command = python(tmp_path, "-m", "slimebot", "--version")
+    assert command.returncode == 0 and command.stdout.startswith("slimebot "), command.stderr
