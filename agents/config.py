@@ -70,7 +70,8 @@ import functools
 import math
 from dataclasses import MISSING, Field, asdict, dataclass, field, fields, is_dataclass
 from pathlib import Path
-from typing import Any, TypeVar, get_type_hints
+from collections.abc import Hashable
+from typing import Any, TypeVar, cast, get_type_hints
 
 from slimebot.envs.actions import ACTION_SPACES, DEFAULT_ACTION_SPACE
 from slimebot.envs.core import REGION_AXES, REGION_LINES, REWARDS, ShapingConfig
@@ -334,7 +335,7 @@ def _table_of(d: dict[str, Any], key: str, source: str) -> dict[str, Any]:
 
 
 @functools.cache
-def _typed_fields(cls: type) -> dict[str, tuple[Field, Any]]:
+def _typed_fields(cls: Any) -> dict[str, tuple[Field, Any]]:
     """``cls``'s fields by name, each with its type (resolved: the annotations are strings,
     ``from __future__ import annotations``)."""
     hints = get_type_hints(cls)
@@ -423,8 +424,10 @@ class _Validator:
         key = prefix + name
         if key in defaults:
             default = defaults[key]
+        elif f.default is MISSING and f.default_factory is not MISSING:
+            default = f.default_factory()
         else:
-            default = f.default if f.default is not MISSING else f.default_factory()
+            default = f.default
         return self.value(d, name, prefix, default, kind, **f.metadata)
 
     def settings(self, cls: type[_Settings], d: dict[str, Any], prefix: str, defaults: dict[str, Any],
@@ -432,13 +435,14 @@ class _Validator:
         """``cls`` (a settings dataclass) from its table ``d``: every key one of its fields,
         every field checked (:meth:`field_value`) or, a dataclass itself, built from its own table.
         ``given`` holds the fields already validated by hand."""
-        self.check_keys(d, list(_typed_fields(cls)), prefix)
+        typed = _typed_fields(cast(Hashable, cls))  # a class: hashable (typing's type[T] does not say so)
+        self.check_keys(d, list(typed), prefix)
         given = given or {}
         values: dict[str, Any] = {}
-        for name, (_, kind) in _typed_fields(cls).items():
+        for name, (_, kind) in typed.items():
             if name in given:
                 values[name] = given[name]
-            elif is_dataclass(kind):
+            elif isinstance(kind, type) and is_dataclass(kind):
                 values[name] = self.settings(kind, self.table(d.get(name), prefix + name), f"{prefix}{name}.", defaults)
             else:
                 values[name] = self.field_value(cls, name, d, prefix, defaults)

@@ -65,7 +65,7 @@ EXPECTED: dict[str, str] = {
 def withheld_environment() -> dict[str, str]:
     """Settings that hide the instruction sets above AVX2 from numpy, MKL, oneDNN and OpenBLAS."""
     try:
-        from numpy._core import _multiarray_umath as numpy_simd
+        from numpy._core import _multiarray_umath as numpy_simd  # type: ignore[attr-defined]
     except ImportError:  # numpy 1.x
         from numpy.core import _multiarray_umath as numpy_simd
 

@@ -73,10 +73,11 @@ def load_job_model(job: Path | str, agent: str | None = None, *, n_games: int = 
     load_model(path)  # the model's own checks: a clear error for a damaged or foreign file
 
     curriculum = config.curriculum
-    settings = {"init_depth": final_depth(job, config) if depth is None else float(depth),
+    settings: dict[str, Any] = {"init_depth": final_depth(job, config) if depth is None else float(depth),
                 "incremental": curriculum.incremental, "stuck": curriculum.stuck,
                 "eta": curriculum.eta, "delta": curriculum.delta}
     other = _opponent(job, config.mode, seed) if opponent == "champion" else None
+    made: Any  # an SB3 VecEnv or a gymnasium Env
     if env == "vec":
         from slimebot.envs.vec_env import SlimeVolleyVecEnv
 

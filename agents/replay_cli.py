@@ -55,7 +55,8 @@ def main(args: argparse.Namespace) -> int:
         print(note)
     print(f"{tr.side_names[0]} (right) vs {tr.side_names[1]} (left), {tr.mode}, depth {tr.depth:g}: "
           f"{tr.metadata['steps']} steps, {tr.metadata['episodes_finished']} episode(s) finished")
-    print(f"video {result.video} ({count_frames(result.video)} frames)")
+    if result.video is not None:
+        print(f"video {result.video} ({count_frames(result.video)} frames)")
     if result.scene is not None:
         print(f"scene {result.scene} (open it in Foxglove Studio, 3D panel)")
     return 0

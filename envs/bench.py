@@ -42,6 +42,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 if __name__ == "__main__" and sys.path and Path(sys.path[0]).resolve() == Path(__file__).resolve().parent:
     del sys.path[0]  # run as a script (the measuring process): envs/ is not where packages are found
@@ -201,7 +202,7 @@ def _reference_stepper(path: Path):
         def sample(self):
             return self.rng.integers(0, 2, size=self.n, dtype=np.int8)
 
-    gym = types.ModuleType("gym")
+    gym: Any = types.ModuleType("gym")  # a stand-in the reference imports, with what it reads of gym
     gym.Env = type("Env", (), {})
     gym.spaces = types.ModuleType("gym.spaces")
     gym.spaces.MultiBinary, gym.spaces.Discrete, gym.spaces.Box = MultiBinary, Space, Space
@@ -217,6 +218,8 @@ def _reference_stepper(path: Path):
     sys.modules.update(stubs)
     try:
         spec = importlib.util.spec_from_file_location("reference_volleybot", path)
+        if spec is None or spec.loader is None:
+            raise UserInputError(f"--reference: {path} cannot be loaded as a Python module")
         module = importlib.util.module_from_spec(spec)
         spec.loader.exec_module(module)
     finally:

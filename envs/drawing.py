@@ -22,6 +22,7 @@ import functools
 import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 from PIL import Image, ImageDraw, ImageFont
@@ -141,7 +142,7 @@ class Layout:
 
 
 @functools.lru_cache(maxsize=None)
-def _font(size: int) -> ImageFont.ImageFont:
+def _font(size: int) -> ImageFont.ImageFont | ImageFont.FreeTypeFont:
     return ImageFont.load_default(size=size)
 
 
@@ -219,10 +220,11 @@ class FrameDrawer:
     def _draw_trail(self, draw: ImageDraw.ImageDraw, frame: int) -> None:
         """Small dots where the ball was in the last few frames, back to the last serve: its path."""
         tr, L = self.trajectory, self.layout
+        ended = cast(np.ndarray, tr.ended)  # an array once __post_init__ ran
         for k in range(frame - 1, max(-1, frame - 1 - TRAIL_FRAMES), -1):
             x, y, z = tr.ball[k]
             nx, ny, _ = tr.ball[k + 1]
-            if tr.ended[k] or tr.episode[k] != tr.episode[frame] or np.hypot(x - nx, y - ny) > 3.0:
+            if ended[k] or tr.episode[k] != tr.episode[frame] or np.hypot(x - nx, y - ny) > 3.0:
                 break  # a new episode or the serve after a point: a jump, not a path
             cx = L.px(x)
             for cy in (L.top(z), L.side(y)):
@@ -242,7 +244,7 @@ class FrameDrawer:
         right_name, left_name = tr.side_names
         draw.text((L.margin, 32), f"left: {left_name}", fill=left_colour, font=self.small_font)
         draw.text((L.width - L.margin, 32), f"right: {right_name}", fill=right_colour, font=self.small_font, anchor="ra")
-        if tr.ended[frame]:
+        if cast(np.ndarray, tr.ended)[frame]:  # an array once __post_init__ ran
             winner = "left wins" if left_score > right_score else "right wins" if right_score > left_score else "a draw"
             draw.text((mid, 34), f"episode over: {winner}", fill=TEXT, font=self.font, anchor="mt")
 

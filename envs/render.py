@@ -12,6 +12,7 @@ Imported only when an env renders: PIL (and for a window, matplotlib) load then.
 from __future__ import annotations
 
 from collections import deque
+from typing import Any
 
 import numpy as np
 
@@ -86,7 +87,7 @@ class Window:
         self.figure, self.axes = plt.subplots(num="Slimebot Volleyball")
         self.axes.set_axis_off()
         self.figure.subplots_adjust(0, 0, 1, 1)
-        self._image = None
+        self._image: Any = None  # matplotlib's AxesImage, once shown
 
     def show(self, picture: np.ndarray) -> None:
         if self._image is None:

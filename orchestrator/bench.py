@@ -245,7 +245,7 @@ def scaling_and_overhead(args: argparse.Namespace) -> int:
         two = measure_scaling(2, args.steps, args.jobs, folder)
     finally:
         shutil.rmtree(folder, ignore_errors=True)
-    figures = {
+    figures: dict[str, Any] = {
         "cores": os.cpu_count(),
         "load_average_1min": os.getloadavg()[0],
         "scaling": {"1_worker": one, "2_workers": two, "speedup": two["steps_per_s"] / one["steps_per_s"],

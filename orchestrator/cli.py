@@ -22,6 +22,7 @@ import importlib
 import importlib.metadata
 import os
 import sys
+from typing import Any
 
 from slimebot.runlog.errors import UserInputError, closest
 
@@ -47,7 +48,7 @@ BENCHES: dict[str, tuple[str, str]] = {
 }
 
 
-def _command_parser(prog: str, module_name: str, help_text: str) -> tuple[argparse.ArgumentParser, object]:
+def _command_parser(prog: str, module_name: str, help_text: str) -> tuple[argparse.ArgumentParser, Any]:
     module = importlib.import_module(module_name)
     parser = argparse.ArgumentParser(prog=prog, description=help_text)
     module.add_arguments(parser)

@@ -86,7 +86,7 @@ import time
 import uuid
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Iterator
+from typing import IO, Any, Callable, Iterator, cast
 
 from slimebot.agents.portable_floats import portable_environment
 from slimebot.orchestrator.backend import DEFAULT_LEASE_S, DEFAULT_MAX_ATTEMPTS, TICK_S, describe_exit, stop_signals_as_interrupt
@@ -304,12 +304,14 @@ class _Session:
     def _answer_start(self, job_id: str, token: str, worker: str | None) -> None:
         """A task started on a worker (its address ``worker``): claim its job for it, or refuse it."""
         task = self.tasks.get(job_id)
-        current = task is not None and task.token == token  # not a task we dropped
-        if current and task.granted:
+        if task is None or task.token != token:  # not a task of ours, or one we dropped
+            self.refused[token] = time.monotonic()
+            return
+        if task.granted:
             # Dask reran the task (its worker was lost): it resumes under the same lease,
             # from its last checkpoint; the queue counts the try, the live view shows it
             self.queue.restarted(job_id, self.owner)
-        elif current and not self.stop_all and self._claim(job_id):
+        elif not self.stop_all and self._claim(job_id):
             task.granted = True
         else:
             self.refused[token] = time.monotonic()
@@ -441,9 +443,10 @@ def run_task(config: dict, out_dir: str, job_id: str, token: str, control_name: 
             start_new_session=True,  # a terminal's Ctrl-C is for the launcher; the job gets SIGTERM from us
         )
         os.close(write_fd)
-        process.stdin.write(json.dumps({"config": config, "out_dir": out_dir, "job_id": job_id,
-                                        "job_function": job_function}).encode())
-        process.stdin.close()
+        stdin = cast(IO[bytes], process.stdin)  # stdin=PIPE: a pipe
+        stdin.write(json.dumps({"config": config, "out_dir": out_dir, "job_id": job_id,
+                                "job_function": job_function}).encode())
+        stdin.close()
         outcome: list[str] = []
 
         def forward_progress() -> None:

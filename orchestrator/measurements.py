@@ -133,6 +133,7 @@ def tiny_job(config: dict[str, Any], out_dir: Path, job_id: str, on_progress: Ca
             queue = _tiny_job_queues[config["queue"]] = JobQueue(config["queue"])
             atexit.register(queue.close)
         owner = queue.job(job_id).lease_owner
+        assert owner is not None, f"job {job_id} runs without a lease"  # the worker claimed it to run it
         for _ in range(config["renewals"]):
             queue.renew(job_id, owner, config["lease_s"])
     total = config["progress_reports"]
@@ -181,7 +182,7 @@ def measure_launcher(jobs: int, workers: int, folder: Path, lease_s: float = DEF
     LocalBackend(workers=workers, lease_s=lease_s, job_function=TINY_JOB_FUNCTION).run(db, run_dir)
     wall = time.perf_counter() - started
     cpu_s = children_cpu_s() - cpu_before
-    sustained = sustained_rate([row.finished for row in done_once(db)])
+    sustained = sustained_rate([row.finished for row in done_once(db) if row.finished is not None])
     return {"workers": workers, "jobs": jobs, "wall_s": wall, "cpu_s": cpu_s, "jobs_per_s": jobs / wall,
             "sustained_jobs_per_s": sustained,
             "sustained_transactions_per_s": sustained * TRANSACTIONS_PER_TINY_JOB}

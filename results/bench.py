@@ -27,6 +27,7 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 from multiprocessing import get_context
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import psutil
@@ -89,7 +90,7 @@ def _measure(command: list[str]) -> tuple[float, float, float, str]:
     output: list[str] = []
     import threading
 
-    reader = threading.Thread(target=lambda: output.extend(proc.stdout), daemon=True)
+    reader = threading.Thread(target=lambda: output.extend(proc.stdout or ()), daemon=True)
     reader.start()
     while proc.poll() is None:
         try:
@@ -113,7 +114,7 @@ def main(args: argparse.Namespace) -> int:
     log = (lambda *a: print(*a, file=sys.stderr)) if args.json else print
     sweep, messages = synthetic_sweep(args.cache, args.seeds, args.steps, log)
     out = Path(tempfile.mkdtemp(prefix="slimebot-bench-figures-out-"))
-    runs = {}
+    runs: dict[str, dict[str, Any]] = {}
     try:
         command = [sys.executable, "-m", "slimebot.orchestrator.cli", "figures", "--results", str(sweep.parent),
                    "--sweep", sweep.name, "--out", str(out)]

@@ -32,6 +32,7 @@ import enum
 import hashlib
 import os
 import pickle
+import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable
@@ -39,9 +40,9 @@ from typing import Any, Iterable
 import numpy as np
 import pandas as pd
 
-try:
+if sys.version_info >= (3, 11):
     import tomllib
-except ModuleNotFoundError:  # Python 3.10
+else:  # Python 3.10
     import tomli as tomllib
 
 from slimebot.results.experiments import experiment_of, flatten_config, grid_keys, irrelevant_keys
@@ -460,7 +461,7 @@ def assemble_sweep(sweep_dir: Path, logs: list[JobLog], topics: list[str]) -> Sw
     keys = grid_keys(list(flat.values()))
     rows = []
     for log in logs:
-        row = {"job_id": log.job_id, "experiment": experiment_of(log.config)}
+        row: dict[str, Any] = {"job_id": log.job_id, "experiment": experiment_of(log.config)}
         blank = irrelevant_keys(log.config)
         row.update({k: None if k in blank else flat[log.job_id].get(k) for k in keys})
         row.update(total_steps=log.config.get("total_steps"), steps_done=_steps_done(log.tables),

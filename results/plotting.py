@@ -117,6 +117,8 @@ def _draw_curves(ax: plt.Axes, panel: Panel) -> None:
 
 def _draw_heatmap(fig: plt.Figure, ax: plt.Axes, panel: Panel) -> None:
     heat = panel.heatmap
+    if heat is None:
+        raise ValueError(f"panel {panel.title!r} has no heatmap to draw")
     values = np.ma.masked_invalid(np.asarray(heat.values, dtype=float))
     cmap = pyplot().get_cmap("viridis_r").copy()
     cmap.set_bad("lightgrey")
@@ -132,7 +134,7 @@ def _draw_heatmap(fig: plt.Figure, ax: plt.Axes, panel: Panel) -> None:
     middle = (low + high) / 2
     for r in range(len(heat.rows)):
         for c in range(len(heat.cols)):
-            dark = values.mask[r, c] if np.ndim(values.mask) else False
+            dark = bool(np.ma.getmaskarray(values)[r, c])
             light_text = not dark and values[r, c] > middle
             ax.text(c, r, heat.text[r][c], ha="center", va="center", fontsize=8,
                     color="white" if light_text else "black")

@@ -144,18 +144,23 @@ def simulate_incremental_run(config: dict[str, Any], rng: np.random.Generator | 
 
     steps, lengths, depths = [], [], []
     eval_steps, eval_depths, eval_lengths = [], [], []
-    increments, champions = [], []
+    increments: list[tuple] = []
+    champions: list[tuple[int, int, float]] = []
     step, next_eval = 0, eval_every
     while step < total:
         mean = RANDOM_PLAY_LENGTH + (MAX_EPISODE_STEPS - RANDOM_PLAY_LENGTH) * a
         length = int(np.clip(rng.normal(mean, 0.25 * mean), 50, MAX_EPISODE_STEPS))
         step += length
-        steps.append(step), lengths.append(length), depths.append(depth)
+        steps.append(step)
+        lengths.append(length)
+        depths.append(depth)
         a += rate * shock / (1.0 + depth / 12.0) * length * (1.0 - a) * (a + 0.02)
         if step >= next_eval:
             next_eval += eval_every
             drawn = np.clip(rng.normal(mean, 0.2 * mean, eval_n), 50, MAX_EPISODE_STEPS).round()
-            eval_steps.append(step), eval_depths.append(depth), eval_lengths.append(drawn)
+            eval_steps.append(step)
+            eval_depths.append(depth)
+            eval_lengths.append(drawn)
             if rng.random() < 0.3:
                 champions.append((step, len(champions) + 1, float(rng.uniform(0.5, 2.0))))
             if not stuck and drawn.mean() >= delta and depth < MAX_DEPTH:

@@ -38,7 +38,7 @@ import time
 import zlib
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Iterable, Iterator
+from typing import Any, BinaryIO, Callable, Iterable, Iterator
 
 import zstandard
 from mcap.opcode import Opcode
@@ -286,7 +286,7 @@ class RunLog:
         self.job_id = job_id
         self._job_payload = job_payload  # config and versions, repeated in every segment
         self.next_segment = next_segment
-        self._file = None
+        self._file: BinaryIO | None = None
         self._writer: Writer | None = None
         self._channels: dict[str, int] = {}
         self._flushed = time.monotonic()
@@ -305,18 +305,21 @@ class RunLog:
         """How many segments this log has closed (the number a checkpoint records)."""
         return self.next_segment - 1
 
-    def _open(self) -> None:
+    def _open(self) -> tuple[BinaryIO, Writer]:
+        """Open the next segment: its file and its writer (kept in ``_file``, ``_writer``)."""
         path = segment_path(self.log_dir, self.next_segment)
-        self._file = open(str(path) + PART_SUFFIX, "wb")
-        self._writer = Writer(self._file, compression=CompressionType.ZSTD)
-        self._writer.start(profile="", library="slimebot")
+        file = open(str(path) + PART_SUFFIX, "wb")
+        writer = Writer(file, compression=CompressionType.ZSTD)
+        self._file, self._writer = file, writer
+        writer.start(profile="", library="slimebot")
         self._channels = {}
         for topic in TOPIC_FIELDS:
-            schema_id = self._writer.register_schema(
+            schema_id = writer.register_schema(
                 name=topic, encoding="jsonschema", data=json.dumps(topic_schema(topic)).encode()
             )
-            self._channels[topic] = self._writer.register_channel(topic=topic, message_encoding="json", schema_id=schema_id)
+            self._channels[topic] = writer.register_channel(topic=topic, message_encoding="json", schema_id=schema_id)
         self._write_now(JOB, {"job_id": self.job_id, "segment": self.next_segment, **self._job_payload})
+        return file, writer
 
     def write(self, topic: str, payload: dict[str, Any], log_time_ns: int | None = None) -> None:
         """Record one message. Raises ``KeyError`` for an unknown topic or a missing field."""
@@ -330,11 +333,14 @@ class RunLog:
     def _write_now(self, topic: str, payload: dict[str, Any], log_time_ns: int | None = None) -> None:
         now = time.time_ns() if log_time_ns is None else log_time_ns
         data = json.dumps(payload, separators=(",", ":"), allow_nan=True).encode()
-        self._writer.add_message(channel_id=self._channels[topic], log_time=now, data=data, publish_time=now)
+        writer = self._writer
+        if writer is None:
+            raise RuntimeError("no open log segment to write to")  # _open sets it before its first message
+        writer.add_message(channel_id=self._channels[topic], log_time=now, data=data, publish_time=now)
         if time.monotonic() - self._flushed >= LIVE_FLUSH_S:
             # a complete chunk in the open file (the messages are the same; only where
             # chunks end differs): read_open_segment reads a running job up to here
-            self._writer.flush()
+            writer.flush()
             self._flushed = time.monotonic()
 
     def close_segment(self) -> int:
@@ -343,12 +349,11 @@ class RunLog:
         A segment is opened even when nothing was written since the last close, so that
         segment numbers and checkpoints stay in one-to-one correspondence.
         """
-        if self._writer is None:
-            self._open()
-        self._writer.finish()
-        self._file.flush()
-        os.fsync(self._file.fileno())
-        self._file.close()
+        file, writer = (self._file, self._writer) if self._file and self._writer else self._open()
+        writer.finish()
+        file.flush()
+        os.fsync(file.fileno())
+        file.close()
         part = Path(str(segment_path(self.log_dir, self.next_segment)) + PART_SUFFIX)
         os.replace(part, segment_path(self.log_dir, self.next_segment))
         fsync_dir(self.log_dir)

@@ -15,6 +15,7 @@ from __future__ import annotations
 import ast
 import os
 import sys
+import types
 from functools import lru_cache
 
 GUARD_HINT = "put the call under 'if __name__ == \"__main__\":'"
@@ -29,7 +30,8 @@ def unguarded_main_line() -> tuple[str, int] | None:
     path = getattr(main, "__file__", None)
     if main is None or not path or not os.path.isfile(path):
         return None  # python -c, stdin, a notebook: a child has no script to re-run
-    frame, line = sys._getframe(1), None
+    frame: types.FrameType | None = sys._getframe(1)
+    line = None
     while frame is not None:  # the outermost frame of the script's own top level
         if frame.f_globals is main.__dict__ and frame.f_code.co_name == "<module>":
             line = frame.f_lineno

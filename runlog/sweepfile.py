@@ -24,6 +24,7 @@ def expand_jobs(data: dict[str, Any], source: Path | str, default_name: str) -> 
     """A sweep file's table -> its jobs as ``(readable id prefix, job dict)``: the grid's
     product over ``[base]``, then each ``[[jobs]]`` merged over it; with neither, the base
     alone (its prefix its ``name``, else ``default_name``)."""
+    source = Path(source)
     base = sweep_table(data, "base", source)
     axes = _grid_axes(sweep_table(data, "grid", source), source)
     explicit = data.get("jobs", [])

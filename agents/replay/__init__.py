@@ -75,21 +75,24 @@ def replay(model: Path | str, out: Path | str | None, opponent: str | None = Non
     notes: list[str] = []
     model = Path(model)
     right = load_side(model)
+    mode = right.mode
+    if mode is None:  # a model file always knows its mode; random buttons are only an opponent
+        raise UserInputError(f"{model}: not a model (random buttons play only as the opponent)")
     job = job_folder(model)
     config = JobConfig.of_job(job) if job is not None else None
     left = resolve_opponent(opponent, job, notes)
-    if left.mode is not None and left.mode != right.mode:
+    if left.mode is not None and left.mode != mode:
         raise UserInputError(f"the opponent ({left.name}) is a {left.mode} model but {model} is {right.mode}: "
                              f"both sides must play the same mode (1v1 models see 18 numbers, 2v2 models 30)")
     if depth is None:
-        if config is not None:
+        if config is not None and job is not None:
             depth = final_depth(job, config)
             notes.append(f"depth: {depth:g}, where job {job.name} ended")
         else:
             depth = 0.0
             notes.append("depth: 0 (the model is not inside a job folder; choose one with --depth)")
     training = config.env.training if config is not None else True
-    trajectory = play(right, left, right.mode, float(depth), episodes=episodes, max_steps=max_steps, seed=seed,
+    trajectory = play(right, left, mode, float(depth), episodes=episodes, max_steps=max_steps, seed=seed,
                       deterministic=deterministic, training=training)
     written_video = write_video(trajectory, video) if video is not None else None
     written_scene = write_scene(trajectory, scene_path) if scene_path is not None else None

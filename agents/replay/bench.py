@@ -28,7 +28,7 @@ from slimebot.agents.replay.play import play
 from slimebot.agents.replay.scene import write_scene
 from slimebot.envs.adapter_common import action_space, observation_space
 from slimebot.envs.core import GameConfig
-from slimebot.envs.drawing import FrameDrawer, ffmpeg_executable, write_video
+from slimebot.envs.drawing import FrameDrawer, Trajectory, ffmpeg_executable, write_video
 from slimebot.runlog.errors import UserInputError
 from slimebot.runlog.game import MODES
 
@@ -54,7 +54,7 @@ def _rate(frames: int, stage) -> float:
 def measure(mode: str, steps: int, folder: Path) -> dict[str, float]:
     """Frames per second of each stage of one replay of ``steps`` steps."""
     right, left = policy_side(mode, "right"), policy_side(mode, "left")
-    holder = {}
+    holder: dict[str, Trajectory] = {}
     rates = {"play": _rate(steps, lambda: holder.update(tr=play(right, left, mode, 12.0, max_steps=steps, seed=1)))}
     tr = holder["tr"]
     drawer = FrameDrawer(tr)
