@@ -18,12 +18,13 @@ exception is a bug: it escapes with its traceback (exit code 1), which a bug rep
 from __future__ import annotations
 
 import argparse
-import difflib
 import importlib
 import importlib.metadata
+import os
 import sys
+from typing import Any
 
-from slimebot.runlog.errors import UserInputError
+from slimebot.runlog.errors import UserInputError, closest
 
 HELP_FLAGS = ("-h", "--help")
 
@@ -47,7 +48,7 @@ BENCHES: dict[str, tuple[str, str]] = {
 }
 
 
-def _command_parser(prog: str, module_name: str, help_text: str) -> tuple[argparse.ArgumentParser, object]:
+def _command_parser(prog: str, module_name: str, help_text: str) -> tuple[argparse.ArgumentParser, Any]:
     module = importlib.import_module(module_name)
     parser = argparse.ArgumentParser(prog=prog, description=help_text)
     module.add_arguments(parser)
@@ -71,8 +72,8 @@ def _bench_usage() -> str:
 
 def _did_you_mean(word: str, choices) -> str:
     """`` (did you mean 'sweep'?)`` for a near miss, else nothing."""
-    close = difflib.get_close_matches(word, list(choices), n=1, cutoff=0.6)
-    return f" (did you mean {close[0]!r}?)" if close else ""
+    close = closest(word, choices)
+    return f" (did you mean {close!r}?)" if close else ""
 
 
 def version() -> str:
@@ -84,6 +85,19 @@ def version() -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """The ``slimebot`` command: its exit code. A reader that leaves early (``slimebot
+    --help | head``, ``slimebot sweep status | head``) stops it quietly, as Unix tools stop."""
+    try:
+        code = _main(argv)
+        sys.stdout.flush()  # here, not at exit, where a closed pipe would print a traceback
+        return code
+    except BrokenPipeError:
+        # Python flushes stdout again as it exits: point it at /dev/null so nothing is left
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 141  # 128 + SIGPIPE, what a shell reports for a tool stopped by its reader
+
+
+def _main(argv: list[str] | None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if not argv:  # no command: a usage error, on stderr (as argparse does)
         print(_top_usage(), file=sys.stderr)
@@ -126,10 +140,6 @@ def main(argv: list[str] | None = None) -> int:
         # Bad input: one line naming the problem, not a traceback (a bug's error keeps its own).
         print(f"{prog}: error: {err}", file=sys.stderr)
         return 2
-    except BrokenPipeError:
-        # The reader left (`slimebot sweep status | head`): stop quietly, as Unix tools do.
-        sys.stderr.close()
-        return 141
 
 
 if __name__ == "__main__":

@@ -12,8 +12,9 @@ from pathlib import Path
 from typing import Any
 
 from slimebot.orchestrator.queue import QUEUE_FILENAME, STATES, JobRow
+from slimebot.runlog.config_keys import planned_steps
 from slimebot.runlog.duration import clock
-from slimebot.runlog.format import holds_queue, sweep_dirs
+from slimebot.runlog.format import holds_queue, sweep_dirs, sweep_name_hint
 
 STALE_RATE_S = 120.0  # a running job's steps/s older than this is not used for ETAs
 
@@ -25,7 +26,8 @@ def find_sweeps(results: Path, sweep: str | None = None) -> list[Path]:
     found = sweep_dirs(results, sweep, holds=holds_queue)
     if not found:
         what = f"sweep {sweep!r}" if sweep else "sweep"
-        raise FileNotFoundError(f"no {what} under {results} (a sweep folder holds {QUEUE_FILENAME}; "
+        hint = sweep_name_hint(results, sweep, holds_queue) if sweep else ""
+        raise FileNotFoundError(f"no {what} under {results}{hint} (a sweep folder holds {QUEUE_FILENAME}; "
                                 "'slimebot sweep run SWEEP.toml --results DIR' makes one)")
     return found
 
@@ -36,7 +38,8 @@ def job_status(row: JobRow, now: float | None = None) -> dict[str, Any]:
     one more), ``resumed_from``: the checkpoint step its latest start resumed from;
     ``attempts``: the tries that count against ``--max-attempts``."""
     now = time.time() if now is None else now
-    steps_total = row.steps_total or int(row.config.get("total_steps", 0))
+    # the steps it runs: whole rollouts (total_steps = 40_000 runs 40,960 at 2,048 a rollout)
+    steps_total = planned_steps(row.config) or row.steps_total or int(row.config.get("total_steps", 0))
     steps_done = row.steps_done or 0
     if row.state == "done" and not steps_done:   # done without a progress report: its budget is what it ran
         steps_done = steps_total
@@ -57,7 +60,7 @@ def job_status(row: JobRow, now: float | None = None) -> dict[str, Any]:
         "attempts": row.attempts,
         "tries": row.tries,
         "resumed_from": row.resumed_from,
-        "worker": row.lease_owner if row.state == "running" else None,
+        "worker": (row.runs_on or row.lease_owner) if row.state == "running" else None,  # a Dask worker's address
         "error": row.error if row.state in ("failed", "pending") else None,
     }
 

@@ -32,6 +32,7 @@ import enum
 import hashlib
 import os
 import pickle
+import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable
@@ -39,9 +40,9 @@ from typing import Any, Iterable
 import numpy as np
 import pandas as pd
 
-try:
+if sys.version_info >= (3, 11):
     import tomllib
-except ModuleNotFoundError:  # Python 3.10
+else:  # Python 3.10
     import tomli as tomllib
 
 from slimebot.results.experiments import experiment_of, flatten_config, grid_keys, irrelevant_keys
@@ -50,7 +51,7 @@ from slimebot.runlog.config_keys import upgrade_moved_keys
 from slimebot.runlog.format import (AFTER_TRAINING, AGENT_NAMES, CHAMPION, EPISODE, EVAL, FINAL_DIR, INCREMENT, INT_FIELDS, JOB,
                            JOB_TOML, LOG_DIR, PART_SUFFIX, RECALL, RECALL_DIR, TOPIC_FIELDS, UPDATE, CorruptSegmentError,
                            closed_segments, job_dirs, read_open_segment, read_segment, segment_number, segment_path,
-                           sweep_dirs)
+                           sweep_dirs, sweep_name_hint)
 
 
 # what the figures and the table read; /ppo/update is the bulk of a log and plots nothing
@@ -184,7 +185,8 @@ def find_sweeps(results_dir: Path | str, name: str | None = None) -> list[Path]:
         if (results_dir / name).is_dir():
             raise FileNotFoundError(f"sweep folder {results_dir / name} holds no job folders (<job-id>/job.toml or <job-id>/log/)")
         known = ", ".join(p.name for p in sweep_dirs(results_dir)) or "none"
-        raise FileNotFoundError(f"no sweep {name!r} in {results_dir} (sweeps there: {known})")
+        raise FileNotFoundError(f"no sweep {name!r} in {results_dir}{sweep_name_hint(results_dir, name)} "
+                                f"(sweeps there: {known})")
     raise FileNotFoundError(
         f"{results_dir} holds no sweep: expected <sweep>/<job-id>/job.toml or <sweep>/<job-id>/log/segment-*.mcap")
 
@@ -459,7 +461,7 @@ def assemble_sweep(sweep_dir: Path, logs: list[JobLog], topics: list[str]) -> Sw
     keys = grid_keys(list(flat.values()))
     rows = []
     for log in logs:
-        row = {"job_id": log.job_id, "experiment": experiment_of(log.config)}
+        row: dict[str, Any] = {"job_id": log.job_id, "experiment": experiment_of(log.config)}
         blank = irrelevant_keys(log.config)
         row.update({k: None if k in blank else flat[log.job_id].get(k) for k in keys})
         row.update(total_steps=log.config.get("total_steps"), steps_done=_steps_done(log.tables),
