@@ -30,6 +30,7 @@ from typing import Sequence
 import numpy as np
 
 from slimebot.agents.kernels import play
+from slimebot.agents.kernels.networks import Networks
 from slimebot.agents.learners import Learner, Opponent, RolloutArrays, inference
 from slimebot.envs.actions import DISCRETE_TO_BUTTONS, write_buttons
 from slimebot.envs.core import EpisodeStats, SlimeVolleyCore
@@ -139,9 +140,17 @@ def _finished(ended: EpisodeStats, seats: list[int], step: int) -> list[Finished
     ]
 
 
+def learner_networks(learners: Sequence[Learner]) -> list[Networks]:
+    """Every learner's compiled networks (the path is compiled: :func:`compiled`)."""
+    nets = [learner.networks for learner in learners]
+    if any(n is None for n in nets):
+        raise ValueError("a learner's policy is not one the kernels serve: use the torch path")
+    return [n for n in nets if n is not None]
+
+
 def kernel_networks(learners: Sequence[Learner], opponent: Opponent) -> dict:
     """The learners' and the opponent's networks as the kernels take them (stacked rows)."""
-    nets = [learner.networks for learner in learners]
+    nets = learner_networks(learners)
     first = nets[0]
     champions = (np.stack([n.actor for n in opponent.networks]) if opponent.networks is not None
                  else np.zeros((len(learners), first.actor.size), dtype=np.float32))
@@ -155,7 +164,8 @@ def _collect_compiled(games: GameStream, learners: Sequence[Learner], opponent: 
     core = games.core
     n, p, d = core.n_games, core.n_players, core.obs_dim
     nets = kernel_networks(learners, opponent)
-    n_learners, width = len(learners), learners[0].networks.actor_dims[-1]
+    networks = learner_networks(learners)
+    n_learners, width = len(learners), networks[0].actor_dims[-1]
     action_width = 1 if nets["discrete"] else width
     buf = {name: np.empty((n_learners, n_steps, n), dtype=np.float32)
            for name in ("rewards", "values", "log_probs", "advantages", "returns")}
@@ -167,10 +177,9 @@ def _collect_compiled(games: GameStream, learners: Sequence[Learner], opponent: 
     ep_reward, ep_contacts, ep_region = (np.empty((capacity, p)) for _ in range(3))
     streams = np.stack([learner.stream for learner in learners])
     ppo_of = learners[0]
-    ended = play.rollout(
+    ended = play.rollout(  # type: ignore[call-arg]  # numba's Dispatcher stub declares no arguments
         n_steps, float(core.depth), games.obs, games.episode_starts, *core.compiled_buffers(),
-        nets["actors"], nets["actor_dims"], np.stack([l.networks.critic for l in learners]),
-        learners[0].networks.critic_dims, nets["act"], nets["discrete"], nets["champions"], nets["random_opponent"],
+        nets["actors"], nets["actor_dims"], np.stack([n.critic for n in networks]), networks[0].critic_dims, nets["act"], nets["discrete"], nets["champions"], nets["random_opponent"],
         streams, opponent.stream, nets["table"], ppo_of.gamma, ppo_of.gae_lambda, core.config.max_steps,
         buf_obs, buf_actions, buf["rewards"], buf_starts, buf["values"], buf["log_probs"], buf["advantages"],
         buf["returns"], ep_step, ep_game, ep_length, ep_reward, ep_contacts, ep_region)

@@ -21,7 +21,8 @@ from slimebot.results import axes, bundle, registry, replay_section
 from slimebot.results.claims import LEFT_RANDOM_PLAY, NEAR_OPTIMAL, VERDICTS, claims_json
 from slimebot.results.experiments import INCREMENTAL, STATIONARY, TEAM_3D
 from slimebot.results.figure_data import FigureData, Skipped
-from slimebot.results.figures import BAND_KINDS, LENGTH_SOURCES, FigureOptions, build_figures, experiment_runs, figure_order
+from slimebot.results.figures import (BAND_KINDS, LENGTH_SOURCES, FigureOptions, build_figures, experiment_runs, figure_order,
+                                      swept_keys)
 from slimebot.results.loaders import Sweep, find_sweeps
 from slimebot.results.plotting import FORMATS, save_all
 from slimebot.results.report import REPORT_NAME, MadeFigure, ReportSection, SweepReport, TableResult, write_report
@@ -83,11 +84,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         provider.add_arguments(parser)
 
 
-def eq64_tables(sweep: Sweep, options: FigureOptions, threshold: float) -> list[tuple[TableResult, FigureData | Skipped, pd.DataFrame]]:
+def _thesis_facets(sweep: Sweep, experiment: str, options: FigureOptions, per_value: bool) -> list:
+    """The experiment's facets, less those split by a key no thesis table compares (a sweep's
+    own axis: its comparison figure has them) unless ``per_value`` (``--per-value-figures``)."""
+    return [runs for runs in experiment_runs(sweep, experiment, options) if per_value or not swept_keys(runs)]
+
+
+def eq64_tables(sweep: Sweep, options: FigureOptions, threshold: float, per_value: bool = False) -> list[tuple[TableResult, FigureData | Skipped, pd.DataFrame]]:
     """For every incremental experiment (and facet): the table, its heatmap and the per-job times."""
     out = []
     for experiment in (INCREMENTAL, TEAM_3D):
-        for runs in experiment_runs(sweep, experiment, options):
+        for runs in _thesis_facets(sweep, experiment, options, per_value):
             tag = "" if experiment == INCREMENTAL else f"-{experiment}"
             stem = f"table-eq6.4{tag}{runs.suffix}"
             times = job_times(runs, threshold)
@@ -102,12 +109,12 @@ def eq64_tables(sweep: Sweep, options: FigureOptions, threshold: float) -> list[
     return out
 
 
-def km_tables(sweep: Sweep, options: FigureOptions) -> list[tuple[TableResult, FigureData, pd.DataFrame]]:
+def km_tables(sweep: Sweep, options: FigureOptions, per_value: bool = False) -> list[tuple[TableResult, FigureData, pd.DataFrame]]:
     """For every incremental experiment (and facet): the Kaplan-Meier table of the time to full
     depth, its survival curves and the table's rows."""
     out = []
     for experiment in (INCREMENTAL, TEAM_3D):
-        for runs in experiment_runs(sweep, experiment, options):
+        for runs in _thesis_facets(sweep, experiment, options, per_value):
             tag = "" if experiment == INCREMENTAL else f"-{experiment}"
             times = job_times(runs)
             title = f"Kaplan-Meier median steps to full depth of the {experiment} jobs, per (delta, eta){runs.facet}"
@@ -135,7 +142,8 @@ def make_figures(source: Path | list[Path], out_dir: Path, options: FigureOption
                                           "bands": BAND_KINDS[options.band],
                                           "eq. 6.4 threshold": f"{threshold:g}"})
     items = build_figures(sweep, options)
-    for table, heat, times in eq64_tables(sweep, options, threshold):
+    per_value = bool(getattr(args, "per_value_figures", False))
+    for table, heat, times in eq64_tables(sweep, options, threshold, per_value):
         csv = out_dir / f"{table.stem}.csv"
         pd.concat([summarize(times, m).assign(measure=m) for m in ("full_depth", "long_play")]).to_csv(csv, index=False)
         jobs_csv = out_dir / f"{table.stem}-jobs.csv"
@@ -147,7 +155,7 @@ def make_figures(source: Path | list[Path], out_dir: Path, options: FigureOption
         log(f"table  {table.stem}.md, .csv")
     items += [leaving_figure(runs, {LEFT_RANDOM_PLAY: "left random play", NEAR_OPTIMAL: "near-optimal"})
               for runs in experiment_runs(sweep, STATIONARY, options)]
-    for table, curves, rows in km_tables(sweep, options):
+    for table, curves, rows in km_tables(sweep, options, per_value):
         csv = out_dir / f"{table.stem}.csv"
         rows.to_csv(csv, index=False)
         (out_dir / f"{table.stem}.md").write_text(f"# {table.title}\n\n{table.markdown}\n")

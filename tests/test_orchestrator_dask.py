@@ -130,9 +130,17 @@ def batch_job_processes(cluster) -> list[list[psutil.Process]]:
             tree = [top, *top.children(recursive=True)]
         except psutil.NoSuchProcess:
             continue
-        if any("slimebot.orchestrator.job_process" in process.cmdline() for process in tree if process.is_running()):
+        if any("slimebot.orchestrator.job_process" in _cmdline(process) for process in tree):
             trees.append(tree)
     return trees
+
+
+def _cmdline(process: psutil.Process) -> list[str]:
+    """A process's command line, or none if it ended (or is a zombie) since it was listed."""
+    try:
+        return process.cmdline()
+    except psutil.Error:
+        return []
 
 
 def test_a_dask_jobqueue_cluster_grows_and_a_batch_job_killed_at_its_walltime_loses_nothing(

@@ -74,6 +74,7 @@ def test_slimebot_figures_on_a_sweep_of_its_own_leads_with_what_it_varies(tmp_pa
     assert len(pd.read_csv(out / "table-axis-ppo.learning_rate.csv")) == 4
     # the thesis's figures per learning rate only when asked
     assert not list(out.glob("fig-8.*_ppo.learning_rate*")) and "drawn only with --per-value-figures" in report
+    assert not list(out.glob("*eq6.4*learning_rate*")) and not list(out.glob("*-km*learning_rate*"))  # nor its tables
     asked = figures(tmp_path / "runs", tmp_path / "asked", "--per-value-figures")
     assert list((tmp_path / "asked").glob("fig-8.*_ppo.learning_rate-0.001.png"))
     assert "figure fig-8.09_ppo.learning_rate-0.001" in asked.stdout

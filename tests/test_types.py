@@ -40,6 +40,12 @@ PENDING = {
     "slimebot/results/claims.py": 14,
     "slimebot/results/jobfacts.py": 1,
     "slimebot/results/stats.py": 2,
+    # registered for the thesis-v3 program (docs/reproduction/thesis-v3/): a change moves the
+    # program's digest, so they wait until the program's decision is in
+    "slimebot/agents/eval_cli.py": 1,
+    "slimebot/agents/evaluation.py": 1,
+    "slimebot/results/bundle.py": 4,
+    "slimebot/results/claims_v3.py": 6,
 }
 ERROR = re.compile(r"^(?P<file>slimebot/[\w/]+\.py):\d+: error: ", re.M)
 

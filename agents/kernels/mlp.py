@@ -31,14 +31,16 @@ TANH, RELU = 0, 1
 ACTIVATION_CODES: dict[type, int] = {nn.Tanh: TANH, nn.ReLU: RELU}
 
 
-def linear_layers(hidden: nn.Sequential, head: nn.Linear) -> list[nn.Linear]:
+def linear_layers(hidden: nn.Module, head: nn.Module) -> list[nn.Linear]:
     """The Linear layers of one SB3 network (``mlp_extractor.policy_net`` or ``value_net``) and its head."""
-    return [m for m in hidden if isinstance(m, nn.Linear)] + [head]
+    if not isinstance(head, nn.Linear):
+        raise ValueError(f"the compiled learner needs a Linear head, got {type(head).__name__}")
+    return [m for m in hidden.children() if isinstance(m, nn.Linear)] + [head]
 
 
-def activation_code(hidden: nn.Sequential) -> int:
+def activation_code(hidden: nn.Module) -> int:
     """The one activation of the hidden layers' (all alike, as SB3's MlpExtractor builds them)."""
-    kinds = {type(m) for m in hidden if not isinstance(m, nn.Linear)}
+    kinds = {type(m) for m in hidden.children() if not isinstance(m, nn.Linear)}
     if len(kinds) > 1 or not kinds <= set(ACTIVATION_CODES):
         raise ValueError(f"the compiled learner runs tanh or ReLU MLPs, got {sorted(k.__name__ for k in kinds)}")
     return ACTIVATION_CODES[kinds.pop()] if kinds else TANH

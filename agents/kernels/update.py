@@ -57,6 +57,7 @@ backward ~95 us for both: the tanh and the small first and head layers bound it.
 from __future__ import annotations
 
 import time
+from typing import Any, Sequence
 
 import numpy as np
 import torch
@@ -134,7 +135,7 @@ class CompiledUpdate:
         self.flat = np.empty(size, np.float32)  # parameters, Adam's m and v, in the kernel's layout
         self.exp_avg = np.empty(size, np.float32)
         self.exp_avg_sq = np.empty(size, np.float32)
-        self.scratch = None  # the kernel's buffers, sized for the batch at the first train()
+        self.scratch: tuple[int, tuple[np.ndarray, ...]] | None = None  # the kernel's buffers, sized at the first train()
         self.hyper = np.empty(N_HYPER, np.float64)
 
     def _scratch(self, batch: int, obs_dim: int) -> tuple:
@@ -157,8 +158,10 @@ class CompiledUpdate:
         ppo, policy, buffer = self.ppo, self.ppo.policy, self.ppo.rollout_buffer
         policy.set_training_mode(True)
         ppo._update_learning_rate(policy.optimizer)
-        clip_range = ppo.clip_range(ppo._current_progress_remaining)
-        clip_range_vf = None if ppo.clip_range_vf is None else ppo.clip_range_vf(ppo._current_progress_remaining)
+        schedule: Any = ppo.clip_range  # SB3 types it float; after _setup_model it is a schedule
+        clip_range = schedule(ppo._current_progress_remaining)
+        schedule_vf: Any = ppo.clip_range_vf
+        clip_range_vf = None if schedule_vf is None else schedule_vf(ppo._current_progress_remaining)
         group = policy.optimizer.param_groups[0]
 
         data = fast_ppo.flat_samples(buffer)
@@ -227,7 +230,7 @@ class CompiledUpdate:
         _scatter(self.exp_avg_sq, self.to_torch, [optimizer.state[p]["exp_avg_sq"] for p in self.params])
 
 
-def _kernel_to_torch_index(layers: list[nn.Linear], params: list[torch.Tensor]) -> np.ndarray:
+def _kernel_to_torch_index(layers: Sequence[nn.Linear], params: Sequence[torch.Tensor]) -> np.ndarray:
     """For each element of the kernel's flat layout (per layer W^T [in, out] then b), its index
     in the torch parameters' concatenation (in ``params``' order, each row-major)."""
     offsets, at = {}, 0
@@ -242,11 +245,11 @@ def _kernel_to_torch_index(layers: list[nn.Linear], params: list[torch.Tensor]) 
     return np.concatenate(index)
 
 
-def _gather(tensors: list[torch.Tensor], to_torch: np.ndarray) -> np.ndarray:
+def _gather(tensors: Sequence[torch.Tensor], to_torch: np.ndarray) -> np.ndarray:
     return np.concatenate([t.detach().numpy().ravel() for t in tensors])[to_torch]
 
 
-def _scatter(flat: np.ndarray, to_torch: np.ndarray, tensors: list[torch.Tensor]) -> None:
+def _scatter(flat: np.ndarray, to_torch: np.ndarray, tensors: Sequence[torch.Tensor]) -> None:
     joined = np.empty_like(flat)
     joined[to_torch] = flat
     at = 0
@@ -636,7 +639,7 @@ def measure(mode: str = "1v1", repeats: int = 3) -> dict[str, float]:
     buffer.compute_returns_and_advantage(last_values=torch.zeros(buffer.n_envs), dones=np.zeros(buffer.n_envs))
     saved = {k: v.clone() for k, v in ppo.policy.state_dict().items()}
     minibatches = ppo.n_epochs * -(-buffer.buffer_size * buffer.n_envs // ppo.batch_size)
-    result = {"minibatches": minibatches}
+    result: dict[str, float] = {"minibatches": minibatches}
     for name, update in (("fast_ppo_ms", fast_ppo.FastUpdate(ppo)), ("compiled_ms", CompiledUpdate(ppo))):
         best = float("inf")
         for _ in range(repeats + 1):  # the first: compiling and warming up
