@@ -1,6 +1,7 @@
-"""What the whole session shares: the game's step compiled once (or loaded from numba's
-cache) before any test starts worker processes, so that they all load the cached machine
-code rather than each compiling it on a fresh checkout (slimebot.envs.jit); and the two
+"""What the whole session shares: the game's step and the compiled learner's kernels
+compiled once (or loaded from numba's cache) before any test starts worker processes, so
+that they all load the cached machine code rather than each compiling it on a fresh
+checkout (slimebot.envs.jit, slimebot.agents.kernels); and the two
 smoke jobs, trained once for the session; and ``hold``, which holds the jobs of the
 processes a test starts at chosen steps (``tests/hold/sitecustomize.py``)."""
 
@@ -29,6 +30,26 @@ def pytest_sessionstart(session) -> None:
     core = SlimeVolleyCore(1)
     core.step(np.zeros((1, core.n_players, 5), dtype=np.int8))
     core.observations()
+    _compile_the_learner()
+
+
+def _compile_the_learner() -> None:
+    """One tiny rollout, update and evaluation on the compiled path: every kernel's one signature."""
+    import tempfile
+
+    from slimebot.agents.config import JobConfig
+    from slimebot.agents.evaluation import evaluate
+    from slimebot.agents.job import TrainingJob
+    from slimebot.agents.rollout import collect_rollout
+
+    config = JobConfig.from_dict({"name": "warm-up", "env": {"n_games": 2},
+                                  "ppo": {"preset": "parallel", "n_steps": 16, "batch_size": 16, "n_epochs": 1}})
+    with tempfile.TemporaryDirectory() as folder:
+        job = TrainingJob(config, Path(folder), "warm-up")
+        (learner,) = job.learners
+        collect_rollout(job.games, job.learners, job.opponent, 16, config.env.action_space, 0)
+        learner.train(32, 1_000, {})
+        evaluate(job.learners, job.opponent, job.game_config, 0.0, 2, 1, config.env.action_space)
 
 
 def start_measuring_memory(job_file: Path, out: Path, *extra: str) -> subprocess.Popen:
