@@ -2,7 +2,8 @@
 
 Each list that follows a ``<!-- claims-prose ... -->`` marker (in README.md and
 docs/reproduction/README.md) has one bullet per claim: `` `claim-id` **verdict**: ...``. The
-verdict must be the one ``docs/reproduction/claims.json`` holds, and every number in the
+verdict must be the one the program's ``claims.json`` holds (``docs/reproduction/claims.json``,
+or the file a marker names as ``claims-prose [path/claims.json]``), and every number in the
 bullet must appear in that claim's statement, quoted sentence, test, measured values or reason there.
 """
 
@@ -15,21 +16,29 @@ from pathlib import Path
 import pytest
 
 REPO = Path(__file__).resolve().parent.parent
-CLAIMS = {c["id"]: c for c in json.loads((REPO / "docs" / "reproduction" / "claims.json").read_text())}
+DEFAULT_CLAIMS = "docs/reproduction/claims.json"
 PAGES = ("README.md", "docs/reproduction/README.md")
 NUMBER = re.compile(r"\d[\d,]*(?:\.\d+)?")
+NAMED = re.compile(r"^\s*\[([^\]]+)\]")
 
 
-def bullets(page: str) -> list[str]:
-    """The bullets of every claims-prose list of ``page`` (a bullet's continuation lines joined)."""
-    out = []
+def claims_of(path: str) -> dict[str, dict]:
+    return {c["id"]: c for c in json.loads((REPO / path).read_text())}
+
+
+def bullets(page: str) -> list[tuple[str, str]]:
+    """(the claims file, the bullet) for every bullet of every claims-prose list of ``page``
+    (a bullet's continuation lines joined)."""
+    out: list[tuple[str, str]] = []
     for block in (REPO / page).read_text().split("<!-- claims-prose")[1:]:
-        lines = block.split("-->", 1)[1].strip("\n").split("\n\n")[0].splitlines()
-        for line in lines:
+        marker, body = block.split("-->", 1)
+        named = NAMED.match(marker)
+        source = named.group(1) if named else DEFAULT_CLAIMS
+        for line in body.strip("\n").split("\n\n")[0].splitlines():
             if line.startswith("- "):
-                out.append(line)
+                out.append((source, line))
             elif out:
-                out[-1] += " " + line.strip()
+                out[-1] = (out[-1][0], out[-1][1] + " " + line.strip())
     return out
 
 
@@ -37,10 +46,27 @@ def bullets(page: str) -> list[str]:
 def test_every_quoted_number_is_the_claims_json_s(page):
     found = bullets(page)
     assert len(found) >= 10, f"{page}: no claims-prose list"
-    for bullet in found:
+    for source, bullet in found:
         claim_id, verdict = re.match(r"- `([a-z0-9-]+)` \*\*([a-z ]+)\*\*", bullet).groups()
-        claim = CLAIMS[claim_id]
+        claim = claims_of(source)[claim_id]
         assert verdict == claim["verdict"], bullet
         haystack = " ".join(claim[k] for k in ("statement", "quote", "test", "measured", "reason")).replace(",", "")
         missing = [n for n in NUMBER.findall(bullet.split("**", 2)[2]) if n.replace(",", "").rstrip(".") not in haystack]
         assert not missing, f"{page}: {bullet}\nnumbers not in claims.json's {claim_id}: {missing}"
+
+
+def test_the_thesis_v3_report_is_what_its_committed_bundles_give(tmp_path):
+    """``slimebot figures`` on the committed part bundles regenerates the committed report:
+    the same claims.json, and the same report.md but for the line that says when it was made."""
+    import subprocess
+    import sys
+
+    folder = REPO / "docs" / "reproduction" / "thesis-v3"
+    bundles = sorted(str(p.relative_to(REPO)) for p in folder.glob("part-*.bundle.zip"))  # as the report names them
+    assert bundles, "no committed bundle"
+    done = subprocess.run([sys.executable, "-m", "slimebot", "figures", "--results", *bundles, "--out", str(tmp_path),
+                           "--workers", "1"], capture_output=True, text=True, cwd=REPO, timeout=300)
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert json.loads((tmp_path / "claims.json").read_text()) == json.loads((folder / "claims.json").read_text())
+    made = re.compile(r"generated \d{4}-\d\d-\d\d \d\d:\d\d UTC")
+    assert made.sub("", (tmp_path / "report.md").read_text()) == made.sub("", (folder / "report.md").read_text())
