@@ -155,7 +155,7 @@ def kernel_networks(learners: Sequence[Learner], opponent: Opponent) -> dict:
     champions = (np.stack([n.actor for n in opponent.networks]) if opponent.networks is not None
                  else np.zeros((len(learners), first.actor.size), dtype=np.float32))
     return {"actors": np.stack([n.actor for n in nets]), "actor_dims": first.actor_dims,
-            "act": first.act, "discrete": first.discrete, "champions": champions,
+            "critics": np.stack([n.critic for n in nets]), "critic_dims": first.critic_dims, "act": first.act, "discrete": first.discrete, "champions": champions,
             "random_opponent": opponent.networks is None, "table": DISCRETE_TO_BUTTONS}
 
 
@@ -164,8 +164,7 @@ def _collect_compiled(games: GameStream, learners: Sequence[Learner], opponent: 
     core = games.core
     n, p, d = core.n_games, core.n_players, core.obs_dim
     nets = kernel_networks(learners, opponent)
-    networks = learner_networks(learners)
-    n_learners, width = len(learners), networks[0].actor_dims[-1]
+    n_learners, width = len(learners), nets["actor_dims"][-1]
     action_width = 1 if nets["discrete"] else width
     buf = {name: np.empty((n_learners, n_steps, n), dtype=np.float32)
            for name in ("rewards", "values", "log_probs", "advantages", "returns")}
@@ -176,11 +175,10 @@ def _collect_compiled(games: GameStream, learners: Sequence[Learner], opponent: 
     ep_step, ep_game, ep_length = (np.empty(capacity, dtype=np.int64) for _ in range(3))
     ep_reward, ep_contacts, ep_region = (np.empty((capacity, p)) for _ in range(3))
     streams = np.stack([learner.stream for learner in learners])
-    ppo_of = learners[0]
     ended = play.rollout(  # type: ignore[call-arg]  # numba's Dispatcher stub declares no arguments
         n_steps, float(core.depth), games.obs, games.episode_starts, *core.compiled_buffers(),
-        nets["actors"], nets["actor_dims"], np.stack([n.critic for n in networks]), networks[0].critic_dims, nets["act"], nets["discrete"], nets["champions"], nets["random_opponent"],
-        streams, opponent.stream, nets["table"], ppo_of.gamma, ppo_of.gae_lambda, core.config.max_steps,
+        nets["actors"], nets["actor_dims"], nets["critics"], nets["critic_dims"], nets["act"], nets["discrete"], nets["champions"], nets["random_opponent"],
+        streams, opponent.stream, nets["table"], learners[0].gamma, learners[0].gae_lambda, core.config.max_steps,
         buf_obs, buf_actions, buf["rewards"], buf_starts, buf["values"], buf["log_probs"], buf["advantages"],
         buf["returns"], ep_step, ep_game, ep_length, ep_reward, ep_contacts, ep_region)
     for k, learner in enumerate(learners):
