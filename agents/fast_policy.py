@@ -69,10 +69,10 @@ class _MLP:
 
     ``name`` names its outputs in an :class:`_Outputs` (``actor0``, ``actor2``, ...)."""
 
-    def __init__(self, seq: nn.Sequential, head: nn.Linear, name: str):
+    def __init__(self, seq: nn.Module, head: nn.Module, name: str):
         # each step a _Linear, or an activation as a function of h (in place where it can be)
         self.steps = [_Linear(m) if isinstance(m, nn.Linear) else _IN_PLACE.get(type(m), m.forward)
-                      for m in [*seq, head]]
+                      for m in [*seq.children(), head]]
         self.names = [f"{name}{k}" for k in range(len(self.steps))]
 
     def __call__(self, h: torch.Tensor, outputs: "_Outputs") -> torch.Tensor:

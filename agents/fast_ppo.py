@@ -33,7 +33,7 @@ Other policies (gSDE, custom extractors or activations) use ``PPO.train`` itself
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 import torch
@@ -46,7 +46,7 @@ from torch import nn
 from slimebot.agents.fast_policy import supports as sampler_supports
 
 # The activations whose derivative is written here, as a function of their output.
-_ACTIVATION_BACKWARD = {
+_ACTIVATION_BACKWARD: dict[type, Callable[[torch.Tensor, torch.Tensor], torch.Tensor]] = {
     nn.Tanh: torch.ops.aten.tanh_backward,  # grad * (1 - y**2)
     nn.ReLU: lambda grad, y: torch.ops.aten.threshold_backward(grad, y, 0),  # grad * (y > 0)
 }
@@ -110,12 +110,14 @@ class _MLP:
     """One of the policy's two networks: its hidden layers (SB3's MlpExtractor: each Linear
     followed by its activation), then its head."""
 
-    def __init__(self, layers: nn.Sequential, head: nn.Linear):
-        linears = [m for m in layers if isinstance(m, nn.Linear)] + [head]
+    def __init__(self, layers: nn.Module, head: nn.Module):
+        if not isinstance(head, nn.Linear):
+            raise ValueError(f"FastUpdate needs a Linear head, got {type(head).__name__}")
+        linears = [m for m in layers.children() if isinstance(m, nn.Linear)] + [head]
         self.weights = [m.weight for m in linears]
         self.biases = [m.bias for m in linears]
-        self.backward_fns = [_ACTIVATION_BACKWARD[type(m)] for m in layers if not isinstance(m, nn.Linear)]
-        self.activations = [m for m in layers if not isinstance(m, nn.Linear)]
+        self.backward_fns = [_ACTIVATION_BACKWARD[type(m)] for m in layers.children() if not isinstance(m, nn.Linear)]
+        self.activations = [m for m in layers.children() if not isinstance(m, nn.Linear)]
 
     def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, list[torch.Tensor]]:
         """The head's output and every layer's input (what the gradient needs)."""
@@ -160,8 +162,10 @@ class FastUpdate:
         ppo, policy, buffer = self.ppo, self.ppo.policy, self.ppo.rollout_buffer
         policy.set_training_mode(True)
         ppo._update_learning_rate(policy.optimizer)
-        clip_range = ppo.clip_range(ppo._current_progress_remaining)
-        clip_range_vf = None if ppo.clip_range_vf is None else ppo.clip_range_vf(ppo._current_progress_remaining)
+        schedule: Any = ppo.clip_range  # SB3 types it float; after _setup_model it is a schedule
+        clip_range = schedule(ppo._current_progress_remaining)
+        schedule_vf: Any = ppo.clip_range_vf
+        clip_range_vf = None if schedule_vf is None else schedule_vf(ppo._current_progress_remaining)
         for p in self.params:  # zero_grad(set_to_none) or autograd may have replaced them
             p.grad = self.grad_views[p]
         self._adam = None
@@ -169,7 +173,7 @@ class FastUpdate:
         n = buffer.buffer_size * buffer.n_envs
         data = torch.from_numpy(flat_samples(buffer))
         obs_dim, act_dim = buffer.observations.shape[1], buffer.actions.shape[1]
-        stats = []  # per minibatch: policy loss, clip fraction, value loss, entropy loss, approx kl
+        stats: list[list[torch.Tensor]] = []  # per minibatch: policy loss, clip fraction, value loss, entropy loss, approx kl
         kl_first = 0  # the first minibatch of the last epoch (train/approx_kl is that epoch's mean)
         continue_training = True
         for epoch in range(ppo.n_epochs):

@@ -187,12 +187,19 @@ class TrainingJob:
         core = SlimeVolleyCore(env.n_games, self.game_config, DepthCurriculum(config.curriculum),
                                seed=config.seed * TRAIN_SEED_STRIDE)
         self.games = GameStream.start(core)
-        self.learners: list[Learner] = make_learners(config, core.obs_dim)
+        self.learners: list[Learner] = list(make_learners(config, core.obs_dim))
         self.opponent = Opponent(env.action_space, self.rng, stream=sampling_stream(config.seed, 7))
-        self.log: RunLog | None = None
+        self._log: RunLog | None = None  # opened by start()
         self.live: TensorBoardStream | None = None  # config.tensorboard: live scalars (slimebot.agents.live)
         self._started = time.monotonic()
         self._start_step = 0
+
+    @property
+    def log(self) -> RunLog:
+        """The job's run log, open from :meth:`start` on."""
+        if self._log is None:
+            raise RuntimeError("the job's log is not open: call start() (run() does) before stepping the job")
+        return self._log
 
     @property
     def stop_requested(self) -> str | None:
@@ -378,11 +385,11 @@ class TrainingJob:
         payload = {"config": self.config.to_dict(), "versions": package_versions(), "compute": self.compute_paths(),
                    "wall": {"host": socket.gethostname(), "floats": float_state()}}
         if loaded is None:
-            self.log = RunLog.resume(self.out_dir / LOG_DIR, self.job_id, payload, closed=0)
+            self._log = RunLog.resume(self.out_dir / LOG_DIR, self.job_id, payload, closed=0)
             self.champions.discard_after(0)
             return None
         self._set_state(state)
-        self.log = RunLog.resume(self.out_dir / LOG_DIR, self.job_id, payload, closed=state["log_segments"])
+        self._log = RunLog.resume(self.out_dir / LOG_DIR, self.job_id, payload, closed=state["log_segments"])
         self.champions.discard_after(self.counters.champion_generation)
         return self.counters.steps_done
 

@@ -125,8 +125,14 @@ class Learner(Protocol):
     # update and load), or None where the kernels do not serve the policy: then the torch path.
     networks: Networks | None
     stream: np.ndarray  # the compiled path's sampling stream [key, next draw] (uint64, checkpointed)
-    gamma: float  # the discount and GAE's lambda (the compiled rollout computes the returns)
-    gae_lambda: float
+
+    @property
+    def gamma(self) -> float:
+        """The discount (the compiled rollout computes the returns and advantages)."""
+
+    @property
+    def gae_lambda(self) -> float:
+        """GAE's lambda."""
 
     def start_rollout(self) -> None:
         """Empty the rollout buffer and put the policy in inference mode."""
@@ -396,7 +402,8 @@ def make_learners(config: JobConfig, obs_dim: int) -> list[PPOLearner]:
         kwargs["normalize_advantage"] = False  # the learner normalizes the whole rollout instead
     for seat, name in enumerate(AGENT_NAMES[config.mode]):
         ppo = PPO(
-            "MlpPolicy", None, policy_kwargs=_policy_kwargs(config.ppo.kwargs.get("policy_kwargs", {})),
+            "MlpPolicy", None,  # type: ignore[arg-type]  # no env: SB3 allows it before _setup_model; its annotation does not
+            policy_kwargs=_policy_kwargs(config.ppo.kwargs.get("policy_kwargs", {})),
             device="cpu", seed=None, _init_setup_model=False, **kwargs,
         )
         # What PPO would take from an env, the envs' own spaces: PPO.load(..., env=) compares
@@ -430,7 +437,7 @@ def _frozen_copy(policy: ActorCriticPolicy) -> ActorCriticPolicy:
     with torch.random.fork_rng(devices=[]):
         frozen = type(policy)(**policy._get_constructor_parameters())
     frozen.load_state_dict(policy.state_dict())
-    frozen.optimizer = None
+    frozen.optimizer = None  # type: ignore[assignment]  # a frozen policy is never trained: no Adam state to carry
     frozen.set_training_mode(False)
     for p in frozen.parameters():
         p.requires_grad_(False)
@@ -466,7 +473,7 @@ class Opponent:
     @policies.setter
     def policies(self, policies: Sequence[FrozenPolicy] | None) -> None:
         self._policies = list(policies) if policies is not None else None
-        self._samplers = [sampler(p) for p in self._policies] if policies is not None else None
+        self._samplers = None if self._policies is None else [sampler(p) for p in self._policies]
         # the champions' networks for the compiled path (None if random, or a policy it does not serve)
         self.networks = None
         if self._policies is not None and all(kernels_support(p) for p in self._policies):

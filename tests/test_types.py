@@ -5,9 +5,9 @@ The tree mypy reads is made of links into this checkout under ``.mypy/`` (ignore
 with mypy's cache beside it: a fresh checkout's first run takes about 30 CPU seconds, later
 ones a few.
 
-To finish after the merge (issue 31): the files in :data:`PENDING` were being rewritten on
-other branches while mypy was made clean elsewhere; their errors are counted, not yet
-refused. Each count may only fall; once a file is clean, take it out, and when
+The files in :data:`PENDING` are hashed by the thesis-v3 program's registration (a change to
+them moves its digest), so their errors are counted, not yet refused, until the program's
+decision is in. Each count may only fall; once a file is clean, take it out, and when
 ``PENDING`` is empty every file is held to zero.
 """
 
@@ -32,20 +32,14 @@ FACADE = ("__init__.py", "__main__.py", "_gym.py", "py.typed")  # slimebot/'s ow
 
 # file (as mypy names it) -> its errors when this test was written, at most
 PENDING = {
-    "slimebot/agents/bench.py": 1,
-    "slimebot/agents/fast_policy.py": 1,
-    "slimebot/agents/fast_ppo.py": 5,
-    "slimebot/agents/job.py": 9,
-    "slimebot/agents/learners.py": 3,
-    "slimebot/results/claims.py": 14,
-    "slimebot/results/jobfacts.py": 1,
-    "slimebot/results/stats.py": 2,
     # registered for the thesis-v3 program (docs/reproduction/thesis-v3/): a change moves the
     # program's digest, so they wait until the program's decision is in
-    "slimebot/agents/eval_cli.py": 1,
     "slimebot/agents/evaluation.py": 1,
     "slimebot/results/bundle.py": 4,
-    "slimebot/results/claims_v3.py": 6,
+    "slimebot/results/claims.py": 14,
+    "slimebot/results/claims_v3.py": 4,
+    "slimebot/results/jobfacts.py": 1,
+    "slimebot/results/stats.py": 2,
 }
 ERROR = re.compile(r"^(?P<file>slimebot/[\w/]+\.py):\d+: error: ", re.M)
 
