@@ -83,17 +83,17 @@ def unpack(flat: np.ndarray, layers: Sequence[nn.Linear]) -> None:
 
 
 @compiled
-def dense(x, params, at, n_in, n_out, act, y):
-    """y[:, :n_out] = act(x[:, :n_in] @ W + b) for B rows, W^T and b read from ``params`` at
-    ``at``; ``act`` < 0 for none (the head). x and y may be wider than the layer (the rows of
-    a buffer sized for the widest): only the first n_in and n_out columns are read and
-    written. Returns where the next layer's parameters start.
+def matmul(x, w, y, rows, n_in, n_out):
+    """y[i, :n_out] = x[i, :n_in] @ w for the first ``rows`` rows, w [n_in, n_out] row-major:
+    each output summed over k = 0, 1, ... in order. x and y may be wider than the product (the
+    rows of a buffer sized for the widest layer): only their first n_in and n_out columns are
+    read and written. The one matrix product of the kernels: the forward passes here, and the
+    update's gradients (:mod:`~slimebot.agents.kernels.update`).
 
-    Four rows share each pass over W^T (one load of a weight row serves four products),
-    which changes no sum's order, so no bit either."""
-    w_t = params[at:at + n_in * n_out].reshape((n_in, n_out))
-    b = params[at + n_in * n_out:at + n_in * n_out + n_out]
-    rows = x.shape[0]
+    Four rows share each pass over w (one load of w's row serves four products), which
+    changes no sum's order, so no bit either. Arrays are indexed by loop counters only, never
+    by a computed flat offset, which numba would check for a negative index and LLVM then
+    not vectorize."""
     for i in range(rows):
         for j in range(n_out):
             y[i, j] = np.float32(0.0)
@@ -102,17 +102,25 @@ def dense(x, params, at, n_in, n_out, act, y):
         for k in range(n_in):
             x0, x1, x2, x3 = x[i, k], x[i + 1, k], x[i + 2, k], x[i + 3, k]
             for j in range(n_out):
-                w = w_t[k, j]
-                y[i, j] += x0 * w
-                y[i + 1, j] += x1 * w
-                y[i + 2, j] += x2 * w
-                y[i + 3, j] += x3 * w
+                wj = w[k, j]
+                y[i, j] += x0 * wj
+                y[i + 1, j] += x1 * wj
+                y[i + 2, j] += x2 * wj
+                y[i + 3, j] += x3 * wj
         i += 4
     for i in range(i, rows):
         for k in range(n_in):
             xk = x[i, k]
             for j in range(n_out):
-                y[i, j] += xk * w_t[k, j]
+                y[i, j] += xk * w[k, j]
+
+
+@compiled
+def dense(x, params, at, n_in, n_out, act, y, rows):
+    """y[:rows, :n_out] = act(x[:rows, :n_in] @ W + b), W^T and b read from ``params`` at
+    ``at``; ``act`` < 0 for none (the head). Returns where the next layer's parameters start."""
+    matmul(x, params[at:at + n_in * n_out].reshape((n_in, n_out)), y, rows, n_in, n_out)
+    b = params[at + n_in * n_out:at + n_in * n_out + n_out]
     for i in range(rows):
         for j in range(n_out):
             y[i, j] = y[i, j] + b[j]
@@ -137,6 +145,6 @@ def forward(x, params, dims, act, hidden, out):
     h = x
     for layer in range(n_layers - 1):
         y = hidden[layer, :b]
-        at = dense(h, params, at, dims[layer], dims[layer + 1], act, y)
+        at = dense(h, params, at, dims[layer], dims[layer + 1], act, y, b)
         h = y
-    dense(h, params, at, dims[n_layers - 1], dims[n_layers], -1, out)
+    dense(h, params, at, dims[n_layers - 1], dims[n_layers], -1, out, b)

@@ -66,8 +66,8 @@ from stable_baselines3 import PPO
 from torch import nn
 
 from slimebot.agents import fast_ppo
-from slimebot.agents.kernels.mlp import RELU, TANH, activation_code, dims_of, linear_layers
-from slimebot.agents.kernels.numerics import exp, exp_neg, log, log1p, tanh
+from slimebot.agents.kernels.mlp import RELU, TANH, activation_code, dense, dims_of, linear_layers, matmul
+from slimebot.agents.kernels.numerics import exp, exp_neg, log, log1p
 from slimebot.envs.jit import compiled
 
 # The hyperparameters the kernel reads, by position in one float64 array.
@@ -315,63 +315,13 @@ def _n_params(dims):
 
 
 @compiled
-def _matmul(src, s, dst, d, w, at, b, n_in, n_out):
-    """dst[d, i, :n_out] = src[s, i, :n_in] @ W for the first b rows, W [n_in, n_out] row-major
-    in ``w`` at ``at``: each output summed over k = 0, 1, ... in order. Four samples share
-    each pass over W (one load of W's row for four rows' products): the order of every
-    sum is the same as one sample at a time, so the bits are too. (Arrays are indexed by
-    loop counters only, never by a computed offset, which numba would check for a negative
-    index and LLVM then not vectorize.)"""
-    w = w[at:at + n_in * n_out].reshape((n_in, n_out))
-    for i in range(b):
-        for j in range(n_out):
-            dst[d, i, j] = np.float32(0.0)
-    i = 0
-    while i + 4 <= b:
-        for k in range(n_in):
-            x0 = src[s, i, k]
-            x1 = src[s, i + 1, k]
-            x2 = src[s, i + 2, k]
-            x3 = src[s, i + 3, k]
-            for j in range(n_out):
-                wj = w[k, j]
-                dst[d, i, j] += x0 * wj
-                dst[d, i + 1, j] += x1 * wj
-                dst[d, i + 2, j] += x2 * wj
-                dst[d, i + 3, j] += x3 * wj
-        i += 4
-    for i in range(i, b):
-        for k in range(n_in):
-            xk = src[s, i, k]
-            for j in range(n_out):
-                dst[d, i, j] += xk * w[k, j]
-
-
-@compiled
 def _forward(acts, params, at, dims, act, b):
-    """The network's layers into ``acts`` (its slot 0 the inputs), as :func:`mlp.forward`
-    computes them, bit for bit: y = (x @ W^T) + b, then tanh or ReLU on the hidden layers."""
+    """The network's layers into ``acts`` (its slot 0 the inputs) for the first b rows: the
+    layers of :func:`mlp.forward`, so the same bits."""
     n_layers = dims.shape[0] - 1
     for layer in range(n_layers):
-        n_in = dims[layer]
-        n_out = dims[layer + 1]
-        _matmul(acts, layer, acts, layer + 1, params, at, b, n_in, n_out)
-        at += n_in * n_out
-        bias = params[at:at + n_out]
-        for i in range(b):
-            for j in range(n_out):
-                acts[layer + 1, i, j] = acts[layer + 1, i, j] + bias[j]
-        at += n_out
-        if layer < n_layers - 1:
-            if act == TANH:
-                for i in range(b):
-                    for j in range(n_out):
-                        acts[layer + 1, i, j] = np.float32(tanh(np.float64(acts[layer + 1, i, j])))
-            elif act == RELU:
-                for i in range(b):
-                    for j in range(n_out):
-                        y = acts[layer + 1, i, j]
-                        acts[layer + 1, i, j] = y if y > np.float32(0.0) else np.float32(0.0)
+        at = dense(acts[layer], params, at, dims[layer], dims[layer + 1], act if layer < n_layers - 1 else -1,
+                   acts[layer + 1], b)
 
 
 @compiled
@@ -546,7 +496,7 @@ def _backward(acts, grads, params, w_out_in, at, dims, act, b, grad):
         for j in range(n_out):
             for k in range(n_in):
                 w[j, k] = w_t[k, j]
-        _matmul(grads, slot, grads, 1 - slot, w_out_in, w_at, b, n_out, n_in)
+        matmul(grads[slot], w, grads[1 - slot], b, n_out, n_in)
         slot = 1 - slot
         if act == TANH:
             for i in range(b):
