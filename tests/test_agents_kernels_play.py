@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import hashlib
+
 import numpy as np
 import pytest
 import torch
@@ -113,3 +115,37 @@ def test_a_policy_the_kernels_do_not_serve_runs_on_torch(tmp_path):
     job.run()
     jobs = [r.payload for r in read_log_dir(tmp_path / "log") if r.topic == JOB]
     assert jobs[0]["compute"]["rollout"] == "torch"
+
+
+# (mode, discrete, a random opponent, depth): every path of the evaluation's play
+EVALUATIONS = [("1v1", True, True, 0.0), ("1v1", True, False, 12.0), ("1v1", False, False, 24.0),
+               ("2v2", True, False, 4.0), ("2v2", False, True, 0.0)]
+# pinned with 0.7.0's evaluation, which ran every game's policies to the last game's end
+EVALUATION_DIGEST = "65da612d4e7a90fd"
+
+
+def test_an_evaluation_gives_the_bits_of_playing_every_game():
+    """play.evaluate runs the policies of the games still playing only; its outcomes (and so the
+    curriculum's and the champions' decisions) are those of 0.7.0, which played every game's
+    policies to the end. Networks drawn from numpy, so the digest holds on any machine."""
+    from slimebot.agents.rollout import DISCRETE_TO_BUTTONS
+    from slimebot.envs.core import OBS_DIM, GameConfig, SlimeVolleyCore
+    from slimebot.envs.curriculum import DepthCurriculum
+
+    digest = hashlib.sha256()
+    for mode, discrete, random_opponent, depth in EVALUATIONS:
+        n_learners = 1 if mode == "1v1" else 2
+        dims = np.array([OBS_DIM[mode], 64, 64, 18 if discrete else 5], dtype=np.int64)
+        rng = np.random.default_rng(7)
+        actors, champions = ((rng.standard_normal((n_learners, mlp.size_of(dims))) * 0.3).astype(np.float32)
+                             for _ in range(2))
+        core = SlimeVolleyCore(37, GameConfig(mode=mode), DepthCurriculum(init_depth=depth, stuck=True), seed=12345)
+        lengths, scores, contacts = np.zeros(37, np.int64), np.zeros(37), np.zeros((37, n_learners))
+        streams = np.stack([sampling_stream(12345, k) for k in range(n_learners)])
+        play.evaluate(depth, core.reset(), *core.compiled_buffers(), actors, dims, mlp.TANH, discrete, champions,
+                      random_opponent, streams, sampling_stream(12345, 7), DISCRETE_TO_BUTTONS, lengths, scores,
+                      contacts)
+        assert lengths.min() < lengths.max()  # games end at different steps: the case at stake
+        for array in (lengths, scores, contacts, streams):
+            digest.update(np.ascontiguousarray(array).tobytes())
+    assert digest.hexdigest()[:16] == EVALUATION_DIGEST

@@ -91,23 +91,58 @@ def write_seat_buttons(action, discrete, table, buttons_row):
 
 
 @compiled
-def _play_opponent(obs, n_learners, champions, dims, act, discrete, random_opponent, rng, table, buttons, x,
-                   hidden, logits, log_p, action):
-    """The opposing seats' buttons for every game: random, or each seat's champion network sampled."""
+def _playing(finished, active):
+    """The games still playing, in game order, into ``active``; returns how many."""
+    m = 0
+    for g in range(finished.shape[0]):
+        if not finished[g]:
+            active[m] = g
+            m += 1
+    return m
+
+
+@compiled
+def _play_seat(obs, seat, net, dims, act, discrete, rng, table, buttons, finished, active, m, x, hidden, logits,
+               log_p, action):
+    """One seat's buttons from ``net`` sampled, in the games still playing (``active[:m]``).
+
+    The forward pass runs on those games' rows alone (a row's outputs depend on its own
+    inputs only, so they are the bits it has among all the games); a finished game's draws
+    are passed over, its stream's counter moved as its sample would have moved it, so
+    every playing game draws the numbers it draws when every game is played. A finished
+    game presses nothing: its frames no longer count."""
+    for r in range(m):
+        x[r, :] = obs[active[r], seat]
+    forward(x[:m], net, dims, act, hidden, logits)
+    passed_over = np.uint64(1) if discrete else np.uint64(dims[dims.shape[0] - 1])  # draws per sample
+    r = 0
+    for g in range(obs.shape[0]):
+        if finished[g]:
+            rng[1] += passed_over
+            for b in range(5):
+                buttons[g, seat, b] = np.int8(0)
+            continue
+        sample_row(logits[r], discrete, rng, log_p, action)
+        write_seat_buttons(action, discrete, table, buttons[g, seat])
+        r += 1
+
+
+@compiled
+def _play_opponent(obs, n_learners, champions, dims, act, discrete, random_opponent, rng, table, buttons, finished,
+                   active, m, x, hidden, logits, log_p, action):
+    """The opposing seats' buttons in the games still playing (see :func:`_play_seat`):
+    random, or each seat's champion network sampled."""
     n, p = obs.shape[0], obs.shape[1]
     for k in range(p - n_learners):
         seat = n_learners + k
-        if random_opponent:
-            for g in range(n):
-                for b in range(5):
-                    buttons[g, seat, b] = np.int8(1) if _draw(rng) < 0.5 else np.int8(0)
+        if not random_opponent:
+            _play_seat(obs, seat, champions[k], dims, act, discrete, rng, table, buttons, finished, active, m, x,
+                       hidden, logits, log_p, action)
             continue
         for g in range(n):
-            x[g, :] = obs[g, seat]
-        forward(x, champions[k], dims, act, hidden, logits)
-        for g in range(n):
-            sample_row(logits[g], discrete, rng, log_p, action)
-            write_seat_buttons(action, discrete, table, buttons[g, seat])
+            for b in range(5):
+                pressed = _draw(rng) < 0.5  # drawn for a finished game too: the stream's order stays
+                buttons[g, seat, b] = np.int8(1) if pressed and not finished[g] else np.int8(0)
 
 
 @compiled
@@ -144,6 +179,8 @@ def rollout(n_steps, depth, obs, episode_starts, floats, ints, words, touching, 
     done = np.empty(n, dtype=np.bool_)
     one_obs = np.empty((1, d), dtype=np.float32)
     one_value = np.empty((1, 1), dtype=np.float32)
+    no_game_over = np.zeros(n, dtype=np.bool_)  # a rollout plays every game at every step
+    every_game = np.arange(n)
     (_, _, _, _, _, _, _, end_counts), _ = _float_state(floats, n, p)
     (_, _, _, _, _, _, end_t, _), _ = _int_state(ints, n, p)
     ended = 0
@@ -159,7 +196,7 @@ def rollout(n_steps, depth, obs, episode_starts, floats, ints, words, touching, 
                 buf_values[l, t, g] = values[g, 0]
                 write_seat_buttons(buf_actions[l, t, g], discrete, table, buttons[g, l])
         _play_opponent(obs, n_learners, champions, actor_dims, act, discrete, random_opponent, opponent_rng, table,
-                       buttons, x, hidden, logits, log_p, action)
+                       buttons, no_game_over, every_game, n, x, hidden, logits, log_p, action)
         _step_games(buttons, depth, next_obs, reward, done, floats, ints, words, touching, end_obs, constant_floats,
                     constant_ints)
         for g in range(n):
@@ -211,7 +248,9 @@ def evaluate(depth, obs, floats, ints, words, touching, end_obs, constant_floats
     """Play every game until its first episode ends (the learners' actors sampled, the opponent
     as in :func:`rollout`); write each game's first episode's length [N], the learners' score
     [N] (seat 0's: a team shares it) and each learner's contacts [N, L]. Games whose episode
-    is over are stepped on with the others and no longer count. Returns the steps played."""
+    is over are stepped on with the others and no longer count; their policies are not run
+    (:func:`_play_seat`: the playing games' bits are those of playing every game). Returns
+    the steps played."""
     n, p, d = obs.shape[0], obs.shape[1], obs.shape[2]
     n_learners = actors.shape[0]
     a = actor_dims[actor_dims.shape[0] - 1]
@@ -224,20 +263,18 @@ def evaluate(depth, obs, floats, ints, words, touching, end_obs, constant_floats
     reward = np.empty((n, p), dtype=np.float32)
     done = np.empty(n, dtype=np.bool_)
     finished = np.zeros(n, dtype=np.bool_)
+    active = np.empty(n, dtype=np.int64)
     (_, _, _, _, _, _, _, end_counts), _ = _float_state(floats, n, p)
     (_, _, _, _, _, _, end_t, _), _ = _int_state(ints, n, p)
     playing = n
     steps = 0
     while playing > 0:
+        m = _playing(finished, active)  # late in training the longest episodes run alone
         for l in range(n_learners):
-            for g in range(n):
-                x[g, :] = obs[g, l]
-            forward(x, actors[l], actor_dims, act, hidden, logits)
-            for g in range(n):
-                sample_row(logits[g], discrete, rngs[l], log_p, action)
-                write_seat_buttons(action, discrete, table, buttons[g, l])
+            _play_seat(obs, l, actors[l], actor_dims, act, discrete, rngs[l], table, buttons, finished, active, m, x,
+                       hidden, logits, log_p, action)
         _play_opponent(obs, n_learners, champions, actor_dims, act, discrete, random_opponent, opponent_rng, table,
-                       buttons, x, hidden, logits, log_p, action)
+                       buttons, finished, active, m, x, hidden, logits, log_p, action)
         _step_games(buttons, depth, obs, reward, done, floats, ints, words, touching, end_obs, constant_floats,
                     constant_ints)
         steps += 1
