@@ -32,6 +32,7 @@ HELP_FLAGS = ("-h", "--help")
 COMMANDS: dict[str, tuple[str, str]] = {
     "train": ("slimebot.agents.train_cli", "run one training job from a job TOML file"),
     "sweep": ("slimebot.orchestrator.sweep_cli", "run, inspect, retry or cancel a sweep of jobs"),
+    "search": ("slimebot.orchestrator.search", "run a random or Optuna search over job keys, or show its best trial"),
     "figures": ("slimebot.results.cli", "regenerate the thesis's figures and tables from a sweep's logs"),
     "replay": ("slimebot.agents.replay_cli", "watch trained agents play: video and 3D MCAP scene"),
     "eval": ("slimebot.agents.eval_cli", "evaluate a finished job's final policy at chosen depths (no forgetting)"),

@@ -245,6 +245,8 @@ class _Session:
             while True:
                 try:
                     self._tick(stopping=stop_requests > 0)
+                    if on_tick is not None:  # before the end check: a search's driver adds its next trials here
+                        on_tick(self.queue)
                     if stop_requests:
                         if not self.tasks:
                             return True
@@ -252,8 +254,6 @@ class _Session:
                             raise KeyboardInterrupt  # the tasks did not answer: stop waiting
                     elif not self.tasks and self.queue.unfinished() == 0:
                         return False
-                    if on_tick is not None:
-                        on_tick(self.queue)
                     time.sleep(TICK_S)
                 except KeyboardInterrupt:
                     stop_requests += 1

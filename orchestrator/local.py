@@ -94,6 +94,8 @@ class LocalBackend:
         while True:
             try:
                 self._reap(queue)
+                if on_tick is not None:  # before the end check: a search's driver adds its next trials here
+                    on_tick(queue)
                 if stop_requests:
                     if not self._processes:
                         return True
@@ -101,8 +103,6 @@ class LocalBackend:
                     if not self._processes and queue.unfinished() == 0:
                         return False
                     self._start_workers(queue, db_path, sweep_dir)
-                if on_tick is not None:
-                    on_tick(queue)
                 time.sleep(TICK_S)
             except KeyboardInterrupt:
                 stop_requests += 1

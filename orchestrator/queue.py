@@ -283,6 +283,12 @@ class JobQueue:
         row = self._db.execute("SELECT value FROM meta WHERE key = ?", (key,)).fetchone()
         return default if row is None else json.loads(row[0])
 
+    def meta_items(self, prefix: str) -> dict[str, Any]:
+        """Every meta entry whose key starts with ``prefix``, by key, in key order."""
+        rows = self._db.execute("SELECT key, value FROM meta WHERE key >= ? AND key < ? ORDER BY key",
+                                (prefix, prefix + "\uffff"))
+        return {row[0]: json.loads(row[1]) for row in rows}
+
     def remove(self, job_ids: Iterable[str]) -> list[str]:
         """Take jobs out of the queue for good (``slimebot sweep remove``): a sweep file
         that still lists them does not add them back. A running job must stop first."""

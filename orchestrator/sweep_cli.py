@@ -59,19 +59,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                      help="set a job key in every job of the sweep, as its [base] would (not a [grid] axis), "
                           "e.g. ppo.learning_rate=3e-4 total_steps=2_000_000")
     run.add_argument("--results", type=Path, required=True, help="results folder; the sweep goes to DIR/<sweep name>/")
-    run.add_argument("--workers", type=int, default=None,
-                     help=f"local worker processes, or the workers of --dask local (default: the number of "
-                          f"cores, {os.cpu_count()})")
-    run.add_argument("--dask", metavar="ADDRESS", default=None,
-                     help="run on a Dask cluster: a scheduler address (tcp://HOST:PORT) whose workers share "
-                          "the results folder, or 'local' for a LocalCluster on this machine")
-    run.add_argument("--dask-scheduler-file", metavar="PATH", type=Path, default=None,
-                     help="run on the Dask cluster whose scheduler wrote PATH "
-                          "('dask scheduler --scheduler-file PATH'; what HPC job scripts pass around)")
-    run.add_argument("--max-attempts", type=int, default=DEFAULT_MAX_ATTEMPTS,
-                     help=f"attempts per job before it is failed (default {DEFAULT_MAX_ATTEMPTS})")
-    run.add_argument("--lease-seconds", type=float, default=DEFAULT_LEASE_S,
-                     help=f"how long a silent worker keeps its job before another may take it (default {DEFAULT_LEASE_S:g})")
+    add_backend_arguments(run)
     run.add_argument("--allow-changes", action="store_true",
                      help="the sweep file's jobs changed since the folder was made: add the new jobs (the "
                           "existing ones are kept; a raised total_steps continues them)")
@@ -92,6 +80,23 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         command.add_argument("job_ids", nargs="*", metavar="JOB_ID", help="only these jobs (default: all)")
 
 
+def add_backend_arguments(parser: argparse.ArgumentParser) -> None:
+    """Where the jobs run and how hard the queue tries: ``sweep run``'s and ``search run``'s options."""
+    parser.add_argument("--workers", type=int, default=None,
+                        help=f"local worker processes, or the workers of --dask local (default: the number of "
+                             f"cores, {os.cpu_count()})")
+    parser.add_argument("--dask", metavar="ADDRESS", default=None,
+                        help="run on a Dask cluster: a scheduler address (tcp://HOST:PORT) whose workers share "
+                             "the results folder, or 'local' for a LocalCluster on this machine")
+    parser.add_argument("--dask-scheduler-file", metavar="PATH", type=Path, default=None,
+                        help="run on the Dask cluster whose scheduler wrote PATH "
+                             "('dask scheduler --scheduler-file PATH'; what HPC job scripts pass around)")
+    parser.add_argument("--max-attempts", type=int, default=DEFAULT_MAX_ATTEMPTS,
+                        help=f"attempts per job before it is failed (default {DEFAULT_MAX_ATTEMPTS})")
+    parser.add_argument("--lease-seconds", type=float, default=DEFAULT_LEASE_S,
+                        help=f"how long a silent worker keeps its job before another may take it (default {DEFAULT_LEASE_S:g})")
+
+
 def _add_results_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--results", type=Path, required=True, help="a results folder, or one sweep's folder")
     parser.add_argument("--sweep", default=None, help="only this sweep (a folder name under --results)")
@@ -105,7 +110,7 @@ def main(args: argparse.Namespace) -> int:
 
 
 def run(args: argparse.Namespace) -> int:
-    backend = _make_backend(args)
+    backend = backend_from_args(args)
     overrides = parse_overrides(args.overrides)
     sweep, sweep_dir, db_path, continued = _open_sweep(args.sweep_file, args.results, args.allow_changes, backend,
                                                        overrides)
@@ -190,7 +195,7 @@ def _run_backend(backend: Backend, db_path: Path, sweep_dir: Path, progress: boo
         return [job_status(row) for row in queue.jobs()], interrupted
 
 
-def _make_backend(args: argparse.Namespace) -> Backend:
+def backend_from_args(args: argparse.Namespace) -> Backend:
     """The backend the command line asks for."""
     dask = args.dask
     if args.dask_scheduler_file is not None:
