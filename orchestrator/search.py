@@ -130,7 +130,8 @@ class Dimension:
             return optuna.distributions.CategoricalDistribution(list(self.values))
         if self.kind == "int":
             return optuna.distributions.IntDistribution(*self.values)
-        return optuna.distributions.FloatDistribution(*self.values, log=self.kind == "log_uniform")
+        low, high = self.values
+        return optuna.distributions.FloatDistribution(low, high, log=self.kind == "log_uniform")
 
 
 @dataclass(frozen=True)
@@ -474,7 +475,7 @@ def trial_table(search_dir: Path) -> tuple[list[dict[str, Any]], dict[str, Any] 
     with JobQueue(search_dir / QUEUE_FILENAME) as queue:
         trials, rows = load_trials(queue), {row.id: row for row in queue.jobs()}
         objective_kind = queue.meta("search", {}).get("objective", "final")
-    table = []
+    table: list[dict[str, Any]] = []
     for trial in trials:
         row = rows.get(trial.job_id)
         state = trial_state(trial, row)
@@ -617,7 +618,7 @@ def main(args: argparse.Namespace) -> int:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from slimebot.orchestrator.sweep_cli import EXIT_INTERRUPTED, backend_from_args
+    from slimebot.orchestrator.sweep_cli import EXIT_FAILED, EXIT_INTERRUPTED, backend_from_args
 
     backend = backend_from_args(args)
     search = read_search_file(args.search_file)
@@ -627,8 +628,9 @@ def _run(args: argparse.Namespace) -> int:
     print(f"search {search.name}: {search.trials} trials ({search.sampler} sampler, {parallel} at once, "
           f"pruning {search.pruning.rule}), {backend.describe()}")
     search_dir, interrupted = run_search(search, args.results, backend, parallel, progress=not args.quiet)
-    print(format_trials(search_dir, *trial_table(search_dir), search.trials))
+    table, best = trial_table(search_dir)
+    print(format_trials(search_dir, table, best, search.trials))
     if interrupted:
         print("interrupted: running trials were checkpointed; run the same command again to resume", file=sys.stderr)
         return EXIT_INTERRUPTED
-    return 0
+    return EXIT_FAILED if any(t["state"] == "failed" for t in table) else 0

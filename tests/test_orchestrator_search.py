@@ -16,9 +16,13 @@ import pytest
 from slimebot.orchestrator.queue import JobQueue
 from slimebot.orchestrator.search import (Pruning, Trial, load_trials, parse_search, prune_bar, read_search_file,
                                           suggest)
-from tests.test_orchestrator_run import HELD_AT, assert_logged_once, slimebot, wait_for
+from tests.test_orchestrator_run import HELD_AT, TINY, assert_logged_once, slimebot, wait_for
 
 ROOT = Path(__file__).resolve().parent.parent
+# the tiny sweep's base job, evaluated and checkpointed every rollout pair (an evaluation after
+# step 0 is in a closed segment by HELD_AT)
+TINY_BASE = (TINY[TINY.index("[base]"):TINY.index("[grid]")]
+             .replace("checkpoint_every = 4096", "checkpoint_every = 2048").replace("eval_every = 8192", "eval_every = 2048"))
 TINY_SEARCH = """
 [search]
 name = "tiny"
@@ -26,22 +30,7 @@ trials = {trials}
 seed = 3
 [search.pruning]
 {pruning}
-[base]
-mode = "1v1"
-total_steps = {total_steps}
-checkpoint_every = 2048
-[base.env]
-n_games = 16
-[base.curriculum]
-delta = 50.0
-eval_every = 2048
-eval_episodes = 2
-[base.selfplay]
-champion_threshold = -9.0
-[base.ppo]
-preset = "parallel"
-n_steps = 128
-batch_size = 256
+""" + TINY_BASE.replace("{", "{{").replace("}", "}}").replace("{{total_steps}}", "{total_steps}") + """
 [space]
 "ppo.learning_rate" = {{log_uniform = [1e-4, 1e-2]}}
 "ppo.n_epochs" = {{int = [1, 2]}}
