@@ -25,7 +25,7 @@ A search file (TOML)::
     "ppo.learning_rate" = {log_uniform = [1e-4, 1e-2]}
     "curriculum.delta" = {uniform = [500, 2500]}
     "ppo.n_epochs" = {int = [3, 10]}
-    "env.reward" = {choice = ["common", "shaped"]      # 2v2 jobs}
+    "env.reward" = {choice = ["common", "shaped"]}   # a 2v2 key
 
 Ask and tell through the queue
 ------------------------------
