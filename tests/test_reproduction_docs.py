@@ -70,3 +70,16 @@ def test_the_thesis_v3_report_is_what_its_committed_bundles_give(tmp_path):
     assert json.loads((tmp_path / "claims.json").read_text()) == json.loads((folder / "claims.json").read_text())
     made = re.compile(r"generated \d{4}-\d\d-\d\d \d\d:\d\d UTC")
     assert made.sub("", (tmp_path / "report.md").read_text()) == made.sub("", (folder / "report.md").read_text())
+
+
+def test_a_part_split_by_seeds_runs_its_part_s_jobs_once():
+    """program.toml lets a part run in pieces by seeds (the same [base], a subset of [grid] seed):
+    the pieces' jobs are the part's registered jobs, each in exactly one piece."""
+    from slimebot.orchestrator.sweep import read_sweep_file
+
+    folder = REPO / "sweeps" / "thesis-v3"
+    plan = json.loads((REPO / "docs" / "reproduction" / "thesis-v3" / "claims-registered.json").read_text())["plan"]
+    part = set(read_sweep_file(folder / "part-03-delta500.toml").job_ids)
+    pieces = [set(read_sweep_file(f).job_ids) for f in sorted(folder.glob("part-03?-delta500-seeds-*.toml"))]
+    assert len(pieces) == 2 and pieces[0].isdisjoint(pieces[1]) and pieces[0] | pieces[1] == part
+    assert part <= set(plan)
