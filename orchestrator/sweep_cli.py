@@ -4,7 +4,7 @@
                                                  | --dask local | --dask-scheduler-file PATH]
     slimebot sweep status --results DIR [--sweep NAME] [--json]
     slimebot sweep retry  --results DIR [--sweep NAME] [JOB_ID ...]
-    slimebot sweep cancel --results DIR [--sweep NAME] [JOB_ID ...]
+    slimebot sweep cancel --results DIR [--sweep NAME] (JOB_ID ... | --all)
     slimebot sweep remove --results DIR [--sweep NAME] JOB_ID ...
 
 ``run`` writes ``DIR/<sweep name>/``: the queue (``queue.sqlite``), a copy of the sweep
@@ -73,11 +73,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     _add_results_arguments(remove)
     remove.add_argument("job_ids", nargs="+", metavar="JOB_ID", help="the jobs to remove")
 
-    for name, text in (("retry", "put failed and cancelled jobs back in the queue"),
-                       ("cancel", "cancel pending and running jobs (running ones checkpoint and stop)")):
-        command = commands.add_parser(name, help=text)
-        _add_results_arguments(command)
-        command.add_argument("job_ids", nargs="*", metavar="JOB_ID", help="only these jobs (default: all)")
+    retry = commands.add_parser("retry", help="put failed and cancelled jobs back in the queue")
+    _add_results_arguments(retry)
+    retry.add_argument("job_ids", nargs="*", metavar="JOB_ID", help="only these jobs (default: all)")
+
+    cancel = commands.add_parser("cancel", help="cancel pending and running jobs (running ones checkpoint and stop)")
+    _add_results_arguments(cancel)
+    # no default of "all": a script's empty list of ids must not stop a whole sweep
+    cancel.add_argument("job_ids", nargs="*", metavar="JOB_ID", help="the jobs to cancel")
+    cancel.add_argument("--all", action="store_true", help="cancel every pending and running job of the sweep")
 
 
 def add_backend_arguments(parser: argparse.ArgumentParser) -> None:
@@ -299,6 +303,10 @@ def retry(args: argparse.Namespace) -> int:
 
 
 def cancel(args: argparse.Namespace) -> int:
+    if bool(args.job_ids) == args.all:
+        raise UserInputError("cancel: name the jobs to cancel (JOB_ID ...) or pass --all, not both" if args.all else
+                             "cancel: no job named; name the jobs to cancel (JOB_ID ...), or pass --all to cancel "
+                             "every pending and running job")
     return _move(args, "cancel", "cancelled (running ones stop at their next heartbeat)")
 
 

@@ -413,3 +413,13 @@ def test_dask_tasks_stop_when_their_launcher_is_lost_and_a_new_launcher_resumes(
     rerun = run_sweep(sweep, results, "--dask", dask_cluster, "--lease-seconds", "4")  # waits out the old lease
     assert rerun.returncode == 0, rerun.stderr
     assert_all_done_once(results)
+
+
+def test_cancel_names_its_jobs_or_says_all(tmp_path):
+    """An empty list of job ids (a script's variable that came out empty) cancels nothing:
+    'sweep cancel' needs the jobs or --all."""
+    done = subprocess.run(slimebot("sweep", "cancel", "--results", str(tmp_path)), capture_output=True, text=True)
+    assert done.returncode == 2
+    assert done.stderr.strip().splitlines()[-1] == (
+        "slimebot sweep: error: cancel: no job named; name the jobs to cancel (JOB_ID ...), or pass --all to cancel "
+        "every pending and running job")
