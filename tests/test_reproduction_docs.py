@@ -74,12 +74,27 @@ def test_the_thesis_v3_report_is_what_its_committed_bundles_give(tmp_path):
 
 def test_a_part_split_by_seeds_runs_its_part_s_jobs_once():
     """program.toml lets a part run in pieces by seeds (the same [base], a subset of [grid] seed):
-    the pieces' jobs are the part's registered jobs, each in exactly one piece."""
+    the pieces' jobs are the part's registered jobs, and each committed piece's bundle holds only
+    its own file's jobs, none of them in another bundle. A piece cut at a job boundary leaves its
+    last jobs to a later piece (part-03b's seed 9 to part-03c), so files may share jobs; bundles may not."""
     from slimebot.orchestrator.sweep import read_sweep_file
+    from slimebot.results.bundle import read_bundle
 
     folder = REPO / "sweeps" / "thesis-v3"
-    plan = json.loads((REPO / "docs" / "reproduction" / "thesis-v3" / "claims-registered.json").read_text())["plan"]
-    part = set(read_sweep_file(folder / "part-03-delta500.toml").job_ids)
-    pieces = [set(read_sweep_file(f).job_ids) for f in sorted(folder.glob("part-03?-delta500-seeds-*.toml"))]
-    assert len(pieces) == 2 and pieces[0].isdisjoint(pieces[1]) and pieces[0] | pieces[1] == part
-    assert part <= set(plan)
+    docs = REPO / "docs" / "reproduction" / "thesis-v3"
+    plan = json.loads((docs / "claims-registered.json").read_text())["plan"]
+    split = {"part-03": "part-03-delta500.toml", "part-04": "part-04-team-2d.toml"}
+    bundled: dict[str, str] = {}
+    for name, part_file in split.items():
+        part = set(read_sweep_file(folder / part_file).job_ids)
+        pieces = {f.name[:8]: set(read_sweep_file(f).job_ids) for f in sorted(folder.glob(f"{name}?-*.toml"))}
+        assert len(pieces) >= 2 and set().union(*pieces.values()) == part, name
+        assert part <= set(plan)
+        for piece, jobs in pieces.items():
+            bundle = docs / f"{piece}.bundle.zip"
+            if bundle.exists():
+                manifest, _ = read_bundle(bundle)
+                ids = {job["id"] for job in manifest["jobs"]}
+                assert ids <= jobs, f"{bundle.name} holds jobs its piece file does not"
+                assert not ids & set(bundled), f"{bundle.name} shares jobs with another bundle"
+                bundled.update(dict.fromkeys(ids, piece))
