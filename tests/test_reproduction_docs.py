@@ -84,7 +84,7 @@ def test_a_part_split_by_seeds_runs_its_part_s_jobs_once():
     docs = REPO / "docs" / "reproduction" / "thesis-v3"
     plan = json.loads((docs / "claims-registered.json").read_text())["plan"]
     split = {"part-03": "part-03-delta500.toml", "part-04": "part-04-team-2d.toml"}
-    bundled: dict[str, str] = {}
+    bundled: set[str] = set()
     for name, part_file in split.items():
         part = set(read_sweep_file(folder / part_file).job_ids)
         pieces = {f.name[:8]: set(read_sweep_file(f).job_ids) for f in sorted(folder.glob(f"{name}?-*.toml"))}
@@ -96,5 +96,5 @@ def test_a_part_split_by_seeds_runs_its_part_s_jobs_once():
                 manifest, _ = read_bundle(bundle)
                 ids = {job["id"] for job in manifest["jobs"]}
                 assert ids <= jobs, f"{bundle.name} holds jobs its piece file does not"
-                assert not ids & set(bundled), f"{bundle.name} shares jobs with another bundle"
-                bundled.update(dict.fromkeys(ids, piece))
+                assert not ids & bundled, f"{bundle.name} shares jobs with another bundle"
+                bundled |= ids
