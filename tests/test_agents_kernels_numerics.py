@@ -57,3 +57,15 @@ def test_the_same_bits_as_committed():
 
 
 GOLDEN_DIGEST = "50616adc26e55f83"
+
+
+@pytest.mark.parametrize("rows, n", [(1, 64), (7, 64), (3, 5), (2, 1)])
+def test_tanh_rows_gives_tanh_s_bits_in_place(rows, n):
+    """The forward passes' tanh (over a block, in passes) computes each element as the scalar
+    tanh does, rounded to float32; the columns past n are not touched."""
+    block = np.concatenate([WIDE, np.full(rows * (n + 3), 0.5)])[:rows * (n + 3)].astype(np.float32)
+    block = block.reshape(rows, n + 3)
+    expected = block.copy()
+    expected[:, :n] = np.array([[np.float32(numerics.tanh(float(v))) for v in row[:n]] for row in block])
+    numerics.tanh_rows(block, rows, n)
+    assert np.array_equal(block.view(np.int32), expected.view(np.int32))

@@ -23,7 +23,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from slimebot.agents.kernels.numerics import tanh
+from slimebot.agents.kernels.numerics import tanh_rows
 from slimebot.envs.jit import compiled
 
 TANH, RELU = 0, 1
@@ -124,10 +124,10 @@ def dense(x, params, at, n_in, n_out, act, y, rows):
     for i in range(rows):
         for j in range(n_out):
             y[i, j] = y[i, j] + b[j]
-        if act == TANH:
-            for j in range(n_out):
-                y[i, j] = np.float32(tanh(np.float64(y[i, j])))
-        elif act == RELU:
+    if act == TANH:
+        tanh_rows(y, rows, n_out)
+    elif act == RELU:
+        for i in range(rows):
             for j in range(n_out):
                 y[i, j] = y[i, j] if y[i, j] > np.float32(0.0) else np.float32(0.0)
     return at + n_in * n_out + n_out

@@ -19,7 +19,8 @@ torch's float32 results as torch's own libraries are to each other
   over [0, 128]). y is clamped at 128: e^-128 is below float32's smallest number, so
   nothing stored as float32 moves.
 - :func:`expm1_neg` is e^-y - 1 the same way, doubling the argument as e^2z - 1 = m (m + 2),
-  so that :func:`tanh` = -m / (2 + m) does not cancel near 0; :func:`sigmoid` takes e^-|x|
+  so that :func:`tanh` = -m / (2 + m) does not cancel near 0 (:func:`tanh_rows`: the same
+  operations over a block of float32, in passes that the CPU overlaps); :func:`sigmoid` takes e^-|x|
   from :func:`exp_neg` and :func:`exp` takes 1/e^-x for x > 0. Neither branches (the
   clamps and the sign are selects), so a loop of them vectorizes.
 - :func:`log` (x in (0, 2^126]): x scaled by powers of two (exact) into [sqrt(1/2), sqrt(2)),
@@ -80,31 +81,26 @@ def exp(x):
 
 
 @compiled
-def expm1_neg(y):
-    """e^-y - 1 for y >= 0 (float64), clamped as :func:`exp_neg`: m = e^z - 1 for z = -y/256
-    from its Taylor series (no cancellation near 0), then eight doublings of the argument,
-    e^2z - 1 = m (m + 2), which keep the relative error near m's."""
-    z = min(y, _EXP_NEG_MAX) * (-1.0 / 256.0)
-    p = _F15
-    p = p * z + _F14
-    p = p * z + _F13
-    p = p * z + _F12
-    p = p * z + _F11
-    p = p * z + _F10
-    p = p * z + _F9
-    p = p * z + _F8
-    p = p * z + _F7
-    p = p * z + _F6
-    p = p * z + _F5
-    p = p * z + _F4
-    p = p * z + _F3
-    p = p * z + _F2
-    p = p * z + _F1
-    m = p * z
-    m = m * (m + 2.0)
-    m = m * (m + 2.0)
-    m = m * (m + 2.0)
-    m = m * (m + 2.0)
+def _expm1_series_head(z):
+    """The first two Horner steps of e^z - 1's Taylor series (1/15! down to 1/13!)."""
+    return (_F15 * z + _F14) * z + _F13
+
+
+@compiled
+def _expm1_series_middle(p, z):
+    """Horner steps 1/12! down to 1/7!."""
+    return (((((p * z + _F12) * z + _F11) * z + _F10) * z + _F9) * z + _F8) * z + _F7
+
+
+@compiled
+def _expm1_series_tail(p, z):
+    """Horner steps 1/6! down to 1/1!."""
+    return (((((p * z + _F6) * z + _F5) * z + _F4) * z + _F3) * z + _F2) * z + _F1
+
+
+@compiled
+def _double_four_times(m):
+    """e^z - 1 to e^16z - 1: four doublings of the argument, e^2z - 1 = m (m + 2)."""
     m = m * (m + 2.0)
     m = m * (m + 2.0)
     m = m * (m + 2.0)
@@ -112,12 +108,62 @@ def expm1_neg(y):
 
 
 @compiled
+def _expm1_argument(y):
+    """z = -y/256 with y clamped as :func:`exp_neg`'s (the division exact: a power of two)."""
+    return min(y, _EXP_NEG_MAX) * (-1.0 / 256.0)
+
+
+@compiled
+def expm1_neg(y):
+    """e^-y - 1 for y >= 0 (float64), clamped as :func:`exp_neg`: m = e^z - 1 for z = -y/256
+    from its Taylor series (no cancellation near 0), then eight doublings of the argument,
+    e^2z - 1 = m (m + 2), which keep the relative error near m's."""
+    z = _expm1_argument(y)
+    m = _expm1_series_tail(_expm1_series_middle(_expm1_series_head(z), z), z) * z
+    return _double_four_times(_double_four_times(m))
+
+
+@compiled
+def _tanh_from_expm1(m, x):
+    """tanh(x) from m = e^-2|x| - 1: -m / (2 + m), with x's sign (a select, not a branch)."""
+    t = -m / (2.0 + m)
+    return t if x >= 0.0 else -t
+
+
+@compiled
 def tanh(x):
     """tanh(x) (float64), its sign x's: -m / (2 + m) with m = e^-2|x| - 1 (:func:`expm1_neg`),
     which does not cancel near 0 as (1 - e) / (1 + e) would. No branch: it vectorizes."""
-    m = expm1_neg(2.0 * abs(x))
-    t = -m / (2.0 + m)
-    return t if x >= 0.0 else -t
+    return _tanh_from_expm1(expm1_neg(2.0 * abs(x)), x)
+
+
+@compiled
+def tanh_rows(y, rows, n):
+    """y[:rows, :n] = tanh(y[:rows, :n]) in place (float32 in and out, float64 between): each
+    element exactly as :func:`tanh` computes it, so the same bits.
+
+    Why in passes: one element's tanh is a chain of about 47 dependent operations, and a
+    loop that runs the whole chain per element leaves the CPU waiting on their latency (its
+    out-of-order window holds only a few chains at once). Cut into five passes over a row,
+    each pass a short chain per element, the window holds many elements' chains at once,
+    and every pass vectorizes across the row. Same operations per element, in the same
+    order: no bit moves (``tests/test_agents_kernels_numerics.py``)."""
+    scratch = np.empty((2, n))
+    z = scratch[0]
+    p = scratch[1]
+    for i in range(rows):
+        row = y[i, :n]
+        for j in range(n):
+            z[j] = _expm1_argument(2.0 * abs(np.float64(row[j])))
+            p[j] = _expm1_series_head(z[j])
+        for j in range(n):
+            p[j] = _expm1_series_middle(p[j], z[j])
+        for j in range(n):
+            p[j] = _expm1_series_tail(p[j], z[j]) * z[j]
+        for j in range(n):
+            p[j] = _double_four_times(p[j])
+        for j in range(n):
+            row[j] = np.float32(_tanh_from_expm1(_double_four_times(p[j]), np.float64(row[j])))
 
 
 @compiled
