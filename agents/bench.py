@@ -5,9 +5,10 @@ depth 0 against a champion (a frozen copy of the learner, so the opponent costs 
 forward pass as in a real run), with one torch thread:
 
 - ``steps_per_s``: game steps per CPU second of rollouts plus PPO updates, after one
-  warm-up rollout. CPU seconds of this process (one torch thread, so one core) rather than
-  wall seconds, because the machines this runs on are shared: with the core to itself the
-  two agree; ``wall_steps_per_s`` is the wall-clock figure;
+  warm-up rollout and evaluation (on a fresh checkout they compile the kernels). CPU
+  seconds of this process (one torch thread, so one core) rather than wall seconds,
+  because the machines this runs on are shared: with the core to itself the two agree;
+  ``wall_steps_per_s`` is the wall-clock figure;
 - ``steps_per_s_with_eval``: the same with the recipe's evaluation added at its
   frequency (every 100,000 steps, 100 episodes in 1v1, 30 in 2v2): one evaluation is
   timed, and its time is charged per 100,000 steps.
@@ -90,7 +91,9 @@ class BenchJob:
     A real job (:class:`slimebot.agents.job.TrainingJob`, its log included) whose champion is
     the learners themselves (a frozen copy: the opponent costs its forward pass as in a real
     run); with ``trained`` (a model zip), its policy plays at depth 24, the depth kept. One
-    warm-up rollout before the first round. Use it as a context manager.
+    warm-up rollout and one warm-up evaluation before the first round: the first call of a
+    compiled kernel in a process loads it from the cache, or compiles it on a fresh
+    checkout, and an untimed call keeps that out of the figures. Use it as a context manager.
     """
 
     def __init__(self, mode: str, preset: str, trained: Path | None = None):
@@ -108,6 +111,7 @@ class BenchJob:
             self.job.learners[0].load_policy(trained)
         self.job.opponent.policies = [learner.frozen_policy() for learner in self.job.learners]
         self.job.rollout_and_update()  # warm-up
+        self.job.evaluate()
 
     def __enter__(self) -> "BenchJob":
         return self
