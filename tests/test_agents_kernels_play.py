@@ -52,13 +52,40 @@ def test_the_compiled_networks_compute_sb3_s_to_float32_rounding(obs_dim, action
 
 
 def _draws(logits: np.ndarray, discrete: bool, n: int):
+    """n draws of one head's output, as a rollout draws them (its numbers, then each draw)."""
     rng = sampling_stream(3, 0)
-    log_p = np.empty(logits.size, dtype=np.float32)
+    log_p, probs, scratch, _ = play.sampling_scratch(1, logits.size)
+    play.log_softmax_rows(logits[None], 1, log_p, probs, scratch)
     actions = np.empty((n, 1 if discrete else logits.size), dtype=np.float32)
     log_probs = np.empty(n, dtype=np.float32)
     for i in range(n):
-        log_probs[i] = play.sample_row(logits, discrete, rng, log_p, actions[i])
+        log_probs[i] = play.draw_row(logits, log_p[0], probs[0], discrete, rng, actions[i])
     return actions, log_probs
+
+
+def _row_alone(logits: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """One row's log-softmax and probabilities, written as one loop per action in plain
+    Python over the scalar functions (the definition the block's passes must keep)."""
+    from slimebot.agents.kernels.numerics import exp, exp_neg, log
+
+    top = max(float(v) for v in logits)
+    lse = top + log(sum(exp_neg(top - float(v)) for v in logits))
+    log_p = np.array([np.float32(float(v) - lse) for v in logits], dtype=np.float32)
+    return log_p, np.array([np.float32(exp(float(v))) for v in log_p], dtype=np.float32)
+
+
+def test_a_block_of_rows_gives_each_row_its_bits_alone():
+    """log_softmax_rows runs the e^ of every row and action as one block: each row's
+    log-probabilities and probabilities are bit for bit those of the row alone."""
+    logits = np.random.default_rng(4).normal(0, 4, (37, 18)).astype(np.float32)
+    logits[3] = 0.0  # ties, and a uniform row
+    logits[5, :2] = 60.0  # one action far above the rest: e^-(l - max) below float32
+    log_p, probs, scratch, _ = play.sampling_scratch(40, 18)
+    play.log_softmax_rows(logits, 37, log_p, probs, scratch)
+    for i, row in enumerate(logits):
+        alone_log_p, alone_probs = _row_alone(row)
+        np.testing.assert_array_equal(log_p[i].view(np.int32), alone_log_p.view(np.int32))
+        np.testing.assert_array_equal(probs[i].view(np.int32), alone_probs.view(np.int32))
 
 
 def test_discrete_draws_follow_sb3_s_categorical_and_give_its_log_probs():

@@ -18,6 +18,8 @@ torch's float32 results as torch's own libraries are to each other
   then eight squarings (each doubles the relative error: at most 5.2e-14 in all, measured
   over [0, 128]). y is clamped at 128: e^-128 is below float32's smallest number, so
   nothing stored as float32 moves.
+  :func:`exp_neg_block` and :func:`exp_block` run the same operations over a block of
+  numbers in passes (the softmax of the sampler and of the update), the same bits.
 - :func:`expm1_neg` is e^-y - 1 the same way, doubling the argument as e^2z - 1 = m (m + 2),
   so that :func:`tanh` = -m / (2 + m) does not cancel near 0 (:func:`tanh_rows`: the same
   operations over a block of float32, in passes that the CPU overlaps); :func:`sigmoid` takes e^-|x|
@@ -43,33 +45,53 @@ _EXP_NEG_MAX = 128.0
 
 
 @compiled
+def _reduced_argument(y):
+    """z = -y/256 with y clamped at 128 (the division exact: a power of two): e^-y = (e^z)^256."""
+    return min(y, _EXP_NEG_MAX) * (-1.0 / 256.0)
+
+
+@compiled
+def _exp_series_head(z):
+    """The first five Horner steps of e^z's Taylor series (1/14! down to 1/9!)."""
+    return ((((_F14 * z + _F13) * z + _F12) * z + _F11) * z + _F10) * z + _F9
+
+
+@compiled
+def _exp_series_tail(p, z):
+    """Horner steps 1/8! down to 1/0!."""
+    return ((((((((p * z + _F8) * z + _F7) * z + _F6) * z + _F5) * z + _F4) * z + _F3) * z + _F2) * z + _F1) * z + _F0
+
+
+@compiled
+def _square_four_times(p):
+    """p^16."""
+    p = p * p
+    p = p * p
+    p = p * p
+    return p * p
+
+
+@compiled
 def exp_neg(y):
     """e^-y for y >= 0 (float64); y above 128 gives e^-128 (below any float32)."""
-    y = min(y, _EXP_NEG_MAX)
-    z = y * (-1.0 / 256.0)  # exact: a power of two
-    p = _F14
-    p = p * z + _F13
-    p = p * z + _F12
-    p = p * z + _F11
-    p = p * z + _F10
-    p = p * z + _F9
-    p = p * z + _F8
-    p = p * z + _F7
-    p = p * z + _F6
-    p = p * z + _F5
-    p = p * z + _F4
-    p = p * z + _F3
-    p = p * z + _F2
-    p = p * z + _F1
-    p = p * z + _F0
-    p = p * p  # ^2
-    p = p * p  # ^4
-    p = p * p  # ^8
-    p = p * p  # ^16
-    p = p * p  # ^32
-    p = p * p  # ^64
-    p = p * p  # ^128
-    return p * p  # ^256
+    z = _reduced_argument(y)
+    return _square_four_times(_square_four_times(_exp_series_tail(_exp_series_head(z), z)))  # (e^z)^256
+
+
+@compiled
+def exp_neg_block(y, out, z, count):
+    """out[:count] = exp_neg(y[:count]) (float64; ``out`` may be ``y``; ``z`` [>= count] is
+    scratch): each element exactly as :func:`exp_neg` computes it, in passes as
+    :func:`tanh_rows` runs tanh's, so the same bits."""
+    for j in range(count):
+        z[j] = _reduced_argument(y[j])
+        out[j] = _exp_series_head(z[j])
+    for j in range(count):
+        out[j] = _exp_series_tail(out[j], z[j])
+    for j in range(count):
+        out[j] = _square_four_times(out[j])
+    for j in range(count):
+        out[j] = _square_four_times(out[j])
 
 
 @compiled
@@ -78,6 +100,17 @@ def exp(x):
     if x > 0.0:
         return 1.0 / exp_neg(x)
     return exp_neg(-x)
+
+
+@compiled
+def exp_block(x, out, z, count):
+    """out[:count] = exp(x[:count]) (float64; ``z`` [>= count] is scratch, ``out`` not ``x``):
+    each element as :func:`exp` computes it (its branch a select), so the same bits."""
+    for j in range(count):
+        out[j] = x[j] if x[j] > 0.0 else -x[j]
+    exp_neg_block(out, out, z, count)
+    for j in range(count):
+        out[j] = 1.0 / out[j] if x[j] > 0.0 else out[j]
 
 
 @compiled
@@ -108,17 +141,11 @@ def _double_four_times(m):
 
 
 @compiled
-def _expm1_argument(y):
-    """z = -y/256 with y clamped as :func:`exp_neg`'s (the division exact: a power of two)."""
-    return min(y, _EXP_NEG_MAX) * (-1.0 / 256.0)
-
-
-@compiled
 def expm1_neg(y):
     """e^-y - 1 for y >= 0 (float64), clamped as :func:`exp_neg`: m = e^z - 1 for z = -y/256
     from its Taylor series (no cancellation near 0), then eight doublings of the argument,
     e^2z - 1 = m (m + 2), which keep the relative error near m's."""
-    z = _expm1_argument(y)
+    z = _reduced_argument(y)
     m = _expm1_series_tail(_expm1_series_middle(_expm1_series_head(z), z), z) * z
     return _double_four_times(_double_four_times(m))
 
@@ -154,7 +181,7 @@ def tanh_rows(y, rows, n):
     for i in range(rows):
         row = y[i, :n]
         for j in range(n):
-            z[j] = _expm1_argument(2.0 * abs(np.float64(row[j])))
+            z[j] = _reduced_argument(2.0 * abs(np.float64(row[j])))
             p[j] = _expm1_series_head(z[j])
         for j in range(n):
             p[j] = _expm1_series_middle(p[j], z[j])

@@ -31,7 +31,7 @@ from __future__ import annotations
 import numpy as np
 
 from slimebot.agents.kernels.mlp import forward
-from slimebot.agents.kernels.numerics import exp, exp_neg, log, sigmoid, softplus
+from slimebot.agents.kernels.numerics import exp_block, exp_neg_block, log, sigmoid, softplus
 from slimebot.envs.core import _float_state, _int_state, _step_games, uniform
 from slimebot.envs.jit import compiled
 
@@ -44,26 +44,64 @@ def _draw(rng):
 
 
 @compiled
-def sample_row(logits, discrete, rng, log_p, action):
-    """Sample one game's action from its head's output ``logits`` [A] into ``action`` [A or 1]
-    (float32, as SB3's buffer keeps actions); returns the action's log-probability (float32).
-    ``log_p`` [A] is scratch (the log-softmax)."""
-    a = logits.shape[0]
-    if discrete:
-        top = np.float64(logits[0])
+def log_softmax_rows(logits, rows, log_p, probs, scratch):
+    """The discrete heads' numbers the draws need, for the first ``rows`` rows of ``logits``
+    [>= rows, A]: ``log_p`` the log-softmax (float32: the log-probabilities SB3's buffer
+    keeps) and ``probs`` each action's probability e^log_p (float32). ``scratch`` is float64
+    [3, >= rows * A].
+
+    Per row: the logits' max, e^(l - max) for each action, their sum in action order, the
+    log of the sum; then each log-probability and each probability. The e^ of every row
+    and action run as one block (:func:`~slimebot.agents.kernels.numerics.exp_neg_block`),
+    whose elements the CPU overlaps and vectorizes; each element gets the same operations
+    as alone, and every sum keeps its order, so a row's numbers are its bits alone."""
+    a = logits.shape[1]
+    count = rows * a
+    terms, z, x = scratch[0], scratch[1], scratch[2]
+    for i in range(rows):
+        top = np.float64(logits[i, 0])
         for j in range(1, a):
-            top = max(top, np.float64(logits[j]))
+            top = max(top, np.float64(logits[i, j]))
+        for j in range(a):
+            x[i * a + j] = top - np.float64(logits[i, j])
+        terms[i] = top  # terms is free until the probabilities' block
+    exp_neg_block(x, x, z, count)
+    for i in range(rows):
         total = 0.0
         for j in range(a):
-            total += exp_neg(top - np.float64(logits[j]))
-        lse = top + log(total)
+            total += x[i * a + j]
+        lse = terms[i] + log(total)
         for j in range(a):
-            log_p[j] = np.float32(np.float64(logits[j]) - lse)
+            log_p[i, j] = np.float32(np.float64(logits[i, j]) - lse)
+            x[i * a + j] = np.float64(log_p[i, j])
+    exp_block(x, terms, z, count)
+    for i in range(rows):
+        for j in range(a):
+            probs[i, j] = np.float32(terms[i * a + j])
+
+
+@compiled
+def sampling_scratch(rows, a):
+    """The sampling's buffers for up to ``rows`` rows of a head of width ``a``: ``log_p`` and
+    ``probs`` [rows, a] (float32, :func:`log_softmax_rows`), its float64 scratch [3, rows * a]
+    and one action [a]."""
+    return (np.empty((rows, a), dtype=np.float32), np.empty((rows, a), dtype=np.float32),
+            np.empty((3, rows * a)), np.empty(a, dtype=np.float32))
+
+
+@compiled
+def draw_row(logits, log_p, probs, discrete, rng, action):
+    """Sample one game's action into ``action`` [A or 1] (float32, as SB3's buffer keeps
+    actions) and return its log-probability (float32). Discrete: from the row's ``log_p``
+    and ``probs`` (:func:`log_softmax_rows`), the first action whose float32 cumulative
+    probability exceeds one uniform. Buttons: from the head's output ``logits`` [A]."""
+    a = logits.shape[0]
+    if discrete:
         u = _draw(rng)
         chosen = a - 1  # the last cumulative sum may round below 1: a draw above it takes the last
         cdf = np.float32(0.0)
         for j in range(a):
-            cdf += np.float32(exp(np.float64(log_p[j])))
+            cdf += probs[j]
             if np.float64(cdf) > u:
                 chosen = j
                 break
@@ -103,7 +141,7 @@ def _playing(finished, active):
 
 @compiled
 def _play_seat(obs, seat, net, dims, act, discrete, rng, table, buttons, finished, active, m, x, hidden, logits,
-               log_p, action):
+               log_p, probs, scratch, action):
     """One seat's buttons from ``net`` sampled, in the games still playing (``active[:m]``).
 
     The forward pass runs on those games' rows alone (a row's outputs depend on its own
@@ -114,6 +152,8 @@ def _play_seat(obs, seat, net, dims, act, discrete, rng, table, buttons, finishe
     for r in range(m):
         x[r, :] = obs[active[r], seat]
     forward(x[:m], net, dims, act, hidden, logits)
+    if discrete:
+        log_softmax_rows(logits, m, log_p, probs, scratch)
     passed_over = np.uint64(1) if discrete else np.uint64(dims[dims.shape[0] - 1])  # draws per sample
     r = 0
     for g in range(obs.shape[0]):
@@ -122,14 +162,14 @@ def _play_seat(obs, seat, net, dims, act, discrete, rng, table, buttons, finishe
             for b in range(5):
                 buttons[g, seat, b] = np.int8(0)
             continue
-        sample_row(logits[r], discrete, rng, log_p, action)
+        draw_row(logits[r], log_p[r], probs[r], discrete, rng, action)
         write_seat_buttons(action, discrete, table, buttons[g, seat])
         r += 1
 
 
 @compiled
 def _play_opponent(obs, n_learners, champions, dims, act, discrete, random_opponent, rng, table, buttons, finished,
-                   active, m, x, hidden, logits, log_p, action):
+                   active, m, x, hidden, logits, log_p, probs, scratch, action):
     """The opposing seats' buttons in the games still playing (see :func:`_play_seat`):
     random, or each seat's champion network sampled."""
     n, p = obs.shape[0], obs.shape[1]
@@ -137,7 +177,7 @@ def _play_opponent(obs, n_learners, champions, dims, act, discrete, random_oppon
         seat = n_learners + k
         if not random_opponent:
             _play_seat(obs, seat, champions[k], dims, act, discrete, rng, table, buttons, finished, active, m, x,
-                       hidden, logits, log_p, action)
+                       hidden, logits, log_p, probs, scratch, action)
             continue
         for g in range(n):
             for b in range(5):
@@ -171,8 +211,7 @@ def rollout(n_steps, depth, obs, episode_starts, floats, ints, words, touching, 
     hidden = np.empty((max(actor_dims.shape[0], critic_dims.shape[0]), n, width), dtype=np.float32)
     logits = np.empty((n, a), dtype=np.float32)
     values = np.empty((n, 1), dtype=np.float32)
-    log_p = np.empty(a, dtype=np.float32)
-    action = np.empty(a, dtype=np.float32)
+    log_p, probs, scratch, action = sampling_scratch(n, a)
     buttons = np.empty((n, p, 5), dtype=np.int8)
     next_obs = np.empty_like(obs)
     reward = np.empty((n, p), dtype=np.float32)
@@ -190,13 +229,15 @@ def rollout(n_steps, depth, obs, episode_starts, floats, ints, words, touching, 
                 x[g, :] = obs[g, l]
             forward(x, actors[l], actor_dims, act, hidden, logits)
             forward(x, critics[l], critic_dims, act, hidden, values)
+            if discrete:
+                log_softmax_rows(logits, n, log_p, probs, scratch)
             for g in range(n):
                 buf_obs[l, t, g, :] = x[g]
-                buf_log_probs[l, t, g] = sample_row(logits[g], discrete, rngs[l], log_p, buf_actions[l, t, g])
+                buf_log_probs[l, t, g] = draw_row(logits[g], log_p[g], probs[g], discrete, rngs[l], buf_actions[l, t, g])
                 buf_values[l, t, g] = values[g, 0]
                 write_seat_buttons(buf_actions[l, t, g], discrete, table, buttons[g, l])
         _play_opponent(obs, n_learners, champions, actor_dims, act, discrete, random_opponent, opponent_rng, table,
-                       buttons, no_game_over, every_game, n, x, hidden, logits, log_p, action)
+                       buttons, no_game_over, every_game, n, x, hidden, logits, log_p, probs, scratch, action)
         _step_games(buttons, depth, next_obs, reward, done, floats, ints, words, touching, end_obs, constant_floats,
                     constant_ints)
         for g in range(n):
@@ -257,8 +298,7 @@ def evaluate(depth, obs, floats, ints, words, touching, end_obs, constant_floats
     x = np.empty((n, d), dtype=np.float32)
     hidden = np.empty((actor_dims.shape[0], n, np.max(actor_dims[1:])), dtype=np.float32)
     logits = np.empty((n, a), dtype=np.float32)
-    log_p = np.empty(a, dtype=np.float32)
-    action = np.empty(a, dtype=np.float32)
+    log_p, probs, scratch, action = sampling_scratch(n, a)
     buttons = np.empty((n, p, 5), dtype=np.int8)
     reward = np.empty((n, p), dtype=np.float32)
     done = np.empty(n, dtype=np.bool_)
@@ -272,9 +312,9 @@ def evaluate(depth, obs, floats, ints, words, touching, end_obs, constant_floats
         m = _playing(finished, active)  # late in training the longest episodes run alone
         for l in range(n_learners):
             _play_seat(obs, l, actors[l], actor_dims, act, discrete, rngs[l], table, buttons, finished, active, m, x,
-                       hidden, logits, log_p, action)
+                       hidden, logits, log_p, probs, scratch, action)
         _play_opponent(obs, n_learners, champions, actor_dims, act, discrete, random_opponent, opponent_rng, table,
-                       buttons, finished, active, m, x, hidden, logits, log_p, action)
+                       buttons, finished, active, m, x, hidden, logits, log_p, probs, scratch, action)
         _step_games(buttons, depth, obs, reward, done, floats, ints, words, touching, end_obs, constant_floats,
                     constant_ints)
         steps += 1

@@ -67,7 +67,7 @@ from torch import nn
 
 from slimebot.agents import fast_ppo
 from slimebot.agents.kernels.mlp import RELU, TANH, activation_code, dense, dims_of, linear_layers, matmul
-from slimebot.agents.kernels.numerics import exp, exp_neg, log, log1p
+from slimebot.agents.kernels.numerics import exp, exp_neg, exp_neg_block, log, log1p
 from slimebot.envs.jit import compiled
 
 # The hyperparameters the kernel reads, by position in one float64 array.
@@ -355,15 +355,22 @@ def _loss(data, rows, obs_dim, discrete, normalize, hyper, logits, values, grad_
         for i in range(b):
             adv[i] = (adv[i] - mean) / (std + 1e-8)
     # the head: log-probability of the taken action and entropy, per sample
-    for i in range(b):
-        r = rows[i]
-        if discrete:
+    if discrete:  # each sample's e^(l - max), every sample and action as one block (the same bits)
+        flat, width = probs.reshape(probs.size), probs.shape[1]
+        for i in range(b):
             m = np.float64(logits[i, 0])
             for j in range(1, n_out):
                 m = max(m, np.float64(logits[i, j]))
+            lse[i] = m  # the max until the log-sum-exp below
+            for j in range(n_out):
+                flat[i * width + j] = m - np.float64(logits[i, j])
+        exp_neg_block(flat, flat, np.empty(b * width), b * width)
+    for i in range(b):
+        r = rows[i]
+        if discrete:
+            m = lse[i]
             s = 0.0
             for j in range(n_out):
-                probs[i, j] = exp_neg(m - np.float64(logits[i, j]))
                 s += probs[i, j]
             shift = m + log(s)
             h = 0.0
