@@ -69,3 +69,21 @@ def test_tanh_rows_gives_tanh_s_bits_in_place(rows, n):
     expected[:, :n] = np.array([[np.float32(numerics.tanh(float(v))) for v in row[:n]] for row in block])
     numerics.tanh_rows(block, rows, n)
     assert np.array_equal(block.view(np.int32), expected.view(np.int32))
+
+
+@pytest.mark.parametrize("count", [1, 5, 18, len(WIDE)])
+def test_the_blocks_give_exp_neg_s_and_exp_s_bits(count):
+    """exp_neg_block and exp_block (the softmax's e^, in passes) compute each element as the
+    scalar function does; past ``count`` nothing is written."""
+    y = np.abs(WIDE[:count]).copy()
+    y[::7] = np.minimum(y[::7] * 40.0, 1e9)  # some above the clamp at 128
+    out, z = np.full(count + 2, 7.0), np.empty(count)
+    numerics.exp_neg_block(y, out, z, count)
+    expected = np.array([numerics.exp_neg(float(v)) for v in y])
+    assert np.array_equal(out[:count].view(np.int64), expected.view(np.int64)) and np.all(out[count:] == 7.0)
+    x = WIDE[:count][WIDE[:count] <= 88].copy()
+    out = np.empty(len(x))
+    numerics.exp_block(x, out, np.empty(len(x)), len(x))
+    assert np.array_equal(out.view(np.int64), np.array([numerics.exp(float(v)) for v in x]).view(np.int64))
+    numerics.exp_neg_block(y, y, z, count)  # in place
+    assert np.array_equal(y.view(np.int64), expected.view(np.int64))
