@@ -147,7 +147,7 @@ class CompiledUpdate:
                 np.zeros((len(critic), batch, critic.max()), np.float32),  # the critic's
                 np.zeros((2, batch, actor.max()), np.float32),  # the gradients of the actor's layers' outputs
                 np.zeros((2, batch, critic.max()), np.float32),  # the critic's
-                np.zeros((batch, actor[-1]), np.float64),  # the head's probabilities
+                np.zeros((2, batch, actor[-1]), np.float64),  # the head's probabilities, and its e^'s scratch
                 np.zeros((8, batch), np.float64),  # per-sample terms of the loss
                 np.zeros(size, np.float32),  # the gradient
                 np.zeros(size, np.float32),  # the weights as [out, in]
@@ -267,7 +267,7 @@ def _scatter(flat: np.ndarray, to_torch: np.ndarray, tensors: Sequence[torch.Ten
 @compiled
 def update(data, obs_dim, perms, batch_size, discrete, normalize, act, actor_dims, critic_dims,
            params, exp_avg, exp_avg_sq, step, hyper, stats,
-           actor_acts, critic_acts, actor_grads, critic_grads, probs, terms, grad, w_out_in):
+           actor_acts, critic_acts, actor_grads, critic_grads, head, terms, grad, w_out_in):
     """A whole update: ``perms`` [epochs, n] orders the samples ``data`` [n, obs + action + 4]
     (:func:`~slimebot.agents.fast_ppo.flat_samples`' rows) of each epoch; ``params``,
     ``exp_avg``, ``exp_avg_sq`` (the kernel's layout: actor then critic) are updated in place
@@ -293,7 +293,7 @@ def update(data, obs_dim, perms, batch_size, discrete, normalize, act, actor_dim
             _forward(actor_acts, params, 0, actor_dims, act, b)
             _forward(critic_acts, params, actor_size, critic_dims, act, b)
             _loss(data, rows, obs_dim, discrete, normalize, hyper, actor_acts[n_actor], critic_acts[n_critic],
-                  actor_grads[0], critic_grads[0], b, actor_dims[n_actor], probs, terms, stats[done])
+                  actor_grads[0], critic_grads[0], b, actor_dims[n_actor], head[0], head[1], terms, stats[done])
             done += 1
             if target_kl >= 0.0 and stats[done - 1, 4] > np.float32(1.5 * target_kl):
                 return done, epoch + 1, kl_first, step  # SB3 stops before this minibatch's step
@@ -326,7 +326,7 @@ def _forward(acts, params, at, dims, act, b):
 
 @compiled
 def _loss(data, rows, obs_dim, discrete, normalize, hyper, logits, values, grad_logits, grad_values, b, n_actions,
-          probs, terms, stats):
+          probs, exp_scratch, terms, stats):
     """The minibatch's loss statistics into ``stats``, and d(loss)/d(logits) and d(loss)/d(values)
     into ``grad_logits`` and ``grad_values`` (float32, as torch holds them): the first b rows of
     each. Per-sample work in float64."""
@@ -364,7 +364,7 @@ def _loss(data, rows, obs_dim, discrete, normalize, hyper, logits, values, grad_
             lse[i] = m  # the max until the log-sum-exp below
             for j in range(n_out):
                 flat[i * width + j] = m - np.float64(logits[i, j])
-        exp_neg_block(flat, flat, np.empty(b * width), b * width)
+        exp_neg_block(flat, flat, exp_scratch.reshape(exp_scratch.size), b * width)
     for i in range(b):
         r = rows[i]
         if discrete:
