@@ -31,6 +31,7 @@ A second algorithm (SB3's A2C, say) is a second class here that implements
 from __future__ import annotations
 
 import io
+import sys
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -55,6 +56,31 @@ from slimebot.runlog.format import AGENT_NAMES
 # Argument validation of torch.distributions costs more than the sampling itself at these
 # batch sizes; the values are SB3's own, so checking them on every step buys nothing.
 torch.distributions.Distribution.set_default_validate_args(False)
+
+
+
+def _leave_dynamo_unimported() -> None:
+    """Mark ``torch.optim.Optimizer``'s methods as already kept out of ``torch.compile``.
+
+    torch wraps them (``add_param_group``, ``zero_grad``, ``state_dict``, ``load_state_dict``)
+    with ``torch._compile._disable_dynamo``, which imports ``torch._dynamo`` at the first call
+    only to keep them out of ``torch.compile``'s tracing: about 2 s of CPU on a 2-core EPYC, a
+    quarter of the start of every worker and every Dask job's process, paid by each new PPO.
+    Nothing here runs ``torch.compile``, so each wrapper is handed the function itself as its
+    excluded form (the attribute it caches that in) and dynamo is never imported. Under a
+    user's own ``torch.compile`` dynamo would trace these methods instead of skipping them:
+    slower to compile, the same arithmetic. A torch that caches under another name ignores
+    the mark and imports dynamo as before (``tests/test_agents_learners.py`` would say so).
+    """
+    if "torch._dynamo" in sys.modules:   # imported already: nothing to save, nothing to change
+        return
+    for attribute in vars(torch.optim.Optimizer).values():
+        wrapped, code = getattr(attribute, "__wrapped__", None), getattr(attribute, "__code__", None)
+        if wrapped is not None and code is not None and code.co_filename == torch._compile.__file__:
+            setattr(wrapped, "__dynamo_disable", wrapped)
+
+
+_leave_dynamo_unimported()
 
 # The compiled learner's sampling streams (counter-based, slimebot.agents.kernels.play) get
 # seeds far from the games' (seed * TRAIN_SEED_STRIDE + i) and the evaluations'.

@@ -166,6 +166,9 @@ def make_figures(source: Path | list[Path], out_dir: Path, options: FigureOption
     report.claims, report.history = registry.decide_registered(sweep, registered)
     report.digests = registry.status(registered)[:2]
     if parts:
+        if len(paths) > 1:   # the parts of one program: name them all, not the first
+            named = " and ".join(f"`{p}`" for p in paths) if len(paths) == 2 else f"`{paths[0]}` to `{paths[-1]}`"
+            report.source = f"{len(paths)} bundles, merged ({named}; \"The parts\" lists each)"
         report.extra_sections.append(ReportSection("The parts", "The program's data come from these bundles, merged:\n\n"
                                                    + bundle.describe_parts(parts, sweep)))
     (out_dir / CLAIMS_JSON).write_text(json.dumps(claims_json(report.claims), indent=1) + "\n")

@@ -63,6 +63,7 @@ class SweepReport:
     claims: list[ClaimResult] = field(default_factory=list)
     history: list[str] = field(default_factory=list)       # slimebot.results.registry.decide_registered's lines
     digests: tuple[str, str] = ("", "")                    # the registered digest ("": none), the current one
+    source: str = ""                                       # where the data came from (default: the sweep's path)
 
 
 def _jobs_text(jobs: list[str]) -> str:
@@ -124,7 +125,7 @@ def _decided_claims(claims: list[ClaimResult]) -> list[str]:
 def render(report: SweepReport) -> str:
     sweep = report.sweep
     out = [f"# Figures of sweep `{sweep.name}`", "",
-           f"From `{sweep.path}`: {len(sweep.jobs)} job(s); generated {dt.datetime.now(dt.timezone.utc):%Y-%m-%d %H:%M UTC}.", ""]
+           f"From {report.source or f'`{sweep.path}`'}: {len(sweep.jobs)} job(s); generated {dt.datetime.now(dt.timezone.utc):%Y-%m-%d %H:%M UTC}.", ""]
     if report.settings:
         out += ["Settings: " + "; ".join(f"{k} = {v}" for k, v in report.settings.items()), ""]
     counts = sweep.jobs.groupby("experiment").size()

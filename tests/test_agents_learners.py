@@ -62,3 +62,40 @@ def test_a_fresh_learner_is_a_learner_and_its_frozen_copy_draws_nothing():
     assert torch.equal(torch.get_rng_state(), state)
     assert all(torch.equal(a, b) for a, b in zip(frozen.state_dict().values(), learner.policy.state_dict().values()))
     assert not any(p.requires_grad for p in frozen.parameters())
+
+
+TINY_JOB = """
+mode = "1v1"
+total_steps = 8192
+checkpoint_every = 4096
+[env]
+n_games = 16
+[curriculum]
+delta = 50.0
+eval_every = 4096
+eval_episodes = 2
+[selfplay]
+champion_threshold = -9.0
+[ppo]
+preset = "parallel"
+n_steps = 128
+batch_size = 256
+"""
+
+
+def test_a_job_s_process_never_imports_torch_dynamo(tmp_path):
+    """A tiny job from its first PPO to its final model (updates, champions, evaluations,
+    checkpoints), in a process of its own: ``torch._dynamo``, about 2 s of CPU at every
+    worker's start, stays unimported (``learners._leave_dynamo_unimported``)."""
+    import subprocess
+    import sys
+
+    job = tmp_path / "job.toml"
+    job.write_text(TINY_JOB)
+    code = ("import sys\nfrom slimebot.orchestrator.cli import main\n"
+            f"code = main(['train', {str(job)!r}, '--out', {str(tmp_path / 'out')!r}, '--quiet'])\n"
+            "print('exit', code, 'dynamo', 'torch._dynamo' in sys.modules)")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=240)
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert done.stdout.splitlines()[-1] == "exit 0 dynamo False", done.stdout[-2000:]
+    assert (tmp_path / "out" / "final" / "learner.zip").exists()

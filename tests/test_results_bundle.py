@@ -32,7 +32,7 @@ def figures(*argv: str) -> None:
 def without_origin(report: str) -> str:
     """The report less what names where it was read from and when: its title, its first line, the parts."""
     report = re.sub(r"^# Figures of sweep .*\n", "", report)
-    report = re.sub(r"^From `.*`: (\d+ job\(s\)); generated .*$", r"\1", report, flags=re.M)
+    report = re.sub(r"^From .*: (\d+ job\(s\)); generated .*$", r"\1", report, flags=re.M)
     return re.sub(r"\n## The parts\n.*?(?=\n## )", "", report, flags=re.S)
 
 
