@@ -24,6 +24,9 @@ if TYPE_CHECKING:
 FORMATS = ("png", "pdf")
 PANEL_SIZE = (4.8, 3.3)     # inches per panel
 PNG_DPI = 110
+# No creation date in a PDF or SVG: a figure redrawn from the same data is the same file, so
+# regenerating a committed report changes no figure its data did not change.
+UNDATED = {"pdf": {"CreationDate": None}, "svg": {"Date": None}}
 
 
 def _steps(x, _pos) -> str:
@@ -44,6 +47,7 @@ def pyplot():
     import matplotlib
 
     matplotlib.use("Agg")
+    matplotlib.rcParams["svg.hashsalt"] = "slimebot"   # an SVG's ids from a fixed salt, not a random one (UNDATED)
     import matplotlib.pyplot
 
     return matplotlib.pyplot
@@ -151,7 +155,7 @@ def save(data: FigureData, out_dir: Path, formats: tuple[str, ...] = FORMATS) ->
     try:
         for fmt in formats:
             path = out_dir / f"{data.stem}.{fmt}"
-            fig.savefig(path, dpi=PNG_DPI if fmt == "png" else None)
+            fig.savefig(path, dpi=PNG_DPI if fmt == "png" else None, metadata=UNDATED.get(fmt))
             paths.append(path)
     finally:
         pyplot().close(fig)

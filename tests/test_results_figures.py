@@ -194,3 +194,20 @@ def test_depth_0_draws_each_seed_and_a_mean_only_where_every_seed_has_a_value(tm
     *seeds, mean = panel.series
     assert [s.label for s in seeds] == ["each seed", ""] and seeds[0].x[-1] == 5000 and seeds[1].x[-1] == 2000
     assert mean.label.endswith("(mean of 2 seeds)") and mean.x.max() <= 2000
+
+
+def test_a_figure_drawn_twice_is_the_same_file_in_every_format(tmp_path):
+    """No creation date in a PDF or SVG: regenerating a committed report from the same data
+    changes none of its figures."""
+    import time
+
+    from slimebot.results.figure_data import Panel, Series
+    from slimebot.results.plotting import save
+
+    x = np.arange(0, 500_000, 100_000)
+    figure = FigureData("fig-test", "", "a test", "", [Panel("a panel", "length", series=[Series("mean", x, x / 1e3)])], ["job"])
+    first = save(figure, tmp_path / "first", ("png", "pdf", "svg"))
+    time.sleep(1.1)   # a dated format would now carry another second
+    second = save(figure, tmp_path / "second", ("png", "pdf", "svg"))
+    assert [p.name for p in first] == ["fig-test.png", "fig-test.pdf", "fig-test.svg"]
+    assert [a.read_bytes() == b.read_bytes() for a, b in zip(first, second)] == [True, True, True]
