@@ -58,7 +58,6 @@ from slimebot.runlog.format import AGENT_NAMES
 torch.distributions.Distribution.set_default_validate_args(False)
 
 
-
 def _leave_dynamo_unimported() -> None:
     """Mark ``torch.optim.Optimizer``'s methods as already kept out of ``torch.compile``.
 
