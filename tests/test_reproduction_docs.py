@@ -85,7 +85,7 @@ def test_a_part_split_by_seeds_runs_its_part_s_jobs_once():
     plan = json.loads((docs / "claims-registered.json").read_text())["plan"]
     split = {"part-03": "part-03-delta500.toml", "part-04": "part-04-team-2d.toml",
              "part-05": "part-05-delta800-eta1.toml", "part-06": "part-06-stationary-depths-4-6-8.toml",
-             "part-07": "part-07-delta2500.toml"}
+             "part-07": "part-07-delta2500.toml", "part-08": "part-08-delta800-eta4-12.toml"}
     bundled: set[str] = set()
     for name, part_file in split.items():
         part = set(read_sweep_file(folder / part_file).job_ids)
