@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import re
+import tomllib
 from pathlib import Path
 
 import pytest
@@ -83,9 +84,9 @@ def test_a_part_split_by_seeds_runs_its_part_s_jobs_once():
     folder = REPO / "sweeps" / "thesis-v3"
     docs = REPO / "docs" / "reproduction" / "thesis-v3"
     plan = json.loads((docs / "claims-registered.json").read_text())["plan"]
-    split = {"part-03": "part-03-delta500.toml", "part-04": "part-04-team-2d.toml",
-             "part-05": "part-05-delta800-eta1.toml", "part-06": "part-06-stationary-depths-4-6-8.toml",
-             "part-07": "part-07-delta2500.toml", "part-08": "part-08-delta800-eta4-12.toml"}
+    parts = tomllib.loads((folder / "program.toml").read_text())["program"]["parts"]
+    split = {f[:7]: f for f in parts if any(folder.glob(f"{f[:7]}?-*.toml"))}   # "part-03": its file
+    assert split, "no part of program.toml has pieces"
     bundled: set[str] = set()
     for name, part_file in split.items():
         part = set(read_sweep_file(folder / part_file).job_ids)
