@@ -1,7 +1,8 @@
 """Live progress of ``slimebot sweep run``: what each running job is doing, and the ETA.
 
 Called by the backend every tick with the queue. Each change of a job's state is printed
-as a line (``done``, ``failed`` with the end of its error, ...). On a terminal a block
+as a line (``done``, ``failed`` with the end of its error, ...); a start that began and
+ended between two ticks is told too, from the job's count of tries. On a terminal a block
 below them, redrawn in place every ``every_s`` seconds, shows the running jobs' depth and
 steps and the sweep's totals (counts per state, steps, rate, ETA); into a file or pipe
 the totals line is printed every ``pipe_every_s`` seconds instead.
@@ -50,7 +51,12 @@ class LiveProgress:
             return
         self._clear()
         for s in changes:
-            if s["id"] in self._states or s["state"] != "pending":
+            seen = self._states.get(s["id"])
+            if seen is not None and s["tries"] > seen[1] and s["state"] != "running":
+                # started and ended between two ticks (a short job on a warm worker): its
+                # start is told first, or a restart would go unseen in the log
+                self.stream.write(self._change_line({**s, "state": "running"}) + "\n")
+            if seen is not None or s["state"] != "pending":
                 self.stream.write(self._change_line(s) + "\n")
             self._states[s["id"]] = (s["state"], s["tries"])
         if now - self._last_draw >= self.every_s or self.tty:
@@ -68,15 +74,15 @@ class LiveProgress:
     def _change_line(self, s: dict) -> str:
         line = f"[{time.strftime('%H:%M:%S')}] {s['id']}: {s['state']}"
         resumed = "the start" if not s["resumed_from"] else f"step {s['resumed_from']:,}"
+        on = f" on {s['worker']}" if s["worker"] else ""  # unknown for a start told after its end
         if s["state"] == "running" and s["id"] in self._continuing:
             self._continuing.discard(s["id"])  # a later start of it is a restart again
-            line += (f" again (continued to total_steps = {s['steps_total']:,}: try {s['tries']}, from {resumed}) "
-                     f"on {s['worker']}")
+            line += f" again (continued to total_steps = {s['steps_total']:,}: try {s['tries']}, from {resumed}){on}"
         elif s["state"] == "running" and s["tries"] > 1:
-            line += f" again (restart: try {s['tries']}, resumed from {resumed}) on {s['worker']}"
+            line += f" again (restart: try {s['tries']}, resumed from {resumed}){on}"
         elif s["state"] == "running":
             # its first start: from step 0 (the progress it has reported since is in the block below)
-            line += f" (try {s['tries']}, from the start) on {s['worker']}"
+            line += f" (try {s['tries']}, from the start){on}"
         elif s["state"] == "done":
             line += f" ({s['steps_done']:,} steps, depth {s['depth']:g})" if s["depth"] is not None else ""
         elif s["error"]:

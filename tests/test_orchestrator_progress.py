@@ -119,6 +119,33 @@ def test_a_start_says_whether_it_is_new_a_continuation_or_a_restart():
     assert "running again (restart: try 2, resumed from step 4,096)" in progress._change_line(restarted)
 
 
+def test_a_start_that_began_and_ended_between_two_ticks_is_still_told():
+    """A short job on a warm worker can be claimed and finish within one tick: the live
+    view sees it running (try 1), then done (try 2), or pending, then done (try 1). The
+    restart, or the first start, still gets its line, before the done line."""
+    from dataclasses import replace
+
+    restarted = replace(job_row(0, "running"), tries=1)
+    new = job_row(1, "pending")
+    queue = FakeQueue([restarted, new])
+    pipe = io.StringIO()
+    progress = LiveProgress(pipe)
+    progress(queue)
+    queue.rows = [replace(job_row(0, "done"), tries=2, resumed_from=4_096, steps_done=STEPS),
+                  replace(job_row(1, "done"), tries=1, steps_done=STEPS)]
+    progress(queue)
+    lines = [line.split("] ", 1)[1] for line in pipe.getvalue().splitlines() if line.startswith("[")]
+    assert lines == [
+        f"{restarted.id}: running (try 1, from the start) on {restarted.lease_owner}",
+        f"{restarted.id}: running again (restart: try 2, resumed from step 4,096)",
+        f"{restarted.id}: done ({STEPS:,} steps, depth 4)",
+        f"{new.id}: running (try 1, from the start)",
+        f"{new.id}: done ({STEPS:,} steps, depth 4)",
+    ]
+    progress(queue)  # nothing new: no line is told twice
+    assert sum(line.startswith("[") for line in pipe.getvalue().splitlines()) == 5
+
+
 def test_a_budget_that_is_not_whole_rollouts_shows_the_steps_the_job_runs():
     """total_steps = 40_000 at 2,048 steps a rollout runs 40,960: the status, the live view
     and slimebot train's line count to that, and end at 100%, not 102%."""

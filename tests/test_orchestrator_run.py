@@ -209,12 +209,12 @@ def test_two_launchers_at_once_never_run_a_job_twice(tmp_path):
     jobs = assert_all_done_once(results, attempts=1)
     assert all(job["tries"] == 1 for job in jobs.values()), jobs   # each job started once, by one worker
     # The launchers print the starts they see, with the worker that runs the job: never two
-    # workers for one job. (A launcher sees a state when it polls the queue, so a job that
-    # starts and ends between two polls shows only as done: not every start is printed.)
+    # workers for one job. (A launcher sees a state when it polls the queue: a job that
+    # starts and ends between two polls has its start told without the worker, gone by then.)
     workers: dict[str, set[str]] = {}
     for out, _ in outputs:
         for line in out.splitlines():
-            if ": running (" in line:
+            if ": running (" in line and " on " in line:
                 job_id, worker = line.split("] ", 1)[1].split(":", 1)[0], line.rsplit(" on ", 1)[1]
                 workers.setdefault(job_id, set()).add(worker)
     assert workers and set(workers) <= set(jobs) and all(len(w) == 1 for w in workers.values()), workers
