@@ -21,6 +21,9 @@ DEFAULT_CLAIMS = "docs/reproduction/claims.json"
 PAGES = ("README.md", "docs/reproduction/README.md")
 NUMBER = re.compile(r"\d[\d,]*(?:\.\d+)?")
 NAMED = re.compile(r"^\s*\[([^\]]+)\]")
+# The programs run in parts (sweeps/<program>/program.toml), and those with a committed bundle.
+PROGRAMS = sorted(p.parent.name for p in (REPO / "sweeps").glob("*/program.toml"))
+BUNDLED = [p for p in PROGRAMS if any((REPO / "docs" / "reproduction" / p).glob("part-*.bundle.zip"))]
 
 
 def claims_of(path: str) -> dict[str, dict]:
@@ -56,15 +59,15 @@ def test_every_quoted_number_is_the_claims_json_s(page):
         assert not missing, f"{page}: {bullet}\nnumbers not in claims.json's {claim_id}: {missing}"
 
 
-def test_the_thesis_v3_report_is_what_its_committed_bundles_give(tmp_path):
+@pytest.mark.parametrize("program", BUNDLED)
+def test_a_program_s_report_is_what_its_committed_bundles_give(tmp_path, program):
     """``slimebot figures`` on the committed part bundles regenerates the committed report:
     the same claims.json, and the same report.md but for the line that says when it was made."""
     import subprocess
     import sys
 
-    folder = REPO / "docs" / "reproduction" / "thesis-v3"
+    folder = REPO / "docs" / "reproduction" / program
     bundles = sorted(str(p.relative_to(REPO)) for p in folder.glob("part-*.bundle.zip"))  # as the report names them
-    assert bundles, "no committed bundle"
     done = subprocess.run([sys.executable, "-m", "slimebot", "figures", "--results", *bundles, "--out", str(tmp_path),
                            "--workers", "1"], capture_output=True, text=True, cwd=REPO, timeout=300)
     assert done.returncode == 0, done.stderr[-3000:]
@@ -73,7 +76,8 @@ def test_the_thesis_v3_report_is_what_its_committed_bundles_give(tmp_path):
     assert made.sub("", (tmp_path / "report.md").read_text()) == made.sub("", (folder / "report.md").read_text())
 
 
-def test_a_part_split_by_seeds_runs_its_part_s_jobs_once():
+@pytest.mark.parametrize("program", PROGRAMS)
+def test_a_part_split_by_seeds_runs_its_part_s_jobs_once(program):
     """program.toml lets a part run in pieces by seeds (the same [base], a subset of [grid] seed):
     the pieces' jobs are the part's registered jobs, and each committed piece's bundle holds only
     its own file's jobs, none of them in another bundle. A piece cut at a job boundary leaves its
@@ -81,8 +85,8 @@ def test_a_part_split_by_seeds_runs_its_part_s_jobs_once():
     from slimebot.orchestrator.sweep import read_sweep_file
     from slimebot.results.bundle import read_bundle
 
-    folder = REPO / "sweeps" / "thesis-v3"
-    docs = REPO / "docs" / "reproduction" / "thesis-v3"
+    folder = REPO / "sweeps" / program
+    docs = REPO / "docs" / "reproduction" / program
     plan = json.loads((docs / "claims-registered.json").read_text())["plan"]
     parts = tomllib.loads((folder / "program.toml").read_text())["program"]["parts"]
     split = {f[:7]: f for f in parts if any(folder.glob(f"{f[:7]}?-*.toml"))}   # "part-03": its file

@@ -81,6 +81,16 @@ def test_the_committed_registrations_are_the_code_s():
     if not list((DOCS / "thesis-v3").glob("*.bundle.zip")):
         assert v3["digest"] == fresh["digest"], registry.source_changes(v3["sources"], fresh["sources"])
 
+    # The shaped 3D arm at 40M: thesis-v3's part 12 jobs (the same ids: total_steps is not in
+    # an id) to 40M, a program of its own under the same claims and code.
+    shaped = json.loads((DOCS / "thesis-v3-shaped-40m" / registry.REGISTRATION).read_text())
+    fresh = registry.program_registration(REPO / "sweeps" / "thesis-v3-shaped-40m" / "program.toml")
+    assert shaped["plan"] == fresh["plan"] and shaped["parts"] == fresh["parts"] and shaped["extension"] == fresh["extension"]
+    assert shaped["digest"] == v3["digest"] and set(shaped["plan"].values()) == {40_000_000}
+    assert sorted(shaped["plan"]) == sorted(j for j, steps in v3["plan"].items() if steps == 200_000_000)
+    if not list((DOCS / "thesis-v3-shaped-40m").glob("*.bundle.zip")):
+        assert shaped["digest"] == fresh["digest"], registry.source_changes(shaped["sources"], fresh["sources"])
+
 
 def test_an_extension_chosen_after_the_data_is_flagged_with_what_it_could_move(tmp_path):
     sweep = load_sweep(FIXTURE, workers=1)
