@@ -117,6 +117,7 @@ class BenchJob:
         return self
 
     def __exit__(self, *exc: object) -> None:
+        self.job.release_threads()
         self.job.log.abandon()
         self._folder.cleanup()
 

@@ -37,6 +37,7 @@ import signal
 import socket
 import threading
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict, dataclass, field
 from importlib import metadata
 from pathlib import Path
@@ -50,10 +51,11 @@ from slimebot.agents.champions import ChampionStore, write_models
 from slimebot.agents.checkpoint import load_latest, save_checkpoint, write_atomic
 from slimebot.agents.config import JobConfig
 from slimebot.agents.evaluation import EvalResult, evaluate, evaluation_seed
-from slimebot.agents.learners import Learner, Opponent, make_learners, sampling_stream
+from slimebot.agents.learners import Learner, Opponent, Update, make_learners, sampling_stream
 from slimebot.agents.live import TENSORBOARD_DIR, TensorBoardStream
 from slimebot.agents.portable_floats import check_process, float_state
 from slimebot.agents.rollout import GameStream, collect_rollout, compiled
+from slimebot.agents.update_threads import update_threads_from_environment
 from slimebot.envs.core import GameConfig, SlimeVolleyCore
 from slimebot.envs.curriculum import DepthCurriculum
 from slimebot.runlog.config_keys import RESUMABLE_KEYS, dotted_items, upgrade_moved_keys
@@ -160,9 +162,14 @@ def package_versions() -> dict[str, str]:
 
 
 class TrainingJob:
-    """The state of one job and the steps of its loop (see the module docstring)."""
+    """The state of one job and the steps of its loop (see the module docstring).
 
-    def __init__(self, config: JobConfig, out_dir: Path, job_id: str, stop: StopRequest | None = None):
+    ``update_threads``: the threads the learners' updates may run in at once (default:
+    ``SLIMEBOT_UPDATE_THREADS``, :mod:`slimebot.agents.update_threads`); the same bits either way.
+    """
+
+    def __init__(self, config: JobConfig, out_dir: Path, job_id: str, stop: StopRequest | None = None,
+                 update_threads: int | None = None):
         self.config = config
         self.out_dir = out_dir
         self.job_id = job_id
@@ -189,6 +196,11 @@ class TrainingJob:
         self.games = GameStream.start(core)
         self.learners: list[Learner] = list(make_learners(config, core.obs_dim))
         self.opponent = Opponent(env.action_space, self.rng, stream=sampling_stream(config.seed, 7))
+        threads = min(update_threads_from_environment() if update_threads is None else update_threads, len(self.learners))
+        # the learners' updates in threads, where each runs compiled (it releases the GIL)
+        parallel = threads > 1 and not config.turn_based.enabled and all(l.trains_beside_others for l in self.learners)
+        self.update_threads = threads if parallel else 1
+        self.update_pool = ThreadPoolExecutor(threads, thread_name_prefix="update") if parallel else None
         self._log: RunLog | None = None  # opened by start()
         self.live: TensorBoardStream | None = None  # config.tensorboard: live scalars (slimebot.agents.live)
         self._started = time.monotonic()
@@ -219,6 +231,13 @@ class TrainingJob:
         finally:
             if self.live is not None:
                 self.live.close()
+            self.release_threads()
+
+    def release_threads(self) -> None:
+        """End the update threads, if any (:meth:`run` does at its end; a caller that steps the
+        job itself, as ``slimebot bench train`` does, calls it when done)."""
+        if self.update_pool is not None:
+            self.update_pool.shutdown()
 
     def _start_live(self) -> None:
         self.live = TensorBoardStream(self.out_dir / TENSORBOARD_DIR, [l.name for l in self.learners],
@@ -305,19 +324,30 @@ class TrainingJob:
             self.live.scalars({"curriculum/depth": depth,
                                "episode/length_mean": float(np.mean(ended)) if ended else None}, c.steps_done)
         collect_s = time.perf_counter() - t0
-        for learner in self._trainable():
-            t1 = time.perf_counter()
-            records: dict[str, Any] = {}  # logged with the update's own values, as SB3's learn logs them
-            if c.recent_lengths:
-                records["rollout/ep_len_mean"] = float(np.mean(c.recent_lengths))
-                k = self.learners.index(learner)
-                records["rollout/ep_rew_mean"] = float(np.mean([r[k] for r in c.recent_rewards]))
-            records["time/iterations"] = c.rollouts + 1
-            update = learner.train(c.steps_done, config.total_steps, records)
-            train_s = time.perf_counter() - t1
+        trainable = self._trainable()
+        if self.update_pool is not None and len(trainable) > 1:
+            for learner in trainable:  # numpy's global draws in the learners' order, as one after another makes them
+                learner.draw_update()
+            updates = list(self.update_pool.map(self._train, trainable))
+        else:
+            updates = [self._train(learner) for learner in trainable]
+        for learner, (update, train_s) in zip(trainable, updates):
             wall = {**update.wall, "fps": rollout.steps / (collect_s + train_s), "collect_s": collect_s, "train_s": train_s}
             self.log.write(UPDATE, {"step": c.steps_done, "agent": learner.name, "values": update.values, "wall": wall})
         c.rollouts += 1
+
+    def _train(self, learner: Learner) -> tuple[Update, float]:
+        """One learner's update on the rollout just collected, and its wall seconds."""
+        c = self.counters
+        t0 = time.perf_counter()
+        records: dict[str, Any] = {}  # logged with the update's own values, as SB3's learn logs them
+        if c.recent_lengths:
+            records["rollout/ep_len_mean"] = float(np.mean(c.recent_lengths))
+            k = self.learners.index(learner)
+            records["rollout/ep_rew_mean"] = float(np.mean([r[k] for r in c.recent_rewards]))
+        records["time/iterations"] = c.rollouts + 1
+        update = learner.train(c.steps_done, self.config.total_steps, records)
+        return update, time.perf_counter() - t0
 
     def evaluate(self) -> EvalResult:
         """Evaluate against the champion; the result decides the champion, then the depth."""
@@ -398,7 +428,8 @@ class TrainingJob:
         played = "compiled" if compiled(self.learners, self.opponent) else "torch"
         updates = {type(getattr(l, "update", None)).__name__ for l in self.learners}
         return {"rollout": played, "evaluation": played,
-                "update": "compiled" if updates == {"CompiledUpdate"} else "torch"}
+                "update": "compiled" if updates == {"CompiledUpdate"} else "torch",
+                "update_threads": str(self.update_threads)}
 
     def _check_same_job(self, saved: dict[str, Any], path: Path) -> None:
         saved, now = dotted_items(upgrade_moved_keys(saved)), dotted_items(self.config.to_dict())

@@ -180,6 +180,16 @@ class Learner(Protocol):
     def train(self, steps_done: int, total_steps: int, records: Mapping[str, Any] | None = None) -> Update:
         """One update on the filled buffer, after logging ``records`` (the job's own values)."""
 
+    @property
+    def trains_beside_others(self) -> bool:
+        """Whether :meth:`train` may run in a thread beside other learners' once :meth:`draw_update`
+        has made its draws: the compiled update (it releases the GIL) without target_kl."""
+
+    def draw_update(self) -> None:
+        """Make the next :meth:`train`'s draws from numpy's global generator now (where
+        :attr:`trains_beside_others`): learners drawing in turn, then training together, draw
+        as they would training one after another."""
+
     def start_evaluation(self) -> None:
         """Put the policy in inference mode (before :meth:`sample`)."""
 
@@ -350,6 +360,14 @@ class PPOLearner:
         values = dict(self.capture.values)
         wall = {k: values.pop(k) for k in WALL_KEYS if k in values}
         return Update(values=values, wall=wall)
+
+    @property
+    def trains_beside_others(self) -> bool:
+        return isinstance(self.update, kernel_update.CompiledUpdate) and self.ppo.target_kl is None
+
+    def draw_update(self) -> None:
+        assert isinstance(self.update, kernel_update.CompiledUpdate), "draw_update needs trains_beside_others"
+        self.update.draw()
 
     # --- evaluation and self-play ---------------------------------------------------
     def start_evaluation(self) -> None:

@@ -36,6 +36,7 @@ import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from slimebot.agents.update_threads import update_threads_from_environment
 from slimebot.orchestrator.backend import DEFAULT_LEASE_S, DEFAULT_MAX_ATTEMPTS, Backend, make_backend
 from slimebot.orchestrator.queue import QUEUE_FILENAME, JobQueue, SyncResult
 from slimebot.orchestrator.status import find_sweeps, format_table, job_status, totals
@@ -219,6 +220,7 @@ def _backend(dask: Any, workers: int | None, lease_s: float, max_attempts: int) 
     scheduler address, ``"local"``, a ``Client`` or a cluster object."""
     if max_attempts < 1:
         raise UserInputError(f"--max-attempts must be at least 1, got {max_attempts}")
+    update_threads_from_environment()  # the jobs read it too: a bad value is refused before any starts
     if lease_s <= 0:
         raise UserInputError(f"--lease-seconds must be positive, got {lease_s}")
     workers = (os.cpu_count() or 1) if workers is None else workers

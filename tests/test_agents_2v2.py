@@ -136,3 +136,79 @@ def test_bad_2v2_inputs():
         JobConfig.from_dict({"name": "x", "mode": "2v2", "turn_based": {"enabled": True, "swap_every": 0}})
     with pytest.raises(ValueError, match=r"key 'env.shaping.collision_penalty' must be a number"):
         JobConfig.from_dict({"name": "x", "mode": "2v2", "env": {"reward": "shaped", "shaping": {"collision_penalty": "big"}}})
+
+
+def _threads_job(tmp_path, threads, **ppo):
+    config = JobConfig.from_dict({
+        "name": "threads", "mode": "2v2", "seed": 4, "total_steps": 3 * 256, "checkpoint_every": 100_000,
+        "env": {"n_games": 2, "reward": "shaped"}, "curriculum": {"eval_every": 100_000},
+        "ppo": {"preset": "parallel", "n_steps": 128, "batch_size": 64, **ppo}})
+    return TrainingJob(config, tmp_path / f"threads-{threads}", "threads", update_threads=threads)
+
+
+def test_teammates_updated_in_two_threads_give_one_thread_s_bits(tmp_path):
+    """With 2 update threads the teammates' compiled updates run at once; numpy's global draws
+    are made first, in the teammates' order, so parameters, Adam's state, the logged values and
+    the generator after are one thread's, bit for bit."""
+    ends = []
+    for threads in (1, 2):
+        job = _threads_job(tmp_path, threads)
+        assert job.update_threads == threads and (job.update_pool is not None) == (threads == 2)
+        assert job.compute_paths()["update_threads"] == str(threads)
+        job.start()
+        updates, write = [], job.log.write
+        job.log.write = lambda topic, payload: (updates.append(payload["values"]) if topic == "/ppo/update" else None,
+                                                write(topic, payload))
+        for _ in range(3):
+            job.rollout_and_update()
+        job.log.abandon()
+        ends.append(([{k: v.clone() for k, v in l.policy.state_dict().items()} for l in job.learners],
+                     [l.policy.optimizer.state_dict()["state"] for l in job.learners], updates,
+                     np.random.get_state()[1].copy()))
+        job.release_threads()
+    (params1, adam1, logs1, rng1), (params2, adam2, logs2, rng2) = ends
+    assert len(logs1) == 6 and logs1 == logs2
+    np.testing.assert_array_equal(rng1, rng2)
+    for one, two in zip(params1 + [s[i] for s in adam1 for i in s], params2 + [s[i] for s in adam2 for i in s]):
+        assert one.keys() == two.keys() and all(torch.equal(one[k], two[k]) for k in one)
+
+
+def test_the_update_threads_come_from_the_environment_and_fall_back_to_one(tmp_path, monkeypatch):
+    import pytest
+
+    from slimebot.orchestrator.sweep_cli import run_sweep
+    from slimebot.runlog.errors import UserInputError
+
+    monkeypatch.setenv("SLIMEBOT_UPDATE_THREADS", "2")
+    assert _threads_job(tmp_path, None).update_threads == 2
+    # target_kl rewinds numpy's generator after an early stop: such updates run one after another
+    assert _threads_job(tmp_path, 2, target_kl=0.01).update_pool is None
+    for bad in ("two", "0", "-1"):
+        monkeypatch.setenv("SLIMEBOT_UPDATE_THREADS", bad)
+        with pytest.raises(UserInputError, match=f"SLIMEBOT_UPDATE_THREADS='{bad}': the update threads must be"):
+            _threads_job(tmp_path, None)
+        with pytest.raises(UserInputError, match="SLIMEBOT_UPDATE_THREADS"):  # the launcher refuses before any job
+            run_sweep(tmp_path / "no-such-sweep.toml", tmp_path / "results")
+
+
+def test_phase_times_splits_a_team_job_s_wall_time_by_its_log(smoke_jobs):
+    """tools/phase_times.py: a rollout once (each teammate's record repeats its time), each
+    teammate's updates, the evaluations."""
+    import importlib.util
+    from pathlib import Path
+
+    import pytest
+
+    tool = Path(__file__).resolve().parent.parent / "tools" / "phase_times.py"
+    spec = importlib.util.spec_from_file_location("phase_times", tool)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    out, proc, _ = smoke_jobs["2v2"]
+    assert proc.returncode == 0, proc.stderr
+    times = module.phase_times(out)
+    assert set(times) == {"span", "rollouts", "update:teammate-1", "update:teammate-2", "evaluations"}
+    updates = [r.payload for r in read_log_dir(out / "log", ["/ppo/update"])]
+    assert times["rollouts"] == pytest.approx(sum(u["wall"]["collect_s"] for u in updates) / 2, rel=1e-12)
+    assert times["update:teammate-1"] == pytest.approx(sum(u["wall"]["train_s"] for u in updates if u["agent"] == "teammate-1"), rel=1e-12)
+    assert times["evaluations"] == pytest.approx(sum(r.payload["wall"]["seconds"] for r in read_log_dir(out / "log", ["/eval"])), rel=1e-12)
+    assert times["span"] > 0 and times["rollouts"] > 0

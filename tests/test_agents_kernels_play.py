@@ -138,7 +138,7 @@ def test_a_policy_the_kernels_do_not_serve_runs_on_torch(tmp_path):
                                           "policy_kwargs": {"activation_fn": "elu"}}})
     job = TrainingJob(config, tmp_path, "elu")
     assert not supports(job.learners[0].ppo.policy)
-    assert job.compute_paths() == {"rollout": "torch", "evaluation": "torch", "update": "torch"}
+    assert job.compute_paths() == {"rollout": "torch", "evaluation": "torch", "update": "torch", "update_threads": "1"}
     job.run()
     jobs = [r.payload for r in read_log_dir(tmp_path / "log") if r.topic == JOB]
     assert jobs[0]["compute"]["rollout"] == "torch"

@@ -137,6 +137,30 @@ class CompiledUpdate:
         self.exp_avg_sq = np.empty(size, np.float32)
         self.scratch: tuple[int, tuple[np.ndarray, ...]] | None = None  # the kernel's buffers, sized at the first train()
         self.hyper = np.empty(N_HYPER, np.float64)
+        self.drawn: np.ndarray | None = None  # the next train()'s permutations, where draw() made them ahead
+
+    def draw(self) -> None:
+        """Make the next :meth:`train`'s draws from numpy's global generator now.
+
+        Several PPOs' updates can then run at once (the kernel releases the GIL) with the
+        generator drawn in the order one update after another draws it: each PPO's
+        ``draw()`` in turn, then their ``train()`` calls in any order or together. Only
+        without target_kl: an early stop puts the generator back, which must happen before
+        the next PPO draws."""
+        if self.ppo.target_kl is not None:
+            raise ValueError("draw() ahead of train() needs target_kl None: an early stop rewinds numpy's generator")
+        buffer = self.ppo.rollout_buffer
+        self.drawn, _ = self._permutations(buffer.buffer_size * buffer.n_envs)
+
+    def _permutations(self, n: int) -> tuple[np.ndarray, list]:
+        """RolloutBuffer.get's draws, one per epoch, and (with target_kl) the generator's state after each."""
+        perms = np.empty((self.ppo.n_epochs, n), np.int64)
+        states = []
+        for epoch in range(self.ppo.n_epochs):
+            perms[epoch] = np.random.permutation(n)
+            if self.ppo.target_kl is not None:
+                states.append(np.random.get_state())
+        return perms, states
 
     def _scratch(self, batch: int, obs_dim: int) -> tuple:
         """The kernel's buffers for minibatches of ``batch`` (kept while the batch size stays)."""
@@ -166,14 +190,11 @@ class CompiledUpdate:
 
         data = fast_ppo.flat_samples(buffer)
         n, obs_dim = len(data), buffer.observations.shape[1]
-        # RolloutBuffer.get's draws, one per epoch, made before the kernel runs; where target_kl
+        # The draws are made before the kernel runs (here, or by draw() ahead); where target_kl
         # stops it early, the generator goes back to where the epochs that ran leave it.
-        perms = np.empty((ppo.n_epochs, n), np.int64)
-        states = []
-        for epoch in range(ppo.n_epochs):
-            perms[epoch] = np.random.permutation(n)
-            if ppo.target_kl is not None:
-                states.append(np.random.get_state())
+        perms, states = (self.drawn, []) if self.drawn is not None else self._permutations(n)
+        self.drawn = None
+        assert perms.shape == (ppo.n_epochs, n), "draw() was made for another buffer"
 
         step = self._read_state()
         h = self.hyper
