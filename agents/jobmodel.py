@@ -33,12 +33,11 @@ import torch
 from stable_baselines3 import PPO
 
 from slimebot.agents.config import JobConfig
+from slimebot.agents.opponents import OPPONENTS
 from slimebot.agents.replay.models import champion_side, final_depth, job_folder, load_model, model_files
 from slimebot.envs.actions import N_BUTTONS
 from slimebot.runlog.errors import UserInputError
 from slimebot.runlog.format import AGENT_NAMES, CHAMPIONS_DIR
-
-OPPONENTS = ("champion", "random")
 
 
 def load_job_model(job: Path | str, agent: str | None = None, *, n_games: int = 16, env: str = "vec",

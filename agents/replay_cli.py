@@ -10,10 +10,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-import torch
-
-from slimebot.agents.replay import OPPONENTS, replay
-from slimebot.envs.drawing import count_frames
+from slimebot.agents.opponents import OPPONENTS
 from slimebot.runlog.errors import UserInputError
 from slimebot.runlog.game import MAX_DEPTH
 
@@ -46,6 +43,11 @@ def main(args: argparse.Namespace) -> int:
         raise UserInputError(f"--max-steps must be at least 1, got {args.max_steps}")
     if args.depth is not None and not 0.0 <= args.depth <= MAX_DEPTH:
         raise UserInputError(f"--depth must be in [0, {MAX_DEPTH:g}], got {args.depth:g}")
+    import torch  # here, not at the top: ``slimebot replay --help`` needs none of these
+
+    from slimebot.agents.replay import replay
+    from slimebot.envs.drawing import count_frames
+
     torch.set_num_threads(1)  # one game: a tiny forward pass per step, where threads only cost
     result = replay(args.model, args.out, opponent=args.opponent, depth=args.depth, episodes=args.episodes,
                     max_steps=args.max_steps, seed=args.seed, deterministic=args.deterministic,

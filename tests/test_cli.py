@@ -80,12 +80,15 @@ def test_bare_slimebot_is_a_usage_error_on_stderr():
     assert proc.returncode == 2 and proc.stdout == "" and proc.stderr.startswith("usage: slimebot")
 
 
-def test_figures_help_imports_no_plotting_or_survival_library():
-    """`slimebot figures --help` is quick: matplotlib's pyplot and lifelines (with scipy) load
-    only when a figure is drawn or an estimate made."""
+@pytest.mark.parametrize("command", ["figures", "replay"])
+def test_a_command_s_help_imports_no_heavy_library(command):
+    """`slimebot figures --help` and `slimebot replay --help` are quick: matplotlib's pyplot,
+    lifelines (with scipy), torch and SB3 load only when a figure is drawn, an estimate made
+    or a model played."""
     code = ("import sys\nfrom slimebot.orchestrator.cli import main\n"
-            "try:\n    main(['figures', '--help'])\nexcept SystemExit:\n    pass\n"
-            "print(sorted(m for m in ('matplotlib.pyplot', 'lifelines', 'scipy', 'torch') if m in sys.modules))")
+            f"try:\n    main([{command!r}, '--help'])\nexcept SystemExit:\n    pass\n"
+            "print(sorted(m for m in ('matplotlib.pyplot', 'lifelines', 'scipy', 'torch', 'stable_baselines3') "
+            "if m in sys.modules))")
     proc = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.strip().splitlines()[-1] == "[]"

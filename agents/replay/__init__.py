@@ -11,13 +11,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from slimebot.agents.config import JobConfig
+from slimebot.agents.opponents import OPPONENTS
 from slimebot.agents.replay.models import Side, champion_side, final_depth, job_folder, load_side
 from slimebot.agents.replay.play import play
 from slimebot.agents.replay.scene import write_scene
 from slimebot.envs.drawing import Trajectory, video_path, write_video
 from slimebot.runlog.errors import UserInputError
-
-OPPONENTS = ("champion", "random")
 
 
 @dataclass
