@@ -76,13 +76,15 @@ def compare(a: Arm, b: Arm, alpha: float = ALPHA) -> Comparison:
 
 
 def describe(arm: Arm) -> str:
+    # claims.km_text formats the same estimate but counts "(7/10 got there)" after it; this line
+    # leads with the count and ends with every seed's time
+    def step(v: float) -> str:
+        return millions(v) if np.isfinite(v) else "not reached"
     est = kaplan_meier(arm.steps, arm.observed)
     per_seed = ", ".join(f"seed {s} {millions(t)}" + ("" if got else " (did not)")
                          for s, t, got in sorted(zip(arm.seeds, arm.steps, arm.observed)))
-    median = millions(est.median) if np.isfinite(est.median) else "not reached"
-    return (f"{arm.name}: {int(arm.observed.sum())} of {len(arm.seeds)} seeds got there; Kaplan-Meier median {median} "
-            f"[{millions(est.low) if np.isfinite(est.low) else 'not reached'}, "
-            f"{millions(est.high) if np.isfinite(est.high) else 'not reached'}]; {per_seed}")
+    return (f"{arm.name}: {int(arm.observed.sum())} of {len(arm.seeds)} seeds got there; Kaplan-Meier median "
+            f"{step(est.median)} [{step(est.low)}, {step(est.high)}]; {per_seed}")
 
 
 def main(argv: list[str]) -> int:
